@@ -1,0 +1,21 @@
+# Two commands on a fresh machine:
+#   make demo   - the main job: end-to-end demo (install included)
+#   make test   - the whole test suite (install included)
+.PHONY: demo test install bench clean
+VENV := .venv
+PY := $(VENV)/bin/python
+
+install:
+	bash scripts/setup_env.sh
+
+demo: install
+	$(VENV)/bin/coordar demo --out out/demo
+
+test: install
+	$(PY) -m pytest -n 2 tests
+
+bench: install
+	$(VENV)/bin/coordar bench --objects test --pairs 100 --out out/bench
+
+clean:
+	rm -rf out .pytest_cache

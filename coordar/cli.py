@@ -1,0 +1,54 @@
+"""``coordar`` command line: one subcommand per module in :mod:`coordar.commands`.
+
+Each command module defines ``add_arguments(parser)`` and ``run(args) -> int``; modules are
+imported only when their command runs, so ``coordar --help`` stays fast.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+#: subcommand -> (module under coordar.commands, one-line help)
+COMMANDS: dict[str, tuple[str, str]] = {
+    "generate": ("generate", "render reference/query pair datasets with sim_scenes"),
+    "contact-sheet": ("contact_sheet", "write a PNG contact sheet of sample pairs"),
+    "train": ("train", "train the ROC tokenizer or the estimator"),
+    "estimate": ("estimate", "estimate a query pose from .npz views"),
+    "bench": ("bench", "benchmark CoordAR against the classical baseline"),
+    "demo": ("demo", "end-to-end demo: references, estimation, pick-and-place"),
+    "track": ("track", "first-frame pose tracking on a simulated camera sequence"),
+}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="coordar", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+    for name, (module, help_text) in COMMANDS.items():
+        p = sub.add_parser(name, help=help_text, description=help_text)
+        p.set_defaults(_module=module)
+        try:
+            importlib.import_module(f"coordar.commands.{module}").add_arguments(p)
+        except ModuleNotFoundError as exc:  # a command not yet available in this build
+            if exc.name != f"coordar.commands.{module}":
+                raise
+            p.set_defaults(_missing=True)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if getattr(args, "_missing", False):
+        parser.error(f"command {args.command!r} is not available in this build")
+    module = importlib.import_module(f"coordar.commands.{args._module}")
+    try:
+        return int(module.run(args) or 0)
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

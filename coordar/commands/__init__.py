@@ -1,0 +1,1 @@
+"""Subcommands of the ``coordar`` CLI (application layer: may use every package)."""

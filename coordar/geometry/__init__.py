@@ -1,0 +1,1 @@
+"""Pure geometry: transforms, pinhole camera, ROC maps, zoom-in crops."""
