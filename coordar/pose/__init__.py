@@ -1,0 +1,1 @@
+"""Pose solvers: weighted Umeyama/Kabsch, RANSAC, ICP refinement."""

@@ -1,0 +1,92 @@
+"""RANSAC around the Umeyama fit, with a metric inlier threshold relative to the diameter."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from coordar.errors import DegenerateGeometryError, InputError
+from coordar.pose.umeyama import check_not_degenerate, kabsch_batched, umeyama
+from coordar.validation import check_points, check_positive
+
+
+@dataclass(frozen=True)
+class RansacConfig:
+    """RANSAC settings.
+
+    Attributes:
+        inlier_fraction: inlier threshold as a fraction of the object diameter.
+        iterations: number of minimal (3-point) hypotheses, evaluated in one vectorised batch.
+        refits: rounds of refitting on the inliers of the best hypothesis.
+        seed: seed of the sampling generator (same inputs + seed -> same answer).
+    """
+
+    inlier_fraction: float = 0.05
+    iterations: int = 256
+    refits: int = 3
+    seed: int = 0
+
+
+@dataclass(frozen=True)
+class RansacResult:
+    """``T_dst_src`` (4x4), inlier ratio in [0, 1], and the (N,) bool inlier mask."""
+
+    T_dst_src: np.ndarray
+    inlier_ratio: float
+    inliers: np.ndarray
+
+
+def ransac_rigid(src: np.ndarray, dst: np.ndarray, diameter: float,
+                 config: RansacConfig = RansacConfig(),
+                 weights: np.ndarray | None = None) -> RansacResult:
+    """Robust rigid fit ``dst ~ R src + t`` from putative correspondences with outliers.
+
+    Args:
+        src, dst: (N, 3) corresponding points (metres).
+        diameter: object diameter (metres); threshold = ``config.inlier_fraction * diameter``.
+        config: RANSAC settings.
+        weights: optional (N,) non-negative weights, used for sampling and the refit.
+
+    Raises:
+        InputError, DegenerateGeometryError: as :func:`coordar.pose.umeyama.umeyama`.
+    """
+    src = check_points(src, "src", min_count=0)
+    dst = check_points(dst, "dst", min_count=0)
+    if src.shape != dst.shape:
+        raise InputError(f"src and dst: shapes differ, {src.shape} vs {dst.shape}")
+    diameter = check_positive(diameter, "diameter")
+    check_not_degenerate(src, "src")
+    check_not_degenerate(dst, "dst")
+    n = len(src)
+    if weights is None:
+        weights = np.ones(n)
+    weights = np.asarray(weights, dtype=np.float64)
+    if weights.shape != (n,) or np.any(~np.isfinite(weights)) or np.any(weights < 0):
+        raise InputError(f"weights: expected ({n},) finite non-negative values")
+    threshold = config.inlier_fraction * diameter
+    rng = np.random.default_rng(config.seed)
+
+    p = weights / weights.sum() if weights.sum() > 0 else None
+    samples = np.stack([rng.choice(n, size=3, replace=False, p=p)
+                        for _ in range(config.iterations)])  # (B, 3)
+    T = kabsch_batched(src[samples], dst[samples])  # (B, 4, 4)
+    pred = np.einsum("bij,nj->bni", T[:, :3, :3], src) + T[:, None, :3, 3]  # (B, N, 3)
+    residual = np.linalg.norm(pred - dst[None], axis=-1)  # (B, N)
+    scores = ((residual < threshold) * weights[None]).sum(axis=1)
+    best = int(np.argmax(scores))
+    inliers = residual[best] < threshold
+    T_best = T[best]
+    for _ in range(config.refits):
+        if inliers.sum() < 3:
+            break
+        try:
+            T_new = umeyama(src[inliers], dst[inliers], weights[inliers])
+        except DegenerateGeometryError:
+            break
+        residual_new = np.linalg.norm(src @ T_new[:3, :3].T + T_new[:3, 3] - dst, axis=1)
+        inliers_new = residual_new < threshold
+        if inliers_new.sum() < inliers.sum():
+            break
+        T_best, inliers = T_new, inliers_new
+    return RansacResult(T_dst_src=T_best, inlier_ratio=float(inliers.mean()), inliers=inliers)

@@ -1,0 +1,104 @@
+import numpy as np
+import pytest
+
+from coordar.errors import DegenerateGeometryError, InputError
+from coordar.geometry.transforms import (
+    axis_angle_to_matrix, make_transform, random_rotation, rotation_angle, transform_points,
+)
+from coordar.pose.icp import icp_refine
+from coordar.pose.ransac import RansacConfig, ransac_rigid
+from coordar.pose.umeyama import umeyama
+
+
+def random_case(rng, n=200, extent=0.1):
+    T = make_transform(random_rotation(rng), rng.normal(scale=0.3, size=3))
+    src = rng.uniform(-extent, extent, size=(n, 3))
+    return T, src, transform_points(T, src)
+
+
+def test_umeyama_exact_recovery():
+    rng = np.random.default_rng(0)
+    for _ in range(10):
+        T, src, dst = random_case(rng)
+        np.testing.assert_allclose(umeyama(src, dst), T, atol=1e-9)
+
+
+def test_umeyama_noise_within_1mm_half_degree():
+    rng = np.random.default_rng(1)
+    for _ in range(10):
+        T, src, dst = random_case(rng, n=500)
+        est = umeyama(src, dst + rng.normal(scale=0.002, size=dst.shape))
+        assert np.linalg.norm(est[:3, 3] - T[:3, 3]) < 1e-3
+        assert np.rad2deg(rotation_angle(est, T)) < 0.5
+
+
+def test_umeyama_weights_ignore_zero_weight_outliers():
+    rng = np.random.default_rng(2)
+    T, src, dst = random_case(rng, n=100)
+    dst[:30] += 1.0
+    w = np.ones(100)
+    w[:30] = 0.0
+    np.testing.assert_allclose(umeyama(src, dst, w), T, atol=1e-9)
+
+
+def test_umeyama_reflection_safe():
+    rng = np.random.default_rng(3)
+    src = rng.normal(size=(50, 3))
+    dst = src * np.array([1, 1, -1])  # a mirror image: best proper rotation, never det -1
+    R = umeyama(src, dst)[:3, :3]
+    assert np.linalg.det(R) == pytest.approx(1.0)
+
+
+def test_ransac_recovers_with_half_gross_outliers():
+    rng = np.random.default_rng(4)
+    for seed in range(5):
+        T, src, dst = random_case(rng, n=400)
+        dst = dst + rng.normal(scale=0.001, size=dst.shape)
+        out = rng.choice(400, 200, replace=False)
+        dst[out] = rng.uniform(-0.5, 0.5, size=(200, 3))
+        res = ransac_rigid(src, dst, diameter=0.35, config=RansacConfig(seed=seed))
+        assert np.linalg.norm(res.T_dst_src[:3, 3] - T[:3, 3]) < 2e-3
+        assert np.rad2deg(rotation_angle(res.T_dst_src, T)) < 1.0
+        assert 0.45 < res.inlier_ratio < 0.56
+        truth = np.ones(400, bool)
+        truth[out] = False
+        assert (res.inliers == truth).mean() > 0.97
+
+
+def test_ransac_deterministic_under_seed():
+    rng = np.random.default_rng(5)
+    T, src, dst = random_case(rng)
+    dst[:80] += rng.normal(scale=0.2, size=(80, 3))
+    a = ransac_rigid(src, dst, 0.3, RansacConfig(seed=7))
+    b = ransac_rigid(src, dst, 0.3, RansacConfig(seed=7))
+    np.testing.assert_array_equal(a.T_dst_src, b.T_dst_src)
+    np.testing.assert_array_equal(a.inliers, b.inliers)
+
+
+def test_degenerate_inputs_raise():
+    with pytest.raises(DegenerateGeometryError, match="at least 3"):
+        umeyama(np.zeros((2, 3)), np.zeros((2, 3)))
+    line = np.outer(np.linspace(0, 1, 10), [1.0, 2.0, 3.0])
+    with pytest.raises(DegenerateGeometryError, match="collinear"):
+        umeyama(line, line)
+    with pytest.raises(DegenerateGeometryError, match="collinear"):
+        ransac_rigid(line, line, diameter=1.0)
+    with pytest.raises(InputError, match="shapes differ"):
+        umeyama(np.zeros((5, 3)), np.zeros((4, 3)))
+    with pytest.raises(InputError, match="diameter"):
+        ransac_rigid(np.eye(3), np.eye(3), diameter=0.0)
+    assert issubclass(DegenerateGeometryError, ValueError)
+
+
+def test_icp_refines_small_offset():
+    rng = np.random.default_rng(6)
+    # points on a bumpy surface patch so point-to-plane has a unique optimum
+    u, v = rng.uniform(-0.05, 0.05, (2, 2000))
+    dst = np.column_stack([u, v, 0.02 * np.sin(40 * u) * np.cos(30 * v)])
+    T = make_transform(axis_angle_to_matrix([0.3, -0.2, 1.0], np.deg2rad(2.0)),
+                       [0.003, -0.002, 0.001])
+    src = transform_points(np.linalg.inv(T), dst)  # src mapped by T lands on dst
+    T_est, fitness, rmse = icp_refine(src, dst, np.eye(4), diameter=0.14)
+    assert np.linalg.norm(T_est[:3, 3] - T[:3, 3]) < 5e-4
+    assert np.rad2deg(rotation_angle(T_est, T)) < 0.2
+    assert fitness > 0.95 and rmse < 1e-3
