@@ -1,0 +1,1 @@
+"""Classical peers the benchmark runs side by side with CoordAR."""

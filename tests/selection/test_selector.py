@@ -1,0 +1,57 @@
+import numpy as np
+import pytest
+
+from coordar.errors import InputError
+from coordar.geometry.transforms import axis_angle_to_matrix, make_transform
+from coordar.selection import render_point_depth, select
+from coordar.types import Hypothesis
+from tests.synthetic import asymmetric_object, camera_pose_on_sphere, render_view
+
+
+@pytest.fixture(scope="module")
+def scene():
+    mesh = asymmetric_object()
+    refs = [render_view(mesh, camera_pose_on_sphere(az, 30)) for az in (0, 90, 180)]
+    T_gt = camera_pose_on_sphere(45, 40, 0.45)
+    query = render_view(mesh, T_gt)
+    return mesh, refs, query, T_gt
+
+
+def test_render_point_depth_keeps_nearest():
+    K = np.array([[10.0, 0, 2], [0, 10.0, 2], [0, 0, 1]])
+    pts = np.array([[0, 0, 1.0], [0, 0, 2.0]])
+    d = render_point_depth(pts, K, (5, 5), splat_px=0)
+    assert d[2, 2] == pytest.approx(1.0) and (d > 0).sum() == 1
+
+
+def test_miou_picks_the_consistent_hypothesis(scene):
+    mesh, refs, query, T_gt = scene
+    wrong_rot = T_gt @ make_transform(axis_angle_to_matrix([0, 0, 1], np.deg2rad(70)), [0, 0, 0])
+    wrong_shift = T_gt.copy()
+    wrong_shift[:3, 3] += [0.03, 0.0, 0.0]
+    hyps = [Hypothesis(T, i, 1.0, 1.0) for i, T in enumerate([wrong_rot, T_gt, wrong_shift])]
+    best = select(hyps, query, refs, "miou")
+    assert best == 1
+    # each reference sees part of the object, so even the true pose scores below 1
+    assert hyps[1].score > 0.5 and hyps[1].score > hyps[0].score + 0.1
+    assert hyps[1].score > hyps[2].score + 0.1
+
+
+def test_oracle_needs_ground_truth_and_others_refuse_it(scene):
+    mesh, refs, query, T_gt = scene
+    hyps = [Hypothesis(T_gt, 0, 0.5, 0.5)]
+    with pytest.raises(InputError, match="evaluation only"):
+        select(hyps, query, refs, "oracle")
+    pts = np.asarray(mesh.vertices)
+    with pytest.raises(InputError, match="only the 'oracle'"):
+        select(hyps, query, refs, "miou", ground_truth=(T_gt, pts))
+    assert select(hyps, query, refs, "oracle", ground_truth=(T_gt, pts)) == 0
+    with pytest.raises(InputError, match="unknown"):
+        select(hyps, query, refs, "best")
+
+
+def test_confidence_selector_prefers_confident(scene):
+    _, refs, query, T_gt = scene
+    hyps = [Hypothesis(T_gt, 0, 0.2, 0.9), Hypothesis(T_gt, 1, 0.9, 0.8)]
+    assert select(hyps, query, refs, "confidence") == 1
+    assert hyps[1].score == pytest.approx(0.72)
