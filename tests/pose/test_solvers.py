@@ -102,3 +102,20 @@ def test_icp_refines_small_offset():
     assert np.linalg.norm(T_est[:3, 3] - T[:3, 3]) < 5e-4
     assert np.rad2deg(rotation_angle(T_est, T)) < 0.2
     assert fitness > 0.95 and rmse < 1e-3
+
+
+def test_gt_roc_recovers_query_pose():
+    from coordar.geometry.roc import query_roc_map, reference_roc_map
+    from coordar.geometry.transforms import invert as inv
+    from coordar.pose.roc_solver import solve_pose_from_roc
+    from tests.synthetic import asymmetric_object, camera_pose_on_sphere, render_view
+
+    mesh = asymmetric_object()
+    ref = render_view(mesh, camera_pose_on_sphere(0, 30))
+    T_q = camera_pose_on_sphere(40, 50, 0.45)
+    qry = render_view(mesh, T_q)
+    _, _, frame = reference_roc_map(ref.depth, ref.mask, ref.K)
+    roc, valid = query_roc_map(qry.depth, qry.mask, qry.K, ref.T_cam_obj @ inv(T_q), frame)
+    sol = solve_pose_from_roc(roc, valid, qry.depth, qry.K, frame, ref.T_cam_obj)
+    np.testing.assert_allclose(sol.T_query_obj, T_q, atol=1e-5)
+    assert sol.inlier_ratio == pytest.approx(1.0)

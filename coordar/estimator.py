@@ -1,0 +1,217 @@
+"""``PoseEstimator``: RGB-D views in, :class:`~coordar.types.PoseEstimate` out.
+
+The pipeline of DESIGN.md in order: zoom-in crops of the query and every reference, one batched
+network pass predicting the query's ROC map from each reference, a robust rigid fit per
+reference (optionally ICP-refined, kept only when it improves the reprojection IoU), then a
+selector among the hypotheses.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+
+from coordar.errors import EstimationError, InputError
+from coordar.geometry.camera import backproject
+from coordar.geometry.roc import RocFrame
+from coordar.pose.ransac import RansacConfig
+from coordar.pose.roc_solver import RocSolution, solve_pose_from_roc
+from coordar.preprocess import CroppedView, zoom_in
+from coordar.selection import miou_scores, select
+from coordar.types import Hypothesis, PoseEstimate, RGBDView
+
+#: The checkpoint shipped in the repository (``.safetensors`` weights + ``.json`` config).
+SHIPPED_CHECKPOINT = Path(__file__).resolve().parent / "checkpoints" / "coordar_small"
+
+
+@dataclass(frozen=True)
+class EstimatorConfig:
+    """Runtime knobs of the estimator (none changes the weights).
+
+    Attributes:
+        padding: zoom-in crop side as a multiple of the mask box (the training data used 1.4).
+        steps: masked-AR generation passes (1 = one shot, up to the 64 tokens).
+        schedule: ``cosine`` | ``linear`` number of tokens revealed per pass.
+        order: ``random`` | ``raster`` generation order.
+        temperature: 0 = argmax (the paper's default), > 0 samples.
+        seed: seeds generation order/sampling and RANSAC.
+        ransac: the robust fit; its threshold is a fraction of the estimated diameter.
+        refine_icp: point-to-plane ICP of the query points onto the reference points after
+            RANSAC, accepted only when it does not lower the reprojected-mask IoU (NOTES.md: raw
+            ICP helps small rotations and hurts large ones).
+        min_mask_prob: pixels whose decoded mask probability is below this are not used.
+    """
+
+    padding: float = 1.4
+    steps: int = 1
+    schedule: str = "cosine"
+    order: str = "random"
+    temperature: float = 0.0
+    seed: int = 0
+    ransac: RansacConfig = field(default_factory=RansacConfig)
+    refine_icp: bool = False
+    min_mask_prob: float = 0.5
+
+
+@dataclass
+class PairPrediction:
+    """The network's output for one reference: crops, ROC map in the reference frame ``S``."""
+
+    query_crop: CroppedView
+    reference_crop: CroppedView
+    frame: RocFrame
+    roc: np.ndarray            # (R, R, 3)
+    valid: np.ndarray          # (R, R) bool: predicted mask & query mask & depth
+    pixel_confidence: np.ndarray  # (R, R)
+    token_confidence: np.ndarray  # (g, g)
+    token_ids: np.ndarray      # (g, g)
+
+
+class PoseEstimator:
+    """CoordAR pose estimation from one or several posed reference views.
+
+    Example::
+
+        est = PoseEstimator.from_pretrained()
+        result = est.estimate(query_view, [ref_view_a, ref_view_b])
+        result.T_cam_obj, result.confidence
+    """
+
+    def __init__(self, net, config: EstimatorConfig = EstimatorConfig()):
+        self.net = net.eval()
+        self.config = config
+
+    @classmethod
+    def from_pretrained(cls, path: str | Path | None = None, device: str = "cpu",
+                        **overrides) -> "PoseEstimator":
+        """Load the shipped checkpoint (no argument) or another one written by training.
+
+        Args:
+            path: checkpoint name (``.safetensors`` / ``.json`` pair), default the shipped one.
+            device: torch device for the network.
+            **overrides: fields of :class:`EstimatorConfig`.
+
+        Raises:
+            CheckpointError: missing, truncated or mismatched checkpoint files.
+        """
+        from coordar.nn.model import CoordARNet
+
+        net = CoordARNet.from_checkpoint(SHIPPED_CHECKPOINT if path is None else path, device)
+        return cls(net, replace(EstimatorConfig(), **overrides))
+
+    def with_config(self, **overrides) -> "PoseEstimator":
+        """The same network with other runtime knobs."""
+        return PoseEstimator(self.net, replace(self.config, **overrides))
+
+    # --- step 1-3: crops and network ------------------------------------------------------
+    def crop(self, view: RGBDView) -> CroppedView:
+        return zoom_in(view, self.net.config.resolution, self.config.padding)
+
+    def predict(self, query: RGBDView, references: list[RGBDView]) -> list[PairPrediction]:
+        """Network pass for every (reference, query) pair, batched; one PairPrediction each."""
+        q = self.crop(query)
+        refs = [self.crop(r) for r in references]
+        c = self.config
+        pred = self.net.predict_views(refs, [q] * len(refs), steps=c.steps, schedule=c.schedule,
+                                      order=c.order, temperature=c.temperature, seed=c.seed)
+        out = []
+        for i, r in enumerate(refs):
+            frame = RocFrame(center=np.asarray(pred.ref_center[i], np.float64),
+                             diameter=float(pred.ref_diameter[i]))
+            valid = (pred.mask_prob[i] >= c.min_mask_prob) & q.mask & (q.depth > 0)
+            out.append(PairPrediction(
+                query_crop=q, reference_crop=r, frame=frame, roc=pred.roc[i], valid=valid,
+                pixel_confidence=pred.pixel_confidence[i],
+                token_confidence=pred.token_confidence[i], token_ids=pred.token_ids[i]))
+        return out
+
+    # --- step 4: pose -------------------------------------------------------------------
+    def solve(self, pred: PairPrediction, reference: RGBDView, query: RGBDView) -> RocSolution:
+        """Pose from one prediction; ICP-refined when configured and when it helps."""
+        sol = solve_pose_from_roc(
+            pred.roc, pred.valid, pred.query_crop.depth, pred.query_crop.K, pred.frame,
+            reference.T_cam_obj, weights=pred.pixel_confidence,
+            ransac=replace(self.config.ransac, seed=self.config.seed))
+        if not self.config.refine_icp:
+            return sol
+        points_ref, _ = backproject(reference.depth, reference.K, reference.mask)
+        refined = solve_pose_from_roc(
+            pred.roc, pred.valid, pred.query_crop.depth, pred.query_crop.K, pred.frame,
+            reference.T_cam_obj, weights=pred.pixel_confidence,
+            ransac=replace(self.config.ransac, seed=self.config.seed), icp_points_ref=points_ref)
+        before, after = miou_scores(
+            [Hypothesis(sol.T_query_obj, 0, 0, 0), Hypothesis(refined.T_query_obj, 0, 0, 0)],
+            query, [reference])
+        return refined if after >= before else sol
+
+    # --- step 5: several references -------------------------------------------------------
+    def estimate(self, query: RGBDView, references: RGBDView | list[RGBDView],
+                 selector: str = "miou",
+                 ground_truth: tuple[np.ndarray, np.ndarray] | None = None) -> PoseEstimate:
+        """Estimate ``T_cam_obj`` of the object in ``query`` from posed references.
+
+        Args:
+            query: the query view (its ``T_cam_obj`` is ignored).
+            references: one view or a list; each needs ``T_cam_obj``.
+            selector: ``miou`` | ``confidence`` | ``miou+confidence`` | ``oracle``.
+            ground_truth: ``(T_cam_obj_gt, model_points)`` for the ``oracle`` selector only.
+
+        Returns:
+            The selected :class:`PoseEstimate`, with every hypothesis and its score.
+
+        Raises:
+            InputError: malformed views; EstimationError: no reference gave a hypothesis.
+        """
+        if not isinstance(query, RGBDView):
+            raise InputError(f"query: expected an RGBDView, got {type(query).__name__}")
+        refs = [references] if isinstance(references, RGBDView) else list(references)
+        if not refs:
+            raise InputError("references: need at least one reference view")
+        skipped: dict[int, str] = {}
+        usable = []
+        for i, r in enumerate(refs):
+            if not isinstance(r, RGBDView):
+                raise InputError(f"references[{i}]: expected an RGBDView, got {type(r).__name__}")
+            if r.T_cam_obj is None:
+                skipped[i] = "no T_cam_obj (a reference needs its known object pose)"
+            else:
+                usable.append(i)
+        if not usable:
+            raise EstimationError(f"no usable reference: {skipped}")
+
+        timing = {}
+        t0 = time.perf_counter()
+        preds = self.predict(query, [refs[i] for i in usable])
+        timing["network"] = (time.perf_counter() - t0) * 1e3
+        t1 = time.perf_counter()
+        hypotheses, by_hypothesis = [], []
+        for i, pred in zip(usable, preds):
+            try:
+                sol = self.solve(pred, refs[i], query)
+            except EstimationError as exc:
+                skipped[i] = str(exc)
+                continue
+            hypotheses.append(Hypothesis(
+                T_cam_obj=sol.T_query_obj, reference_index=i, inlier_ratio=sol.inlier_ratio,
+                token_confidence=float(pred.token_confidence.mean()), roc_map=pred.roc))
+            by_hypothesis.append(pred)
+        timing["pose"] = (time.perf_counter() - t1) * 1e3
+        if not hypotheses:
+            raise EstimationError(f"no reference gave a pose hypothesis: {skipped}")
+        t2 = time.perf_counter()
+        if len(hypotheses) == 1 and selector != "oracle":
+            best = 0
+            hypotheses[0].score = hypotheses[0].token_confidence * hypotheses[0].inlier_ratio
+        else:
+            best = select(hypotheses, query, refs, selector, ground_truth)
+        timing["select"] = (time.perf_counter() - t2) * 1e3
+        timing["total"] = (time.perf_counter() - t0) * 1e3
+        h = hypotheses[best]
+        return PoseEstimate(
+            T_cam_obj=h.T_cam_obj, reference_index=h.reference_index,
+            confidence=float(np.clip(h.token_confidence * h.inlier_ratio, 0.0, 1.0)),
+            inlier_ratio=h.inlier_ratio, roc_map=h.roc_map, timing_ms=timing,
+            hypotheses=hypotheses, skipped=skipped)

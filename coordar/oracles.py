@@ -1,0 +1,84 @@
+"""Ground-truth stand-ins for the network, for the benchmark's ceilings (evaluation only).
+
+Both plug into :class:`~coordar.estimator.PoseEstimator` in place of ``CoordARNet`` so the
+ceilings run through exactly the same crops, pose solver and selector as the real method:
+
+- :class:`GroundTruthRocNet` returns the true query ROC map (the ``gt-roc`` ceiling).
+- with a tokenizer, the true ROC map is tokenized and decoded first (``tokenizer-oracle``): what
+  a perfect token predictor could reach through the VQ bottleneck.
+
+They need the ground-truth poses of the query and the references, set per query with
+:meth:`GroundTruthRocNet.set_ground_truth`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from coordar.geometry.roc import estimate_roc_frame, query_roc_map
+from coordar.geometry.transforms import invert
+from coordar.nn.model import RocPrediction
+
+
+@dataclass(frozen=True)
+class _Config:
+    resolution: int
+
+
+class GroundTruthRocNet:
+    """Returns the ground-truth ROC map (optionally through a VQ tokenizer round trip)."""
+
+    def __init__(self, resolution: int = 128, tokenizer=None):
+        self.config = _Config(resolution)
+        self.tokenizer = tokenizer
+        self._T_query_obj: np.ndarray | None = None
+        self._T_refs_obj: list[np.ndarray] = []
+
+    def eval(self) -> "GroundTruthRocNet":
+        return self
+
+    def set_ground_truth(self, T_query_obj: np.ndarray, T_refs_obj: list[np.ndarray]) -> None:
+        """Ground-truth ``T_cam_obj`` of the query and of each reference, in call order."""
+        self._T_query_obj = np.asarray(T_query_obj, dtype=np.float64)
+        self._T_refs_obj = [np.asarray(T, dtype=np.float64) for T in T_refs_obj]
+
+    def predict_views(self, references: list, queries: list, **_) -> RocPrediction:
+        if self._T_query_obj is None or len(self._T_refs_obj) != len(references):
+            raise RuntimeError("GroundTruthRocNet: call set_ground_truth with one pose per reference")
+        rocs, masks, centers, diameters = [], [], [], []
+        for ref, qry, T_ref_obj in zip(references, queries, self._T_refs_obj):
+            frame = estimate_roc_frame(ref.depth, ref.mask, ref.K)
+            T_ref_query = T_ref_obj @ invert(self._T_query_obj)
+            roc, valid = query_roc_map(qry.depth, qry.mask, qry.K, T_ref_query, frame)
+            rocs.append(roc)
+            masks.append(valid)
+            centers.append(frame.center)
+            diameters.append(frame.diameter)
+        roc = np.stack(rocs).astype(np.float32)  # (B, R, R, 3)
+        mask = np.stack(masks)  # (B, R, R)
+        B, R = roc.shape[:2]
+        ids = np.full((B, 1, 1), -1, np.int64)
+        if self.tokenizer is not None:
+            roc, mask, ids = self._round_trip(roc, mask)
+        mask_prob = mask.astype(np.float32)
+        return RocPrediction(
+            roc=roc * mask[..., None], mask=mask, mask_prob=mask_prob,
+            pixel_confidence=mask_prob.copy(), token_ids=ids,
+            token_confidence=np.ones(ids.shape, np.float32),
+            ref_center=np.stack(centers), ref_diameter=np.asarray(diameters))
+
+    def _round_trip(self, roc: np.ndarray, mask: np.ndarray):
+        import torch
+
+        dev = next(self.tokenizer.parameters()).device
+        roc4 = torch.from_numpy(np.concatenate([roc, mask[..., None].astype(np.float32)], -1))
+        roc4 = roc4.permute(0, 3, 1, 2).contiguous().to(dev)  # (B, 4, R, R)
+        with torch.no_grad():
+            ids = self.tokenizer.tokenize(roc4)  # (B, T)
+            roc_dec, mask_logit = self.tokenizer.decode_ids(ids)  # (B,3,R,R), (B,1,R,R)
+        g = self.tokenizer.config.grid
+        mask_dec = (mask_logit[:, 0] > 0).cpu().numpy()
+        roc_dec = roc_dec.permute(0, 2, 3, 1).float().cpu().numpy()
+        return roc_dec, mask_dec, ids.view(-1, g, g).cpu().numpy()

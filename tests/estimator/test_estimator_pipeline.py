@@ -1,0 +1,52 @@
+"""The estimator's plumbing (crops, frames, solver, selector) with a ground-truth ROC network."""
+
+import numpy as np
+import pytest
+
+from coordar.errors import EstimationError, InputError
+from coordar.estimator import PoseEstimator
+from coordar.geometry.transforms import rotation_angle
+from coordar.oracles import GroundTruthRocNet
+from coordar.types import RGBDView
+from tests.synthetic import asymmetric_object, camera_pose_on_sphere, render_view
+
+
+@pytest.fixture(scope="module")
+def views():
+    mesh = asymmetric_object()
+    refs = [render_view(mesh, camera_pose_on_sphere(az, 35)) for az in (0, 120, 240)]
+    T_gt = camera_pose_on_sphere(30, 45, 0.45)
+    return refs, render_view(mesh, T_gt), T_gt
+
+
+def test_gt_roc_network_recovers_pose_through_crops(views):
+    refs, query, T_gt = views
+    net = GroundTruthRocNet(resolution=64)
+    net.set_ground_truth(T_gt, [r.T_cam_obj for r in refs])
+    est = PoseEstimator(net).estimate(query, refs, selector="miou")
+    assert np.linalg.norm(est.T_cam_obj[:3, 3] - T_gt[:3, 3]) < 1e-3
+    assert np.rad2deg(rotation_angle(est.T_cam_obj, T_gt)) < 0.5
+    assert len(est.hypotheses) == 3 and all(np.isfinite(h.score) for h in est.hypotheses)
+    assert est.roc_map.shape == (64, 64, 3)
+    assert 0.0 <= est.confidence <= 1.0
+    assert set(est.timing_ms) >= {"network", "pose", "select", "total"}
+
+
+def test_reference_without_pose_is_skipped_with_reason(views):
+    refs, query, T_gt = views
+    unposed = RGBDView(rgb=refs[1].rgb, depth=refs[1].depth, mask=refs[1].mask, K=refs[1].K)
+    net = GroundTruthRocNet(resolution=64)
+    net.set_ground_truth(T_gt, [refs[0].T_cam_obj])
+    est = PoseEstimator(net).estimate(query, [refs[0], unposed])
+    assert est.reference_index == 0 and "T_cam_obj" in est.skipped[1]
+    with pytest.raises(EstimationError, match="no usable reference"):
+        PoseEstimator(net).estimate(query, [unposed])
+
+
+def test_bad_arguments(views):
+    refs, query, T_gt = views
+    est = PoseEstimator(GroundTruthRocNet(resolution=64))
+    with pytest.raises(InputError, match="references"):
+        est.estimate(query, [])
+    with pytest.raises(InputError, match="query"):
+        est.estimate("query.npz", refs)
