@@ -1,0 +1,31 @@
+"""graspkit: pose-driven pick-and-place with a Franka Panda in PyBullet and Pinocchio IK.
+
+Uses coordar only through its public types (``RGBDView`` in, ``PoseEstimate`` out) and its
+geometry helpers, and sim_scenes for objects, scenes and reference views.
+
+The robotics component (:mod:`graspkit.pipeline`)::
+
+    from graspkit import GraspPipeline
+    pipeline = GraspPipeline(references, estimator, T_world_base=T_world_base,
+                             support_height_m=0.0)       # fuses the views, makes grasp candidates
+    plan = pipeline.plan_frame(rgb, depth, mask, K, T_world_cam)
+    plan.ok, plan.decline_reason         # e.g. (False, "low_confidence")
+    plan.pose                            # the PoseEstimate
+    plan.T_world_grip, plan.opening_m    # gripper (panda_grasptarget) pose, object width (m)
+
+Modules, in pipeline order: :mod:`~graspkit.kinematics` (Pinocchio FK, Jacobians, DLS IK),
+:mod:`~graspkit.robot` (the Panda in PyBullet, gripper), :mod:`~graspkit.grasps` (model-free
+antipodal grasps from reference views), :mod:`~graspkit.collision` (gripper vs points, plane,
+PyBullet world), :mod:`~graspkit.pipeline`, :mod:`~graspkit.execution` (pick, hold, place),
+:mod:`~graspkit.pose_sources` (gt / coordar / o3d), :mod:`~graspkit.trials`, :mod:`~graspkit.cli`
+(``graspkit trials ...``).
+"""
+
+from graspkit.grasps import GraspCandidate, GraspConfig, fuse_reference_points, synthesize_grasps
+from graspkit.kinematics import IKConfig, IKResult, PandaKinematics
+from graspkit.pipeline import GraspPipeline, GraspPlan, PipelineConfig
+
+__all__ = [
+    "GraspCandidate", "GraspConfig", "GraspPipeline", "GraspPlan", "IKConfig", "IKResult",
+    "PandaKinematics", "PipelineConfig", "fuse_reference_points", "synthesize_grasps",
+]

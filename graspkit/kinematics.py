@@ -57,14 +57,14 @@ class IKConfig:
     """
 
     max_iterations: int = 200
-    damping: float = 1e-4
+    damping: float = 1e-5
     step: float = 1.0
     max_step_rad: float = 0.3
     position_tol_m: float = 1e-4
     rotation_tol_rad: float = 1e-3
     posture_gain: float = 0.05
     limit_margin_rad: float = 1e-3
-    restarts: int = 4
+    restarts: int = 8
     seed: int = 0
 
 

@@ -53,8 +53,3 @@ def camera_pose_on_sphere(azimuth_deg: float, elevation_deg: float, distance: fl
     az, el = np.deg2rad(azimuth_deg), np.deg2rad(elevation_deg)
     eye = distance * np.array([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])
     return invert(look_at(eye, np.zeros(3), up=[0, 0, 1]))
-
-
-def model_points(mesh: o3d.geometry.TriangleMesh, n: int = 2000) -> np.ndarray:
-    return np.asarray(mesh.sample_points_uniformly(n, seed=0).points) if hasattr(
-        mesh, "sample_points_uniformly") else np.asarray(mesh.vertices)

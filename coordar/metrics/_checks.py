@@ -101,11 +101,13 @@ def check_errors(errors: np.ndarray, name: str = "errors") -> np.ndarray:
     return errors
 
 
-def check_image_size(width: int, height: int) -> tuple[int, int]:
-    """Check positive integer image dimensions in pixels."""
+def check_image_size(width: int, height: int, names: tuple[str, str] = ("width", "height")
+                     ) -> tuple[int, int]:
+    """Check positive integer image dimensions in pixels (error messages use ``names``)."""
     out = []
-    for value, name in ((width, "width"), (height, "height")):
-        ok = isinstance(value, (int, np.integer, float, np.floating)) and not isinstance(value, bool)
+    for value, name in zip((width, height), names):
+        numeric = isinstance(value, (int, np.integer, float, np.floating))
+        ok = numeric and not isinstance(value, bool)
         if not ok or not np.isfinite(value) or int(value) != value or int(value) <= 0:
             raise InputError(f"{name}: must be a positive integer number of pixels, got {value!r}")
         out.append(int(value))

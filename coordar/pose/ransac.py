@@ -19,12 +19,14 @@ class RansacConfig:
         inlier_fraction: inlier threshold as a fraction of the object diameter.
         iterations: number of minimal (3-point) hypotheses, evaluated in one vectorised batch.
         refits: rounds of refitting on the inliers of the best hypothesis.
+        score_points: correspondences (a seeded random subset) on which hypotheses are ranked.
         seed: seed of the sampling generator (same inputs + seed -> same answer).
     """
 
     inlier_fraction: float = 0.05
     iterations: int = 256
     refits: int = 3
+    score_points: int = 1024
     seed: int = 0
 
 
@@ -68,15 +70,19 @@ def ransac_rigid(src: np.ndarray, dst: np.ndarray, diameter: float,
     rng = np.random.default_rng(config.seed)
 
     p = weights / weights.sum() if weights.sum() > 0 else None
-    samples = np.stack([rng.choice(n, size=3, replace=False, p=p)
-                        for _ in range(config.iterations)])  # (B, 3)
+    # minimal samples drawn with replacement in one call; the rare sample with a repeated index
+    # is degenerate, gives a poor hypothesis and simply loses the vote
+    samples = rng.choice(n, size=(config.iterations, 3), replace=True, p=p)  # (B, 3)
     T = kabsch_batched(src[samples], dst[samples])  # (B, 4, 4)
-    pred = np.einsum("bij,nj->bni", T[:, :3, :3], src) + T[:, None, :3, 3]  # (B, N, 3)
-    residual = np.linalg.norm(pred - dst[None], axis=-1)  # (B, N)
-    scores = ((residual < threshold) * weights[None]).sum(axis=1)
-    best = int(np.argmax(scores))
-    inliers = residual[best] < threshold
-    T_best = T[best]
+    # score the hypotheses on a fixed random subset: the ranking needs only a sample of the
+    # correspondences, and the refit below uses all of them
+    score_idx = rng.choice(n, size=min(n, config.score_points), replace=False)
+    s_src, s_dst = src[score_idx], dst[score_idx]  # (M, 3)
+    pred = np.matmul(s_src[None], T[:, :3, :3].transpose(0, 2, 1)) + T[:, None, :3, 3]  # (B,M,3)
+    sq_residual = ((pred - s_dst[None]) ** 2).sum(axis=-1)  # (B, M)
+    scores = ((sq_residual < threshold ** 2) * weights[score_idx][None]).sum(axis=1)  # (B,)
+    T_best = T[int(np.argmax(scores))]
+    inliers = np.linalg.norm(src @ T_best[:3, :3].T + T_best[:3, 3] - dst, axis=1) < threshold
     for _ in range(config.refits):
         if inliers.sum() < 3:
             break

@@ -1,0 +1,27 @@
+"""The benchmark behind ``coordar bench``: cases in, figures out (knows nothing of sim_scenes).
+
+Modules:
+    cases   :class:`BenchCase`, one query with its ground truth and K posed references (.npz).
+    runner  :class:`MethodRunner` (single- and K-reference runs of any estimator, every
+            selector on the same hypotheses), :class:`CaseEvaluator` (ADD, ADD-S, MSSD, MSPD,
+            VSD), per-case records.
+    report  records -> rows (``results.json``), ``results.md`` tables and PNG plots.
+
+Example::
+
+    from coordar.bench import MethodRunner, run_cases, write_report
+    from coordar.baselines.o3d_registration import O3DRegistration
+    from coordar.bench.runner import O3D_SELECTORS
+
+    runner = MethodRunner("o3d", O3DRegistration(), selectors=O3D_SELECTORS,
+                          cheap_selector="fitness")
+    records = run_cases(cases, [runner])
+    rows = write_report("out/", {"pairs": len(cases)}, records)
+"""
+
+from coordar.bench.cases import BenchCase
+from coordar.bench.report import ROTATION_BINS, aggregate, rotation_bin, write_report
+from coordar.bench.runner import CaseEvaluator, MethodRunner, Variant, run_cases
+
+__all__ = ["BenchCase", "CaseEvaluator", "MethodRunner", "ROTATION_BINS", "Variant",
+           "aggregate", "rotation_bin", "run_cases", "write_report"]

@@ -1,0 +1,56 @@
+"""``coordar estimate``: pose of the object in a query view from posed reference views.
+
+Views are ``.npz`` files with the keys of :class:`coordar.types.RGBDView` (rgb HxWx3 uint8,
+depth HxW float32 metres, mask HxW bool, K 3x3; references also T_cam_obj 4x4).
+
+Example::
+
+    coordar estimate --query q.npz --refs ref0.npz ref1.npz --out pose.json
+"""
+
+from __future__ import annotations
+
+import argparse
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--query", required=True, help="query view .npz")
+    parser.add_argument("--refs", required=True, nargs="+", help="reference view .npz files")
+    parser.add_argument("--selector", default="miou",
+                        choices=["miou", "confidence", "miou+confidence"],
+                        help="how to choose among references (default miou)")
+    parser.add_argument("--steps", type=int, default=1, help="generation steps (default 1)")
+    parser.add_argument("--icp", action="store_true", help="gated ICP refinement")
+    parser.add_argument("--checkpoint", default=None,
+                        help="checkpoint name (default: the shipped one)")
+    parser.add_argument("--out", default=None, help="write the result as JSON here")
+
+
+def run(args: argparse.Namespace) -> int:
+    import json
+
+    import numpy as np
+
+    from coordar.estimator import PoseEstimator
+    from coordar.types import RGBDView
+
+    query = RGBDView.load(args.query)
+    refs = [RGBDView.load(p) for p in args.refs]
+    est = PoseEstimator.from_pretrained(args.checkpoint, steps=args.steps, refine_icp=args.icp)
+    result = est.estimate(query, refs, selector=args.selector)
+    report = {
+        "T_cam_obj": np.round(result.T_cam_obj, 6).tolist(),
+        "reference_index": result.reference_index,
+        "confidence": round(result.confidence, 4),
+        "inlier_ratio": round(result.inlier_ratio, 4),
+        "hypotheses": [{"reference_index": h.reference_index, "score": round(h.score, 4),
+                        "inlier_ratio": round(h.inlier_ratio, 4)} for h in result.hypotheses],
+        "skipped": {str(k): v for k, v in result.skipped.items()},
+        "timing_ms": {k: round(v, 1) for k, v in result.timing_ms.items()},
+    }
+    text = json.dumps(report, indent=2)
+    print(text)
+    if args.out:
+        with open(args.out, "w") as f:
+            f.write(text + "\n")
+    return 0

@@ -1,0 +1,94 @@
+"""``coordar generate``: render a reference/query pair dataset with sim_scenes.
+
+Example::
+
+    coordar generate --objects train --pairs 100000 --seed 0 --out data/train --workers 2
+    coordar generate --objects test --pairs 2000 --seed 1 --out data/test --rot-max 180
+    coordar generate --objects ~/meshes --mm --pairs 500 --seed 2 --out data/mine
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--objects", required=True,
+                        help="'train', 'test' (fixed split of pybullet_data objects) or a folder "
+                             "of OBJ/STL/URDF meshes")
+    parser.add_argument("--pairs", type=int, required=True, help="number of pairs to write")
+    parser.add_argument("--seed", type=int, default=0, help="dataset seed (output depends on it "
+                        "alone)")
+    parser.add_argument("--out", required=True, help="output folder")
+    parser.add_argument("--workers", type=int, default=1, help="worker processes")
+    parser.add_argument("--resume", action="store_true",
+                        help="continue an existing dataset after its last complete shard")
+    parser.add_argument("--shard-size", type=int, default=512,
+                        help="pairs per shard (rounded up to a multiple of the group size)")
+    parser.add_argument("--crop", type=int, default=128, help="crop size R in pixels")
+    parser.add_argument("--rot-min", type=float, default=0.0,
+                        help="min relative rotation between reference and query, degrees")
+    parser.add_argument("--rot-max", type=float, default=90.0,
+                        help="max relative rotation between reference and query, degrees")
+    parser.add_argument("--noise", choices=("on", "off", "auto"), default="auto",
+                        help="depth-sensor noise: on, off, or auto (= on for test and external "
+                             "objects, off for train)")
+    parser.add_argument("--occlusion-rate", type=float, default=0.3,
+                        help="probability that a query view gets an occluder")
+    parser.add_argument("--mm", action="store_true", help="external meshes are in millimetres")
+    parser.add_argument("--scale", type=float, default=1.0,
+                        help="extra scale factor for external meshes")
+
+
+def run(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from coordar.data.pairs import ShardWriter
+    from coordar.errors import InputError
+    from sim_scenes.objects import library
+    from sim_scenes.pairs import PairConfig, generate_pairs
+
+    if args.pairs <= 0:
+        print("error: --pairs must be positive", file=sys.stderr)
+        return 2
+    try:
+        lib = library(args.objects, millimetres=args.mm, scale=args.scale)
+    except InputError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    for path, reason in lib.skipped.items():
+        print(f"skipped {path}: {reason}", file=sys.stderr)
+    if len(lib) == 0:
+        print(f"error: no loadable objects in {args.objects}", file=sys.stderr)
+        return 2
+    objects = lib.objects
+    distractors = objects if len(objects) >= 5 else objects + library("test").objects[:100]
+    noise = args.noise == "on" or (args.noise == "auto" and args.objects != "train")
+    cfg = PairConfig(crop_px=args.crop, rot_deg=(args.rot_min, args.rot_max), noise=noise,
+                     occlusion_rate=args.occlusion_rate)
+    per = cfg.pairs_per_group
+    shard_size = -(-args.shard_size // per) * per
+    config = {"objects": args.objects if args.objects in ("train", "test") else lib.source,
+              "millimetres": args.mm, "external_scale": args.scale, "pairs": args.pairs,
+              "seed": args.seed, "shard_size": shard_size, "pair_config": cfg.to_json(),
+              "workers": args.workers}
+    try:
+        writer = ShardWriter(args.out, config, [o.to_json() for o in objects], shard_size,
+                             resume=args.resume)
+    except InputError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    start = writer.num_pairs
+    if start >= args.pairs:
+        print(f"{args.out}: already complete ({start} pairs)")
+        return 0
+    bar = tqdm(total=args.pairs, initial=start, unit="pair", desc="generate", smoothing=0.05)
+    for pair in generate_pairs(objects, distractors, cfg, args.seed, args.pairs, start,
+                               args.workers):
+        writer.add(pair)
+        bar.update(1)
+    writer.close()
+    bar.close()
+    print(f"wrote {writer.num_pairs} pairs to {args.out}")
+    return 0

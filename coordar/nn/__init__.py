@@ -1,0 +1,1 @@
+"""The CoordAR network: ROC tokenizer, encoders, fusion, masked-AR decoder, assembled model."""

@@ -1,0 +1,372 @@
+"""CoordARNet: the whole network, from cropped reference and query views to a query ROC map.
+
+Pipeline (methods in this order):
+
+1. :meth:`CoordARNet.encode`: the RGB encoder (shared) on both images in one pass; the ROC
+   encoder on the reference ROC map + mask; with ``query_geometry`` the query-geometry encoder on
+   the query's own normalised points + mask, merged with the query RGB tokens by a linear layer
+   (off = the paper's RGB-only query); fusion blocks (self-attention over the query, cross-
+   attention Q = query, K = reference RGB, V = reference ROC) -> fused features (B, 64, C).
+2. :meth:`CoordARNet.forward` (training): masked-AR logits over the codebook (``head="tokens"``)
+   or a continuous ROC + mask map (``head="regression"``, the "w/o tokenization" ablation).
+3. :meth:`CoordARNet.predict_roc` (inference): generate the tokens with the chosen steps /
+   schedule / order / sampling, decode them with the frozen tokenizer, return the ROC map in the
+   reference's normalised frame with its mask and confidences.
+
+Size presets are named constructors: :meth:`CoordARConfig.tiny` (tests), :meth:`CoordARConfig.small`
+(the shipped model, 8.0 M trainable parameters plus the 3.3 M-parameter tokenizer).
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import asdict, dataclass, field, replace
+
+import numpy as np
+import torch
+import torch.nn as nn
+import torch.nn.functional as F
+
+from coordar.errors import CheckpointError, InputError
+from coordar.nn.encoders import Block, ViTEncoder
+from coordar.nn.fusion import Fusion
+from coordar.nn.inputs import NetworkInputs, RocFrames, make_inputs, stack_views, to_tensor
+from coordar.nn.mar import MaskedARDecoder
+from coordar.nn.tokenizer import TokenizerConfig, VQTokenizer
+
+MODEL_KIND = "coordar"
+HEADS = ("tokens", "regression")
+
+
+@dataclass(frozen=True)
+class CoordARConfig:
+    """Sizes and switches of :class:`CoordARNet` (the tokenizer's own config is nested)."""
+
+    width: int = 192
+    heads: int = 3
+    rgb_depth: int = 4
+    roc_depth: int = 2
+    geo_depth: int = 2
+    fusion_depth: int = 4
+    decoder_depth: int = 2
+    mlp_ratio: float = 4.0
+    query_geometry: bool = True
+    head: str = "tokens"
+    tokenizer: TokenizerConfig = field(default_factory=TokenizerConfig)
+
+    @property
+    def resolution(self) -> int:
+        return self.tokenizer.resolution
+
+    @property
+    def num_tokens(self) -> int:
+        return self.tokenizer.num_tokens
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d["tokenizer"] = self.tokenizer.to_dict()
+        return d
+
+    @staticmethod
+    def from_dict(d: dict) -> "CoordARConfig":
+        d = dict(d)
+        d["tokenizer"] = TokenizerConfig.from_dict(d["tokenizer"])
+        return CoordARConfig(**d)
+
+    @staticmethod
+    def tiny(tokenizer: TokenizerConfig | None = None, **overrides) -> "CoordARConfig":
+        """For tests: width 32, one block per stage."""
+        cfg = CoordARConfig(width=32, heads=2, rgb_depth=1, roc_depth=1, geo_depth=1,
+                            fusion_depth=1, decoder_depth=1, mlp_ratio=2.0,
+                            tokenizer=tokenizer or TokenizerConfig.tiny())
+        return replace(cfg, **overrides)
+
+    @staticmethod
+    def small(tokenizer: TokenizerConfig | None = None, **overrides) -> "CoordARConfig":
+        """The shipped model: width 192, RGB 4 / ROC 2 / geometry 2 / fusion 4 / decoder 2."""
+        cfg = CoordARConfig(tokenizer=tokenizer or TokenizerConfig.small())
+        return replace(cfg, **overrides)
+
+
+PRESETS = {"tiny": CoordARConfig.tiny, "small": CoordARConfig.small}
+
+
+@dataclass
+class RocPrediction:
+    """What :meth:`CoordARNet.predict_roc` returns (numpy arrays for numpy inputs, tensors on
+    the input device for tensor inputs).
+
+    Attributes:
+        roc: (B, R, R, 3) float32 predicted query ROC map in the reference's normalised frame
+            ``S`` (0 where ``mask`` is False). ``S^-1`` (``ref_center``, ``ref_diameter``) maps
+            it to reference-camera metres.
+        mask: (B, R, R) bool, where the decoded map says "object".
+        mask_prob: (B, R, R) float32 sigmoid of the decoded mask logit.
+        pixel_confidence: (B, R, R) float32, the confidence of the token covering each pixel
+            (1 for the regression head), times ``mask_prob``.
+        token_ids: (B, g, g) int64 generated token ids (-1 for the regression head).
+        token_confidence: (B, g, g) float32 probability of each generated token.
+        ref_center: (B, 3) metres and ref_diameter: (B,) metres: the reference frame ``S`` the
+            network used (``coordar.geometry.roc.RocFrame(center, diameter)``).
+    """
+
+    roc: object
+    mask: object
+    mask_prob: object
+    pixel_confidence: object
+    token_ids: object
+    token_confidence: object
+    ref_center: object
+    ref_diameter: object
+
+    def mean_token_confidence(self):
+        """(B,) mean token probability, a per-pair confidence in [0, 1]."""
+        return self.token_confidence.reshape(self.token_confidence.shape[0], -1).mean(1)
+
+
+class RegressionDecoder(nn.Module):
+    """Continuous ROC regression from the fused features (ablation "w/o tokenization"): the
+    same number of transformer blocks as the AR decoder, then a linear patch head."""
+
+    def __init__(self, width: int, depth: int, heads: int, num_tokens: int, patch: int,
+                 mlp_ratio: float):
+        super().__init__()
+        self.patch, self.grid = patch, int(round(num_tokens ** 0.5))
+        self.pos = nn.Parameter(torch.zeros(1, num_tokens, width))
+        nn.init.trunc_normal_(self.pos, std=0.02)
+        self.blocks = nn.ModuleList([Block(width, heads, mlp_ratio) for _ in range(depth)])
+        self.ln = nn.LayerNorm(width)
+        self.head = nn.Linear(width, patch * patch * 4)
+
+    def forward(self, cond: torch.Tensor) -> torch.Tensor:
+        """(B, T, C) -> (B, 4, R, R): three coordinates and a mask logit."""
+        B, g, p = cond.shape[0], self.grid, self.patch
+        x = cond + self.pos  # (B, T, C)
+        for blk in self.blocks:
+            x = blk(x)  # (B, T, C)
+        x = self.head(self.ln(x)).float()  # (B, T, p*p*4)
+        x = x.view(B, g, g, p, p, 4).permute(0, 5, 1, 3, 2, 4)  # (B, 4, g, p, g, p)
+        x = x.reshape(B, 4, g * p, g * p)  # (B, 4, R, R)
+        return torch.cat([x[:, :3] + 0.5, x[:, 3:]], dim=1)
+
+
+def _init_weights(m: nn.Module) -> None:
+    if isinstance(m, nn.Linear):
+        nn.init.trunc_normal_(m.weight, std=0.02)
+        if m.bias is not None:
+            nn.init.zeros_(m.bias)
+    elif isinstance(m, nn.LayerNorm):
+        nn.init.ones_(m.weight)
+        nn.init.zeros_(m.bias)
+
+
+class CoordARNet(nn.Module):
+    """The CoordAR network with its frozen tokenizer (see the module docstring)."""
+
+    def __init__(self, config: CoordARConfig = CoordARConfig()):
+        super().__init__()
+        if config.head not in HEADS:
+            raise ValueError(f"head: expected one of {HEADS}, got {config.head!r}")
+        self.config = config
+        C, T = config.width, config.num_tokens
+        self.rgb_encoder = ViTEncoder(3, C, config.rgb_depth, config.heads, T, config.mlp_ratio)
+        self.roc_encoder = ViTEncoder(4, C, config.roc_depth, config.heads, T, config.mlp_ratio)
+        if config.query_geometry:
+            self.geo_encoder = ViTEncoder(4, C, config.geo_depth, config.heads, T,
+                                          config.mlp_ratio)
+            self.query_merge = nn.Linear(2 * C, C)
+        self.fusion = Fusion(C, config.fusion_depth, config.heads, T, config.mlp_ratio)
+        tc = config.tokenizer
+        if config.head == "tokens":
+            self.decoder = MaskedARDecoder(C, config.decoder_depth, config.heads, T,
+                                           tc.codebook_size, tc.code_dim, config.mlp_ratio)
+        else:
+            self.decoder = RegressionDecoder(C, config.decoder_depth, config.heads, T,
+                                             tc.downsample, config.mlp_ratio)
+        self.apply(_init_weights)
+        self.tokenizer = VQTokenizer(tc)
+        self.tokenizer.requires_grad_(False)
+        self.tokenizer.eval()
+
+    # --- bookkeeping -------------------------------------------------------------------
+    def train(self, mode: bool = True) -> "CoordARNet":
+        super().train(mode)
+        self.tokenizer.eval()  # frozen: never updates its codebook
+        return self
+
+    def trainable_parameters(self) -> int:
+        return sum(p.numel() for p in self.parameters() if p.requires_grad)
+
+    @property
+    def device(self) -> torch.device:
+        return next(self.parameters()).device
+
+    def set_tokenizer(self, tokenizer: VQTokenizer) -> None:
+        """Copy a trained tokenizer's weights in (configs must match)."""
+        if tokenizer.config != self.config.tokenizer:
+            raise CheckpointError("tokenizer: its config differs from the model's tokenizer config")
+        self.tokenizer.load_state_dict(tokenizer.state_dict())
+
+    # --- 1. encode ---------------------------------------------------------------------
+    def encode(self, ref_rgb: torch.Tensor, ref_roc: torch.Tensor, qry_rgb: torch.Tensor,
+               qry_geo: torch.Tensor) -> torch.Tensor:
+        """Fused query features (B, T, C), position-aligned with the query token grid.
+
+        Args:
+            ref_rgb, qry_rgb: (B, 3, R, R) normalised images. ref_roc: (B, 4, R, R) reference ROC
+            + mask. qry_geo: (B, 4, R, R) query's own normalised points + mask (unused when
+            ``query_geometry`` is off).
+        """
+        B = ref_rgb.shape[0]
+        rgb = self.rgb_encoder(torch.cat([ref_rgb, qry_rgb], dim=0))  # (2B, T, C) shared encoder
+        f_ref_rgb, f_qry_rgb = rgb[:B], rgb[B:]  # (B, T, C) each
+        f_ref_roc = self.roc_encoder(ref_roc)  # (B, T, C)
+        query = f_qry_rgb
+        if self.config.query_geometry:
+            f_geo = self.geo_encoder(qry_geo)  # (B, T, C)
+            query = self.query_merge(torch.cat([f_qry_rgb, f_geo], dim=-1))  # (B, T, C)
+        return self.fusion(query, f_ref_rgb, f_ref_roc)  # (B, T, C)
+
+    # --- 2. training forward -----------------------------------------------------------
+    def forward(self, ref_rgb: torch.Tensor, ref_roc: torch.Tensor, qry_rgb: torch.Tensor,
+                qry_geo: torch.Tensor, ids: torch.Tensor | None = None,
+                masked: torch.Tensor | None = None) -> torch.Tensor:
+        """Training forward.
+
+        Returns:
+            ``head="tokens"``: (B, T, K) logits given target ``ids`` (B, T) with ``masked``
+            (B, T) bool positions hidden. ``head="regression"``: (B, 4, R, R) coordinates +
+            mask logit.
+        """
+        cond = self.encode(ref_rgb, ref_roc, qry_rgb, qry_geo)  # (B, T, C)
+        if self.config.head == "regression":
+            return self.decoder(cond)
+        if ids is None or masked is None:
+            raise InputError("ids, masked: required by the token head")
+        return self.decoder(ids, masked, cond, self.tokenizer.codebook)  # (B, T, K)
+
+    def forward_inputs(self, inputs: NetworkInputs, ids=None, masked=None) -> torch.Tensor:
+        return self(inputs.ref_rgb, inputs.ref_roc, inputs.qry_rgb, inputs.qry_geo, ids, masked)
+
+    # --- 3. inference ------------------------------------------------------------------
+    @torch.no_grad()
+    def predict_from_inputs(self, inputs: NetworkInputs, steps: int = 1,
+                            schedule: str = "cosine", order: str = "random",
+                            temperature: float = 0.0, seed: int = 0) -> RocPrediction:
+        """:meth:`predict_roc` on prepared :class:`NetworkInputs`; returns tensors."""
+        was_training = self.training
+        self.eval()
+        try:
+            cond = self.encode(inputs.ref_rgb, inputs.ref_roc, inputs.qry_rgb, inputs.qry_geo)
+            B, g = cond.shape[0], self.config.tokenizer.grid
+            R = self.config.resolution
+            if self.config.head == "regression":
+                out = self.decoder(cond)  # (B, 4, R, R)
+                roc, mask_logit = out[:, :3], out[:, 3:]
+                ids = torch.full((B, g, g), -1, dtype=torch.long, device=cond.device)
+                tok_conf = torch.ones(B, g, g, device=cond.device)
+            else:
+                gen = torch.Generator(device=cond.device).manual_seed(int(seed))
+                ids, probs = self.decoder.generate(
+                    cond, self.tokenizer.codebook, steps=steps, schedule=schedule, order=order,
+                    temperature=temperature, generator=gen)  # (B, T), (B, T)
+                roc, mask_logit = self.tokenizer.decode_ids(ids)  # (B, 3, R, R), (B, 1, R, R)
+                ids, tok_conf = ids.view(B, g, g), probs.view(B, g, g)
+        finally:
+            self.train(was_training)
+        mask_prob = torch.sigmoid(mask_logit.float())[:, 0]  # (B, R, R)
+        mask = mask_prob > 0.5
+        roc = roc.float().permute(0, 2, 3, 1) * mask[..., None]  # (B, R, R, 3)
+        up = R // g
+        pix = tok_conf.repeat_interleave(up, 1).repeat_interleave(up, 2)  # (B, R, R)
+        return RocPrediction(roc=roc, mask=mask, mask_prob=mask_prob,
+                             pixel_confidence=pix * mask_prob, token_ids=ids,
+                             token_confidence=tok_conf.float(),
+                             ref_center=inputs.ref_frames.center,
+                             ref_diameter=inputs.ref_frames.diameter)
+
+    @torch.no_grad()
+    def predict_roc(self, ref_rgb, ref_depth, ref_mask, ref_K, qry_rgb, qry_depth, qry_mask,
+                    qry_K, steps: int = 1, schedule: str = "cosine", order: str = "random",
+                    temperature: float = 0.0, seed: int = 0) -> RocPrediction:
+        """Predict the query ROC maps of a batch of cropped reference/query pairs.
+
+        Args:
+            ref_rgb, qry_rgb: (B, R, R, 3) uint8 crops (background cleaned, as ``zoom_in`` does).
+            ref_depth, qry_depth: (B, R, R) float32 metres, 0 = invalid.
+            ref_mask, qry_mask: (B, R, R) bool.
+            ref_K, qry_K: (B, 3, 3) crop intrinsics.
+            steps: generation passes, 1..64. schedule: ``cosine`` | ``linear``.
+            order: ``random`` | ``raster`` | ``confidence``. temperature: 0 = argmax.
+            seed: seeds the random order and sampling (same seed, same result).
+
+        All numpy arrays or all tensors; tensors stay on their device (the model must be there),
+        numpy inputs run on the model's device and give numpy outputs.
+
+        Returns:
+            :class:`RocPrediction`.
+        """
+        arrays = [ref_rgb, ref_depth, ref_mask, ref_K, qry_rgb, qry_depth, qry_mask, qry_K]
+        as_numpy = not isinstance(ref_rgb, torch.Tensor)
+        R = self.config.resolution
+        if np.shape(ref_rgb)[1:] != (R, R, 3) or np.shape(qry_rgb)[1:] != (R, R, 3):
+            raise InputError(f"ref_rgb, qry_rgb: expected (B, {R}, {R}, 3) crops, got "
+                             f"{tuple(np.shape(ref_rgb))} and {tuple(np.shape(qry_rgb))}")
+        dev = self.device if as_numpy else ref_rgb.device
+        t = [to_tensor(a if not as_numpy else np.asarray(a), dev) for a in arrays]
+        inputs = make_inputs(*t)
+        pred = self.predict_from_inputs(inputs, steps=steps, schedule=schedule, order=order,
+                                        temperature=temperature, seed=seed)
+        if as_numpy:
+            for k, v in vars(pred).items():
+                setattr(pred, k, v.detach().cpu().numpy())
+        return pred
+
+    def predict_views(self, references: list, queries: list, **kwargs) -> RocPrediction:
+        """:meth:`predict_roc` on lists of cropped views (e.g. ``coordar.preprocess.CroppedView``,
+        anything with ``rgb, depth, mask, K``), pair ``i`` = ``(references[i], queries[i])``;
+        numpy outputs."""
+        if len(references) != len(queries):
+            raise InputError(f"references, queries: {len(references)} vs {len(queries)} views")
+        r, q = stack_views(references), stack_views(queries)
+        return self.predict_roc(r["rgb"].numpy(), r["depth"].numpy(), r["mask"].numpy(),
+                                r["K"].numpy(), q["rgb"].numpy(), q["depth"].numpy(),
+                                q["mask"].numpy(), q["K"].numpy(), **kwargs)
+
+    # --- checkpoints -------------------------------------------------------------------
+    def checkpoint(self) -> tuple[dict[str, torch.Tensor], dict]:
+        """``(tensors, config)`` of this model (tokenizer included)."""
+        return dict(self.state_dict()), {"model": self.config.to_dict()}
+
+    def save(self, path: str | os.PathLike, half: bool = True, meta: dict | None = None) -> None:
+        """Write ``path.safetensors`` + ``path.json`` (fp16 weights by default)."""
+        from coordar.checkpoint import save_checkpoint
+
+        tensors, config = self.checkpoint()
+        save_checkpoint(path, tensors, kind=MODEL_KIND, config=config, meta=meta, half=half)
+
+    @staticmethod
+    def from_checkpoint(path: str | os.PathLike, device: torch.device | str = "cpu"
+                        ) -> "CoordARNet":
+        """Load a checkpoint written by :meth:`save` or by ``coordar train estimator`` (a run's
+        ``model``); eval mode, fp32.
+
+        Raises:
+            CheckpointError: missing, truncated or mismatched files, naming the file.
+        """
+        from coordar.checkpoint import (
+            checkpoint_paths, load_checkpoint_config, load_checkpoint_tensors, load_state_into,
+        )
+
+        header = load_checkpoint_config(path, kind=MODEL_KIND)
+        try:
+            cfg = CoordARConfig.from_dict(header["config"]["model"])
+        except (KeyError, TypeError) as exc:
+            raise CheckpointError(f"{checkpoint_paths(path)[1]}: bad model config ({exc})") from None
+        net = CoordARNet(cfg)
+        load_state_into(net, load_checkpoint_tensors(path), checkpoint_paths(path)[0])
+        return net.to(device).eval()
+
+
+__all__ = ["CoordARConfig", "CoordARNet", "RocPrediction", "PRESETS", "MODEL_KIND",
+           "RocFrames"]

@@ -1,0 +1,1 @@
+"""Training of the ROC tokenizer and the CoordAR estimator (``coordar train ...``)."""

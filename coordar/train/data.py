@@ -1,0 +1,99 @@
+"""Pair data for training: stacked arrays in memory, random batches as tensors.
+
+Sources: a ``coordar.data.pairs.PairDataset`` directory, or one ``.npz`` of stacked arrays with the
+same keys (what :mod:`coordar.train.synthetic` writes). Keys used: ``ref_rgb, qry_rgb`` (N,R,R,3)
+uint8; ``ref_depth, qry_depth`` (N,R,R) float32 metres; ``ref_mask, qry_mask`` (N,R,R) bool;
+``ref_K, qry_K`` (N,3,3); ``ref_T_cam_obj, qry_T_cam_obj`` (N,4,4).
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from coordar.errors import InputError
+
+REQUIRED_KEYS = ("ref_rgb", "qry_rgb", "ref_depth", "qry_depth", "ref_mask", "qry_mask",
+                 "ref_K", "qry_K", "ref_T_cam_obj", "qry_T_cam_obj")
+
+
+def load_pair_arrays(path: str | os.PathLike) -> dict[str, np.ndarray]:
+    """All pairs of a dataset as stacked numpy arrays (see the module docstring for keys).
+
+    From a dataset folder the depths stay in the shards' uint16 units, with their unit in metres
+    under ``depth_unit_m``; :class:`PairTensors` converts batches to float32 metres.
+    """
+    path = Path(path)
+    if path.is_file() and path.suffix == ".npz":
+        with np.load(path, allow_pickle=False) as data:
+            arrays = {k: data[k] for k in data.files}
+    elif path.is_dir():
+        from coordar.data.pairs import PairDataset
+
+        from coordar.data.pairs import DEPTH_UNIT_M
+
+        ds = PairDataset(path)
+        # raw uint16 depth (half the memory); PairTensors converts each batch to metres
+        arrays = dict(ds.arrays(keys=REQUIRED_KEYS, depth_in_metres=False))
+        arrays["depth_unit_m"] = np.array(DEPTH_UNIT_M, dtype=np.float64)
+    else:
+        raise InputError(f"data: {path} is neither a pair dataset folder nor an .npz file")
+    missing = [k for k in REQUIRED_KEYS if k not in arrays]
+    if missing:
+        raise InputError(f"data: {path} lacks the arrays {missing}")
+    n = len(arrays["ref_rgb"])
+    if n == 0:
+        raise InputError(f"data: {path} holds no pairs")
+    return arrays
+
+
+class PairTensors:
+    """Stacked pair arrays as CPU tensors; :meth:`batch` gathers a random batch.
+
+    ``T_ref_query = ref_T_cam_obj @ inv(qry_T_cam_obj)`` is precomputed per pair.
+    """
+
+    def __init__(self, arrays: dict[str, np.ndarray]):
+        self.n = len(arrays["ref_rgb"])
+        t = {k: torch.from_numpy(np.ascontiguousarray(arrays[k])) for k in REQUIRED_KEYS}
+        self.depth_unit_m = float(arrays["depth_unit_m"]) if "depth_unit_m" in arrays else None
+        for side in ("ref", "qry"):
+            t[f"{side}_rgb"] = t[f"{side}_rgb"].to(torch.uint8)
+            if self.depth_unit_m is None:
+                t[f"{side}_depth"] = t[f"{side}_depth"].float()
+            else:  # uint16 units, kept as the same bits in int16 (torch indexes int16)
+                raw = np.ascontiguousarray(arrays[f"{side}_depth"]).astype(np.uint16, copy=False)
+                t[f"{side}_depth"] = torch.from_numpy(raw.view(np.int16))
+            t[f"{side}_mask"] = t[f"{side}_mask"].bool()
+            t[f"{side}_K"] = t[f"{side}_K"].float()
+        T_ref = torch.from_numpy(np.asarray(arrays["ref_T_cam_obj"], dtype=np.float64))
+        T_qry = torch.from_numpy(np.asarray(arrays["qry_T_cam_obj"], dtype=np.float64))
+        t["T_ref_query"] = (T_ref @ torch.linalg.inv(T_qry)).float()  # (N, 4, 4)
+        del t["ref_T_cam_obj"], t["qry_T_cam_obj"]
+        self.tensors = t
+        self.resolution = int(t["ref_rgb"].shape[1])
+
+    def __len__(self) -> int:
+        return self.n
+
+    def batch(self, indices: torch.Tensor, device: torch.device | str = "cpu"
+              ) -> dict[str, torch.Tensor]:
+        """Gather pairs ``indices`` (B,) onto ``device`` (depth as float32 metres)."""
+        out = {k: v[indices].to(device, non_blocking=True) for k, v in self.tensors.items()}
+        if self.depth_unit_m is not None:
+            for key in ("ref_depth", "qry_depth"):
+                units = out[key].to(torch.int32) & 0xFFFF  # undo the int16 view of uint16
+                out[key] = units.float() * self.depth_unit_m
+        return out
+
+
+def split_indices(n: int, val_count: int, seed: int = 0) -> tuple[torch.Tensor, torch.Tensor]:
+    """A fixed ``(train, val)`` split of ``range(n)``; ``val`` has ``min(val_count, n // 10)``
+    pairs (none for tiny sets), drawn with ``seed``."""
+    g = torch.Generator().manual_seed(seed)
+    perm = torch.randperm(n, generator=g)
+    k = min(val_count, n // 10)
+    return perm[k:].sort().values, perm[:k].sort().values

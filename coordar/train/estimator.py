@@ -1,0 +1,209 @@
+"""Training the CoordAR estimator (``coordar train estimator``), tokenizer frozen.
+
+Per step: a random batch of pairs, augmented (:mod:`coordar.train.augment`); the target query ROC
+map is tokenized by the frozen tokenizer; one mask ratio for the batch, a random order per
+sample; cross-entropy on the masked tokens (``head="tokens"``). The regression ablation
+(``head="regression"``) trains L1 on the coordinates inside the query mask + BCE on the mask.
+
+Held-out pairs are evaluated at every checkpoint with 1-step argmax generation: ROC error (mm,
+fraction of d), token accuracy, and a pose proxy (``add_proxy``: the fraction of pairs whose
+pose from a trimmed Kabsch fit of predicted ROC to query depth has ADD < 0.1 d, ADD measured on
+the query's own points; no RANSAC, so the real estimator does at least as well).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import torch
+import torch.nn as nn
+import torch.nn.functional as F
+
+from coordar.errors import CheckpointError
+from coordar.nn.inputs import xyz_map
+from coordar.nn.mar import MaskedARDecoder
+from coordar.nn.model import MODEL_KIND, PRESETS, CoordARConfig, CoordARNet
+from coordar.nn.tokenizer import load_tokenizer
+from coordar.train.augment import prepare_batch
+from coordar.train.config import AugmentConfig, EstimatorTrainConfig, config_to_dict
+from coordar.train.data import PairTensors, split_indices
+from coordar.train.loop import Trainer, init_distributed, resolve_device
+
+
+def regression_loss(out: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+    """L1 on coordinates inside the true mask + 0.1 x BCE on the mask, (B, 4, R, R) each."""
+    valid = target[:, 3:]  # (B, 1, R, R)
+    l1 = ((out[:, :3] - target[:, :3]).abs() * valid).sum() / (3 * valid.sum()).clamp(min=1)
+    return l1 + 0.1 * F.binary_cross_entropy_with_logits(out[:, 3:], valid)
+
+
+def kabsch(src: np.ndarray, dst: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Least-squares rotation R and translation t with ``dst ~ R src + t``; (N, 3) each."""
+    cs, cd = src.mean(0), dst.mean(0)
+    H = (src - cs).T @ (dst - cd)
+    U, _, Vt = np.linalg.svd(H)
+    D = np.diag([1.0, 1.0, np.sign(np.linalg.det(Vt.T @ U.T))])
+    R = Vt.T @ D @ U.T
+    return R, cd - R @ cs
+
+
+def pose_proxy_success(pred_ref_m: np.ndarray, qry_m: np.ndarray, T_ref_query: np.ndarray,
+                       diameter: float) -> bool:
+    """Trimmed Kabsch (3 passes keeping the best 60%) of query points onto predicted reference
+    points; success when ADD over the query points < 0.1 ``diameter``."""
+    if len(qry_m) < 6:
+        return False
+    keep = np.ones(len(qry_m), dtype=bool)
+    for _ in range(3):
+        R, t = kabsch(qry_m[keep], pred_ref_m[keep])
+        res = np.linalg.norm(qry_m @ R.T + t - pred_ref_m, axis=1)
+        keep = res <= np.quantile(res, 0.6)
+    gt = qry_m @ T_ref_query[:3, :3].T + T_ref_query[:3, 3]
+    add = np.linalg.norm(qry_m @ R.T + t - gt, axis=1).mean()
+    return bool(add < 0.1 * diameter)
+
+
+@torch.no_grad()
+def evaluate_estimator(net: CoordARNet, pairs: PairTensors, indices: torch.Tensor,
+                       device: torch.device, batch_size: int = 32, steps: int = 1
+                       ) -> dict[str, float]:
+    """Held-out metrics with ``steps``-step argmax generation (see the module docstring)."""
+    gen = torch.Generator().manual_seed(0)
+    sums: dict[str, float] = {}
+    n = 0
+    for i in range(0, len(indices), batch_size):
+        idx = indices[i:i + batch_size]
+        raw = pairs.batch(idx, device)
+        inputs, target = prepare_batch(raw, AugmentConfig.none(), gen)
+        pred = net.predict_from_inputs(inputs, steps=steps, order="raster")
+        roc_pred = pred.roc.permute(0, 3, 1, 2)  # (B, 3, R, R)
+        valid = target[:, 3] > 0.5  # (B, R, R)
+        both = valid & pred.mask
+        d = inputs.ref_frames.diameter  # (B,)
+        err = (roc_pred - target[:, :3]).norm(dim=1)  # (B, R, R)
+        batch = {"roc_error_frac_d": float((err * both).sum() / both.sum().clamp(min=1)),
+                 "roc_error_mm": float((err * d.view(-1, 1, 1) * 1000 * both).sum()
+                                       / both.sum().clamp(min=1)),
+                 "mask_iou": float(both.sum() / (valid | pred.mask).sum().clamp(min=1))}
+        if net.config.head == "tokens":
+            ids = net.tokenizer.tokenize(target)  # (B, T)
+            batch["token_acc"] = float((pred.token_ids.view(len(idx), -1) == ids).float().mean())
+            batch["token_conf"] = float(pred.token_confidence.mean())
+        # pose proxy: predicted ROC -> reference-camera metres vs query camera points
+        pts_ref = inputs.ref_frames.from_roc(pred.roc).cpu().numpy()  # (B, R, R, 3)
+        qry_xyz = xyz_map(raw["qry_depth"], raw["qry_K"]).cpu().numpy()  # (B, R, R, 3)
+        use = (both & (raw["qry_depth"] > 0)).cpu().numpy()
+        T = raw["T_ref_query"].cpu().numpy().astype(np.float64)
+        ok = [pose_proxy_success(pts_ref[b][use[b]].astype(np.float64),
+                                 qry_xyz[b][use[b]].astype(np.float64), T[b], float(d[b]))
+              for b in range(len(idx))]
+        batch["add_proxy"] = float(np.mean(ok))
+        for k, v in batch.items():
+            sums[k] = sums.get(k, 0.0) + v * len(idx)
+        n += len(idx)
+    return {k: v / max(n, 1) for k, v in sums.items()}
+
+
+def build_estimator(cfg: EstimatorTrainConfig, tokenizer_path: str | None, init: str | None,
+                    resolution: int) -> CoordARNet:
+    """The network to train: from ``init`` (a shipped checkpoint; fine-tuning), or a fresh
+    preset around the trained tokenizer at ``tokenizer_path``."""
+    if init:
+        net = CoordARNet.from_checkpoint(init)
+        return net
+    if not tokenizer_path:
+        raise CheckpointError("tokenizer: a trained tokenizer checkpoint is required "
+                              "(or --init a CoordAR checkpoint)")
+    tok = load_tokenizer(tokenizer_path)
+    if tok.config.resolution != resolution:
+        raise CheckpointError(f"{tokenizer_path}: tokenizer resolution {tok.config.resolution} "
+                              f"differs from the data's {resolution}")
+    mcfg = PRESETS[cfg.model](tokenizer=tok.config, query_geometry=cfg.query_geometry,
+                              head=cfg.head)
+    net = CoordARNet(mcfg)
+    net.set_tokenizer(tok)
+    if cfg.rgb_pretrained:
+        net.rgb_encoder.load_local_weights(cfg.rgb_pretrained)
+    return net
+
+
+def train_estimator(arrays: dict, run_dir: str | Path, tokenizer_path: str | None,
+                    cfg: EstimatorTrainConfig = EstimatorTrainConfig(), resume: bool = False,
+                    init: str | None = None, val_count: int = 256,
+                    model_config: CoordARConfig | None = None) -> dict:
+    """Train (or resume, or fine-tune) the estimator; returns the last logged metrics.
+
+    Args:
+        arrays: stacked pairs (:func:`coordar.train.data.load_pair_arrays`).
+        run_dir: output folder. tokenizer_path: trained tokenizer checkpoint.
+        cfg: training configuration. resume: continue ``run_dir/state.*`` (the model config is
+            read from it). init: start from this CoordAR checkpoint's weights.
+        val_count: held-out pairs (at most a tenth of the data).
+        model_config: build exactly this model instead (its tokenizer is still loaded from
+            ``tokenizer_path``).
+    """
+    loop = cfg.loop
+    torch.set_num_threads(loop.threads)
+    run_dir = Path(run_dir)
+    device = resolve_device(loop.device)
+    dist_info = init_distributed(device)
+    device = resolve_device(loop.device, dist_info.local_rank)
+    torch.manual_seed(loop.seed)  # same initial weights on every process
+    R = int(arrays["ref_rgb"].shape[1])
+    if resume and (run_dir / "config.json").exists():
+        saved = json.loads((run_dir / "config.json").read_text())
+        net = CoordARNet(CoordARConfig.from_dict(saved["model"]))
+    elif model_config is not None:
+        net = CoordARNet(model_config)
+        if tokenizer_path:
+            net.set_tokenizer(load_tokenizer(tokenizer_path))
+    else:
+        net = build_estimator(cfg, tokenizer_path, init, R)
+    net = net.to(device)
+    head = net.config.head
+    pairs = PairTensors(arrays)
+    train_idx, val_idx = split_indices(len(pairs), val_count, seed=loop.seed)
+    gen = torch.Generator().manual_seed(loop.seed * 1000 + dist_info.rank + 1)
+
+    def step_fn(module: nn.Module, step: int):
+        pick = train_idx[torch.randint(0, len(train_idx), (loop.batch_size,), generator=gen)]
+        inputs, target = prepare_batch(pairs.batch(pick, device), cfg.augment, gen)
+        args = (inputs.ref_rgb, inputs.ref_roc, inputs.qry_rgb, inputs.qry_geo)
+        if head == "regression":
+            out = module(*args)
+            return regression_loss(out, target), {}
+        ids = net.tokenizer.tokenize(target)  # (B, T) frozen tokenizer
+        masked = net.decoder.sample_mask(len(pick), gen, cfg.mask_ratio_min, cfg.mask_ratio_std,
+                                         device)  # (B, T)
+        logits = module(*args, ids, masked)  # (B, T, K)
+        loss, acc = MaskedARDecoder.loss(logits, ids, masked, cfg.label_smoothing)
+        return loss, {"token_acc": acc.item(), "mask_ratio": masked.float().mean().item()}
+
+    def get_extra():
+        return {"gen": gen.get_state()}
+
+    def set_extra(t):
+        if "gen" in t and dist_info.rank == 0:
+            gen.set_state(t["gen"])
+        elif "gen" in t:  # other ranks must not replay rank 0's batches
+            gen.manual_seed(int(t["gen"].sum()) * 7919 + dist_info.rank)
+
+    run_config = {"train": config_to_dict(cfg), "model": net.config.to_dict(),
+                  "tokenizer_checkpoint": str(tokenizer_path or ""), "init": str(init or "")}
+    evaluate = ((lambda: evaluate_estimator(net, pairs, val_idx, device))
+                if len(val_idx) else None)
+    trainer = Trainer(net, step_fn, loop, run_dir, kind=MODEL_KIND, export=net.checkpoint,
+                      device=device, dist_info=dist_info, extra_state=(get_extra, set_extra),
+                      run_config=run_config, evaluate=evaluate)
+    if resume:
+        trainer.load_state()
+    if dist_info.is_main:
+        run_dir.mkdir(parents=True, exist_ok=True)
+        (run_dir / "config.json").write_text(json.dumps(run_config, indent=2))
+        print(f"estimator: {net.trainable_parameters() / 1e6:.2f} M trainable parameters, "
+              f"{len(train_idx)} training pairs, {len(val_idx)} held out, device {device}, "
+              f"{dist_info.world_size} process(es)", flush=True)
+    return trainer.fit()

@@ -1,0 +1,123 @@
+"""Training the ROC tokenizer (``coordar train tokenizer``).
+
+The tokenizer autoencodes ground-truth query ROC maps ``X_Q`` (query points in the reference
+frame, built on the fly from augmented crops), the maps the estimator will have to generate.
+Logged per step: loss, L1, mask BCE, codebook perplexity and usage, reconstruction error in mm
+and as a fraction of the diameter; on held-out pairs at each checkpoint the same errors.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+
+import torch
+import torch.nn as nn
+
+from coordar.nn.tokenizer import (
+    TOKENIZER_KIND, TokenizerConfig, VQTokenizer, reconstruction_error, tokenizer_checkpoint,
+)
+from coordar.train.augment import prepare_batch
+from coordar.train.config import AugmentConfig, TokenizerTrainConfig, config_to_dict
+from coordar.train.data import PairTensors, split_indices
+from coordar.train.loop import Trainer, init_distributed, resolve_device
+
+TOKENIZER_PRESETS = {"tiny": TokenizerConfig.tiny, "small": TokenizerConfig.small}
+
+
+class _TokenizerStep(nn.Module):
+    """What DDP wraps: ROC maps in, loss and reconstruction out."""
+
+    def __init__(self, tok: VQTokenizer):
+        super().__init__()
+        self.tok = tok
+
+    def forward(self, roc4: torch.Tensor):
+        out = self.tok(roc4)
+        loss, stats = self.tok.loss(roc4, out)
+        return loss, out, stats
+
+
+@torch.no_grad()
+def evaluate_tokenizer(tok: VQTokenizer, pairs: PairTensors, indices: torch.Tensor,
+                       device: torch.device, batch_size: int = 64) -> dict[str, float]:
+    """Mean reconstruction error (mm, fraction of d), mask IoU and perplexity on ``indices``
+    (no augmentation)."""
+    tok.eval()
+    totals: dict[str, float] = {}
+    n = 0
+    gen = torch.Generator().manual_seed(0)
+    for i in range(0, len(indices), batch_size):
+        idx = indices[i:i + batch_size]
+        inputs, target = prepare_batch(pairs.batch(idx, device), AugmentConfig.none(), gen)
+        out = tok(target)
+        errs = reconstruction_error(out.roc, out.mask_logit, target, inputs.ref_frames.diameter)
+        errs["perplexity"] = out.perplexity
+        for k, v in errs.items():
+            totals[k] = totals.get(k, 0.0) + v * len(idx)
+        n += len(idx)
+    return {k: v / max(n, 1) for k, v in totals.items()}
+
+
+def train_tokenizer(arrays: dict, run_dir: str | Path, cfg: TokenizerTrainConfig = TokenizerTrainConfig(),
+                    resume: bool = False, model_config: TokenizerConfig | None = None,
+                    val_count: int = 256) -> dict:
+    """Train (or resume) a tokenizer on stacked pair ``arrays``; returns the last metrics.
+
+    Args:
+        arrays: from :func:`coordar.train.data.load_pair_arrays`.
+        run_dir: output folder (state, shipping checkpoint ``model.*``, log, loss.png).
+        cfg: training configuration. resume: continue from ``run_dir/state.*``.
+        model_config: overrides the preset named by ``cfg.model``.
+        val_count: held-out pairs for validation (at most a tenth of the data).
+    """
+    loop = cfg.loop
+    torch.set_num_threads(loop.threads)
+    run_dir = Path(run_dir)
+    device = resolve_device(loop.device)
+    dist_info = init_distributed(device)
+    device = resolve_device(loop.device, dist_info.local_rank)
+    torch.manual_seed(loop.seed)  # same initial weights on every process
+    mcfg = model_config or TOKENIZER_PRESETS[cfg.model]()
+    if mcfg.resolution != int(arrays["ref_rgb"].shape[1]):
+        mcfg = replace(mcfg, resolution=int(arrays["ref_rgb"].shape[1]))
+    tok = VQTokenizer(mcfg).to(device)
+    pairs = PairTensors(arrays)
+    train_idx, val_idx = split_indices(len(pairs), val_count, seed=loop.seed)
+    gen = torch.Generator().manual_seed(loop.seed * 1000 + dist_info.rank + 1)
+
+    def step_fn(module: nn.Module, step: int):
+        pick = train_idx[torch.randint(0, len(train_idx), (loop.batch_size,), generator=gen)]
+        inputs, target = prepare_batch(pairs.batch(pick, device), cfg.augment, gen)
+        loss, out, stats = module(target)
+        errs = reconstruction_error(out.roc.detach(), out.mask_logit.detach(), target,
+                                    inputs.ref_frames.diameter)
+        return loss, {**stats, "perplexity": out.perplexity, "usage": out.usage,
+                      "error_mm": errs["error_mm"], "error_frac_d": errs["error_frac_d"]}
+
+    def export():
+        return tokenizer_checkpoint(tok)
+
+    def get_extra():
+        return {"gen": gen.get_state()}
+
+    def set_extra(t):
+        if "gen" in t and dist_info.rank == 0:
+            gen.set_state(t["gen"])
+        elif "gen" in t:  # other ranks must not replay rank 0's batches
+            gen.manual_seed(int(t["gen"].sum()) * 7919 + dist_info.rank)
+
+    evaluate = (lambda: evaluate_tokenizer(tok, pairs, val_idx, device)) if len(val_idx) else None
+    trainer = Trainer(_TokenizerStep(tok), step_fn, loop, run_dir, kind=TOKENIZER_KIND,
+                      export=export, device=device, dist_info=dist_info,
+                      extra_state=(get_extra, set_extra),
+                      run_config={"train": config_to_dict(cfg), "tokenizer": mcfg.to_dict()},
+                      evaluate=evaluate)
+    if resume:
+        trainer.load_state()
+    if dist_info.is_main:
+        run_dir.mkdir(parents=True, exist_ok=True)
+        import json
+        (run_dir / "config.json").write_text(json.dumps(
+            {"train": config_to_dict(cfg), "tokenizer": mcfg.to_dict()}, indent=2))
+    return trainer.fit()

@@ -1,0 +1,193 @@
+"""``graspkit`` command line: pick-and-place trials.
+
+Usage::
+
+    graspkit trials --objects test --trials 40 --pose-source gt,o3d --refs 8 --seed 0 --out out/t
+
+Writes ``DIR/results.json`` (``{"config": {...}, "rows": [...]}``, one row per pose source with
+``pose_source, trials, success_rate, pick_rate, place_rate, failure_reasons, mean_rot_err_deg,
+mean_trans_err_mm, s_per_trial``), ``DIR/trials.json`` (every trial), ``DIR/summary.md`` and
+``DIR/snapshots/*.png`` (the camera view with the target mask, and the scene after the place).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from dataclasses import asdict, replace
+
+import numpy as np
+
+from graspkit.pose_sources import PoseSourceUnavailable, make_pose_source, pose_source_names
+
+
+def _positive_int(text: str) -> int:
+    value = int(text)
+    if value <= 0:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text}")
+    return value
+
+
+def _int_range(text: str) -> tuple[int, int]:
+    parts = [int(x) for x in text.split(",")]
+    if len(parts) == 1:
+        parts = parts * 2
+    if len(parts) != 2 or parts[0] < 0 or parts[1] < parts[0]:
+        raise argparse.ArgumentTypeError(f"expected MIN,MAX with 0 <= MIN <= MAX, got {text}")
+    return parts[0], parts[1]
+
+
+def _source_list(text: str) -> list[str]:
+    names = [s.strip() for s in text.split(",") if s.strip()]
+    if not names:
+        raise argparse.ArgumentTypeError("expected a comma-separated list such as gt,coordar,o3d")
+    return names
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="graspkit", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+    t = sub.add_parser("trials", help="pose-driven pick-and-place trials in PyBullet")
+    t.add_argument("--objects", default="test",
+                   help="'test' (the held-out split) or a folder of OBJ/STL/URDF objects")
+    t.add_argument("--millimetres", action="store_true",
+                   help="meshes of an --objects folder are in millimetres")
+    t.add_argument("--trials", type=_positive_int, default=40, help="trials per pose source")
+    t.add_argument("--pose-source", type=_source_list, default=["gt"],
+                   help=f"comma-separated pose sources (known: {', '.join(pose_source_names())})")
+    t.add_argument("--refs", type=_positive_int, default=8, help="reference views per object")
+    t.add_argument("--seed", type=int, default=0, help="run seed (scenes depend on it only)")
+    t.add_argument("--distractors", type=_int_range, default=(2, 5),
+                   help="MIN,MAX distractor objects per scene (drawn from the test split)")
+    t.add_argument("--no-depth-noise", action="store_true",
+                   help="perfect depth for the robot camera (default: sensor noise model on)")
+    t.add_argument("--snapshots", type=int, default=3, help="trials that save snapshot PNGs")
+    t.add_argument("--out", required=True, help="output folder")
+    return parser
+
+
+def _write_snapshot(path: str, snapshot: dict) -> None:
+    import cv2
+
+    query = snapshot["query"].copy()
+    mask = snapshot["mask"]
+    query[mask] = (0.5 * query[mask] + 0.5 * np.array([0, 255, 0])).astype(np.uint8)
+    panels = [query] + ([snapshot["after"]] if "after" in snapshot else [])
+    cv2.imwrite(path, cv2.cvtColor(np.concatenate(panels, axis=1), cv2.COLOR_RGB2BGR))
+
+
+def _fmt(value, digits: int = 1) -> str:
+    return "-" if value is None else f"{value:.{digits}f}"
+
+
+def summary_markdown(results: dict) -> str:
+    """The Markdown summary of a results dict."""
+    cfg = results["config"]
+    lines = [
+        "# graspkit trials", "",
+        f"Objects `{cfg['objects']}`, {cfg['trials']} trials per pose source, {cfg['refs']} "
+        f"reference views, seed {cfg['seed']}, depth noise "
+        f"{'off' if cfg['no_depth_noise'] else 'on'}; {cfg['wall_s']:.0f} s in all.", "",
+        "| pose source | trials | success % | pick % | place % (of picked) | rot err (deg) "
+        "| trans err (mm) | s / trial |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for row in results["rows"]:
+        lines.append(
+            f"| {row['pose_source']} | {row['trials']} | {_fmt(row['success_rate'])} | "
+            f"{_fmt(row['pick_rate'])} | {_fmt(row['place_rate'])} | "
+            f"{_fmt(row['mean_rot_err_deg'], 2)} | {_fmt(row['mean_trans_err_mm'], 1)} | "
+            f"{_fmt(row['s_per_trial'], 2)} |")
+    lines += ["", "## Failure reasons", ""]
+    for row in results["rows"]:
+        reasons = ", ".join(f"{k}: {v}" for k, v in row["failure_reasons"].items()) or "none"
+        lines.append(f"- **{row['pose_source']}**: {reasons}")
+    lines += [
+        "", "Success: lifted at least 10 cm and held 1 s with both fingers in contact, then "
+        "released within 3 cm (horizontally) of the target spot. Pose errors are means over "
+        "the trials where the source produced a pose.", ""]
+    return "\n".join(lines)
+
+
+def run_trials_command(args: argparse.Namespace) -> int:
+    from sim_scenes.objects import library
+
+    from graspkit.trials import TrialConfig, run_trials
+
+    estimators = {}
+    for name in args.pose_source:
+        try:
+            estimators[name] = make_pose_source(name)
+        except PoseSourceUnavailable as exc:
+            print(f"graspkit trials: pose source {name!r} is unavailable: {exc}", file=sys.stderr)
+            return 2
+    lib = library(args.objects, millimetres=args.millimetres)
+    if not len(lib):
+        print(f"graspkit trials: no usable objects in {args.objects!r} "
+              f"(skipped: {lib.skipped})", file=sys.stderr)
+        return 2
+    pool = library("test").objects
+    config = TrialConfig(refs=args.refs, distractors=tuple(args.distractors),
+                         depth_noise=not args.no_depth_noise, snapshots=max(0, args.snapshots))
+    os.makedirs(os.path.join(args.out, "snapshots"), exist_ok=True)
+    t0 = time.perf_counter()
+
+    def progress(rec) -> None:
+        status = "ok" if rec.success else rec.failure
+        print(f"[{rec.pose_source}] trial {rec.trial} {rec.object_name}: {status} "
+              f"({rec.wall_s:.1f} s)", flush=True)
+
+    rows, records = run_trials(lib.objects, args.trials, args.pose_source, seed=args.seed,
+                               config=config, distractor_pool=pool, estimators=estimators,
+                               progress=progress)
+    wall = time.perf_counter() - t0
+    run_config = {
+        "objects": args.objects, "trials": args.trials, "pose_sources": args.pose_source,
+        "refs": args.refs, "seed": args.seed, "distractors": list(args.distractors),
+        "no_depth_noise": args.no_depth_noise, "objects_skipped": lib.skipped,
+        "wall_s": wall, "trial_config": _jsonable(asdict(config)),
+    }
+    results = {"config": run_config, "rows": rows}
+    with open(os.path.join(args.out, "results.json"), "w") as f:
+        json.dump(results, f, indent=2)
+    trial_rows = []
+    for rec in records:
+        if rec.snapshot:
+            _write_snapshot(os.path.join(args.out, "snapshots",
+                                         f"trial{rec.trial:03d}_{rec.pose_source}.png"),
+                            rec.snapshot)
+        trial_rows.append({k: v for k, v in asdict(replace(rec, snapshot={})).items()
+                           if k != "snapshot"})
+    with open(os.path.join(args.out, "trials.json"), "w") as f:
+        json.dump(trial_rows, f, indent=1)
+    with open(os.path.join(args.out, "summary.md"), "w") as f:
+        f.write(summary_markdown(results))
+    for row in rows:
+        print(f"{row['pose_source']}: success {row['success_rate']:.1f}% "
+              f"(pick {row['pick_rate']:.1f}%, place {row['place_rate']:.1f}% of picked), "
+              f"{row['s_per_trial']:.2f} s/trial, failures {row['failure_reasons']}")
+    return 0
+
+
+def _jsonable(value):
+    if isinstance(value, dict):
+        return {k: _jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    return value
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    if args.command == "trials":
+        return run_trials_command(args)
+    return 2  # pragma: no cover - argparse enforces the sub-command
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

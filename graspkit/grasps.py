@@ -1,0 +1,360 @@
+"""Model-free parallel-jaw grasp synthesis from reference views (no mesh).
+
+The reference views' object points are fused into the object frame with their known poses
+(:func:`fuse_reference_points`); antipodal contact pairs are found on that cloud and turned into
+gripper poses around each pair's closing axis (:func:`synthesize_grasps`). A candidate is kept
+only if the object is narrower than the opening minus clearance across the finger pads, and if
+neither the open fingers (swept along the approach) nor the palm touch the cloud.
+
+A grasp is ``T_obj_grip``: the pose of the gripper frame ``panda_grasptarget`` in the object
+frame (z the approach direction, y the closing axis; see :mod:`graspkit.kinematics`). At run time
+``T_world_grip = T_world_obj @ T_obj_grip``. A parallel gripper is symmetric under a half turn
+about its approach axis: :func:`flipped` gives the twin.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from typing import Sequence
+
+import numpy as np
+
+from coordar.errors import InputError
+from coordar.geometry.camera import backproject
+from coordar.geometry.transforms import invert, make_transform, transform_points
+from coordar.types import RGBDView
+from graspkit.collision import (
+    FINGER_HALF_WIDTH_M, FINGER_THICKNESS_M, FINGER_Z_RANGE, PALM_BOX, WRIST_BOX,
+)
+from graspkit.robot import MAX_OPENING_M
+
+
+@dataclass(frozen=True)
+class GraspConfig:
+    """Grasp synthesis settings (metres, degrees).
+
+    Attributes:
+        max_opening_m: the gripper's widest opening.
+        clearance_m: free space wanted on each side of the object before closing; the object
+            must be narrower than ``max_opening_m - 2 * clearance_m`` across the pads.
+        preshape_margin_m: the fingers approach opened this much wider than the object on
+            each side (at most ``max_opening_m``), like a pre-shaped hand.
+        max_patch_offset_m: the two contact patches' centres (across the pad and along the
+            approach) may be offset at most this much, else the squeeze twists the object.
+        min_width_m: thinner contact pairs are ignored (noise).
+        voxel_m: the fused cloud is voxel-downsampled to this size.
+        normal_neighbours: neighbours used to estimate normals.
+        friction_cone_deg: each contact normal must lie within this angle of the closing axis.
+        seeds: contact points tried as the first contact.
+        line_radius_m: points this close to a closing line count as on it.
+        approaches: approach directions tried per contact pair (evenly around the axis).
+        depths_m: gripper origin placements beyond the contact midpoint along the approach
+            (deeper means more finger overlap).
+        max_candidates: the best this many are kept.
+        seed: random seed of the seed-point choice (synthesis is deterministic).
+    """
+
+    max_opening_m: float = MAX_OPENING_M
+    clearance_m: float = 0.006
+    preshape_margin_m: float = 0.015
+    max_patch_offset_m: float = 0.012
+    min_width_m: float = 0.004
+    voxel_m: float = 0.003
+    normal_neighbours: int = 16
+    friction_cone_deg: float = 25.0
+    seeds: int = 300
+    line_radius_m: float = 0.004
+    approaches: int = 12
+    depths_m: tuple[float, ...] = (-0.012, -0.006, 0.0, 0.012, 0.024)
+    max_candidates: int = 4000
+    seed: int = 0
+
+
+@dataclass(frozen=True)
+class GraspCandidate:
+    """One parallel-jaw grasp in the object frame.
+
+    Attributes:
+        T_obj_grip: 4x4 pose of the gripper frame in the object frame (metres).
+        width_m: object width between the finger pads at this grasp (metres).
+        score: quality in [0, 1] (higher is better), from antipodality, distance to the cloud's
+            centre, pad support, alignment of the two contact patches, width margin and depth.
+        contacts_obj: (2, 3) the two contact points in the object frame.
+        center_obj: (3,) the point midway between the pads (object frame); the gripper origin
+            is ``depth_m`` beyond it along the approach.
+        depth_m: that offset (metres; negative = a shallower grasp).
+        antipodal: antipodal quality of the contact pair in [0, 1].
+        preshape_m: finger opening for the approach (the width plus the pre-shape margin on
+            each side, at most the full opening); collision checks use it.
+    """
+
+    T_obj_grip: np.ndarray
+    width_m: float
+    score: float
+    contacts_obj: np.ndarray
+    center_obj: np.ndarray
+    depth_m: float = 0.0
+    antipodal: float = 1.0
+    preshape_m: float = MAX_OPENING_M
+
+
+@dataclass(frozen=True)
+class FusedCloud:
+    """Reference points fused in the object frame: points (N, 3) m, unit normals (N, 3)
+    pointing out of the object (toward the camera that saw them)."""
+
+    points: np.ndarray
+    normals: np.ndarray
+
+    @property
+    def centroid(self) -> np.ndarray:
+        return self.points.mean(axis=0)
+
+    @property
+    def center(self) -> np.ndarray:
+        """(3,) middle of the axis-aligned bounding box in the object frame (metres)."""
+        return 0.5 * (self.points.min(axis=0) + self.points.max(axis=0))
+
+    @property
+    def extent(self) -> np.ndarray:
+        """(3,) axis-aligned size in the object frame (metres)."""
+        return self.points.max(axis=0) - self.points.min(axis=0)
+
+
+def fuse_reference_points(references: Sequence[RGBDView], voxel_m: float = 0.003,
+                          normal_neighbours: int = 16, min_voxel_m: float = 0.001) -> FusedCloud:
+    """Back-project every reference's masked depth, orient normals toward its camera, map into
+    the object frame with ``inv(T_cam_obj)`` and voxel-downsample the union.
+
+    The voxel adapts to thin objects: it is a quarter of the object's thinnest extent, between
+    ``min_voxel_m`` and ``voxel_m``, so a 4 mm tile still has points across its edge.
+
+    Args:
+        references: views with known ``T_cam_obj``.
+        voxel_m: largest voxel size of the result (metres).
+        normal_neighbours: neighbours for normal estimation.
+        min_voxel_m: smallest voxel size (metres).
+
+    Raises:
+        InputError: no references, a reference without ``T_cam_obj``, or too few points.
+    """
+    import open3d as o3d
+
+    if len(references) == 0:
+        raise InputError("references: need at least one reference view")
+    raw = []  # (camera-frame points, T_obj_cam) per usable view
+    for i, view in enumerate(references):
+        if not isinstance(view, RGBDView):
+            raise InputError(f"references[{i}]: expected an RGBDView, got {type(view).__name__}")
+        if view.T_cam_obj is None:
+            raise InputError(f"references[{i}]: T_cam_obj is required for a reference view")
+        pts_cam, _ = backproject(view.depth, view.K, view.mask)
+        if len(pts_cam) >= normal_neighbours:
+            raw.append((pts_cam, invert(view.T_cam_obj)))
+    if not raw:
+        raise InputError("references: no view has enough valid depth inside its mask")
+    union = np.concatenate([transform_points(T, pts) for pts, T in raw])
+    extent = np.percentile(union, 99, axis=0) - np.percentile(union, 1, axis=0)
+    voxel = float(np.clip(extent.min() / 4.0, min_voxel_m, voxel_m))
+    points, normals = [], []
+    for pts_cam, T_obj_cam in raw:
+        pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts_cam))
+        pcd = pcd.voxel_down_sample(voxel)
+        if len(pcd.points) < normal_neighbours:
+            continue
+        pcd.estimate_normals(o3d.geometry.KDTreeSearchParamKNN(normal_neighbours))
+        pcd.orient_normals_towards_camera_location(np.zeros(3))
+        points.append(transform_points(T_obj_cam, np.asarray(pcd.points)))
+        normals.append(np.asarray(pcd.normals) @ T_obj_cam[:3, :3].T)
+    if not points:
+        raise InputError("references: no view has enough valid depth inside its mask")
+    fused = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.concatenate(points)))
+    fused.normals = o3d.utility.Vector3dVector(np.concatenate(normals))
+    fused = fused.voxel_down_sample(voxel)
+    fused, _ = fused.remove_statistical_outlier(nb_neighbors=12, std_ratio=3.0)
+    pts = np.asarray(fused.points)
+    nrm = np.asarray(fused.normals)
+    norm = np.linalg.norm(nrm, axis=1, keepdims=True)
+    keep = norm[:, 0] > 0.3  # opposite normals averaged in one voxel: unreliable
+    if keep.sum() < 10:
+        raise InputError("references: fewer than 10 usable fused points")
+    return FusedCloud(points=pts[keep], normals=nrm[keep] / norm[keep])
+
+
+def flipped(T_obj_grip: np.ndarray) -> np.ndarray:
+    """The same parallel-jaw grasp turned half a turn about its approach (z) axis."""
+    return T_obj_grip @ np.diag([-1.0, -1.0, 1.0, 1.0])
+
+
+def _perpendicular_basis(axis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    helper = np.array([1.0, 0.0, 0.0]) if abs(axis[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    u = np.cross(axis, helper)
+    u /= np.linalg.norm(u)
+    return u, np.cross(axis, u)
+
+
+def synthesize_grasps(cloud: FusedCloud, config: GraspConfig = GraspConfig()) -> list[GraspCandidate]:
+    """Antipodal parallel-jaw candidates on a fused cloud, best first.
+
+    For each seed point, the closing line runs along its inward normal; the farthest point of
+    the cloud on that line whose normal points back along the line is the second contact. For
+    ``config.approaches`` directions around that axis and each depth, the gripper frame is
+    built, re-centred between the extreme points under the pads, and kept when the width fits
+    and the palm and the swept open fingers are free of the cloud.
+
+    Returns:
+        Up to ``config.max_candidates`` :class:`GraspCandidate`, sorted by score (may be empty:
+        e.g. the object is too wide everywhere).
+    """
+    P, Nrm = cloud.points, cloud.normals
+    if len(P) < 10:
+        raise InputError(f"cloud: needs at least 10 points, got {len(P)}")
+    cfg = config
+    max_width = cfg.max_opening_m - 2 * cfg.clearance_m
+    cos_fc = np.cos(np.deg2rad(cfg.friction_cone_deg))
+    centroid = cloud.centroid
+    radius = 0.5 * float(np.linalg.norm(cloud.extent))
+    rng = np.random.default_rng(cfg.seed)
+    seeds = rng.choice(len(P), size=min(cfg.seeds, len(P)), replace=False)
+    angles = np.arange(cfg.approaches) * (2 * np.pi / cfg.approaches)
+    depths = np.asarray(cfg.depths_m, dtype=np.float64)
+
+    found: list[GraspCandidate] = []
+    seen_pairs: list[tuple[np.ndarray, np.ndarray]] = []
+    for i in seeds:
+        a = -Nrm[i]                                              # (3,) closing axis, inward
+        d = P - P[i]                                             # (N, 3)
+        t = d @ a                                                # (N,) along the line
+        r = np.linalg.norm(d - t[:, None] * a, axis=1)           # (N,) off the line
+        on_line = (r < cfg.line_radius_m) & (t > cfg.min_width_m)
+        if not on_line.any():
+            continue
+        j = np.flatnonzero(on_line)[np.argmax(t[on_line])]       # farthest exit point
+        if t[j] > max_width or Nrm[j] @ a < cos_fc:
+            continue
+        y = (P[j] - P[i]) / np.linalg.norm(P[j] - P[i])          # contact 1 -> contact 2
+        cos1, cos2 = float(-Nrm[i] @ y), float(Nrm[j] @ y)
+        if min(cos1, cos2) < cos_fc:
+            continue
+        mid = 0.5 * (P[i] + P[j])
+        if any(np.linalg.norm(mid - m) < 0.004 and abs(y @ yy) > 0.98 for m, yy in seen_pairs):
+            continue
+        seen_pairs.append((mid, y))
+
+        u, w = _perpendicular_basis(y)
+        q = P - mid                                              # (N, 3) centred on the pair
+        qy, qu, qw = q @ y, q @ u, q @ w                         # (N,) each
+        ny = Nrm @ y                                             # (N,) normals along y
+        for theta in angles:
+            z_axis = np.cos(theta) * u + np.sin(theta) * w       # approach
+            pz = np.cos(theta) * qu + np.sin(theta) * qw         # (N,) along the approach
+            px = qu * (-np.sin(theta)) + qw * np.cos(theta)      # (N,) along x = y x z
+            for depth in depths:
+                cand = _evaluate_frame(qy, px, pz, ny, mid, y, z_axis, float(depth),
+                                       centroid, radius, depths, cfg)
+                if cand is not None:
+                    found.append(replace(cand, contacts_obj=np.stack([P[i], P[j]])))
+    found.sort(key=lambda g: -g.score)
+    return found[:cfg.max_candidates]
+
+
+def _evaluate_frame(qy: np.ndarray, px: np.ndarray, pz: np.ndarray, ny: np.ndarray,
+                    center: np.ndarray, y: np.ndarray, z_axis: np.ndarray, depth: float,
+                    centroid: np.ndarray, radius: float, depths: np.ndarray,
+                    cfg: GraspConfig) -> "GraspCandidate | None":
+    """Check and score one gripper frame. ``qy, px, pz`` (N,) are the cloud's coordinates
+    along the closing axis ``y``, the gripper x and the approach ``z_axis``, relative to
+    ``center``; ``ny`` (N,) the normals' component along ``y``; the gripper origin sits
+    ``depth`` beyond ``center`` along the approach."""
+    f_z_lo, f_z_hi = FINGER_Z_RANGE
+    max_width = cfg.max_opening_m - 2 * cfg.clearance_m
+    z = pz - depth                                               # (N,) in the gripper frame
+    pads = (np.abs(px) < FINGER_HALF_WIDTH_M) & (z > f_z_lo) & (z < f_z_hi)
+    if pads.sum() < 4:
+        return None
+    y_lo, y_hi = float(qy[pads].min()), float(qy[pads].max())
+    width = y_hi - y_lo
+    if width > max_width or width < cfg.min_width_m:
+        return None
+    yc = 0.5 * (y_lo + y_hi)                                     # re-centre between the pads
+    preshape = min(cfg.max_opening_m, width + 2 * cfg.preshape_margin_m)
+    if _hits_gripper(px, qy - yc, z, preshape / 2.0):
+        return None
+    patch = float(np.clip(0.1 * width, 0.001, 0.003))            # contact patch depth
+    near_lo = pads & (qy < y_lo + patch)                         # contact patch, one side
+    near_hi = pads & (qy > y_hi - patch)                         # and the other
+    support = min(1.0, min(int(near_lo.sum()), int(near_hi.sum())) / 8.0)
+    # The squeeze is balanced only if the two patches face each other along the closing axis.
+    offset = float(np.hypot(px[near_lo].mean() - px[near_hi].mean(),
+                            z[near_lo].mean() - z[near_hi].mean()))
+    if offset > cfg.max_patch_offset_m:
+        return None
+    aligned = 1.0 - offset / cfg.max_patch_offset_m
+    # Antipodal where the pads actually touch: each patch's median normal inside the cone
+    # (the median ignores the few points of an adjoining face along the patch's edge).
+    cos_fc = np.cos(np.deg2rad(cfg.friction_cone_deg))
+    facing = min(float(np.median(-ny[near_lo])), float(np.median(ny[near_hi])))
+    if facing < cos_fc:
+        return None
+    antipodal = (facing - cos_fc) / (1.0 - cos_fc)
+    centre = center + yc * y
+    origin = centre + depth * z_axis
+    centred = 1.0 - min(1.0, float(np.linalg.norm(origin - centroid)) / radius)
+    margin = min(1.0, (max_width - width) / 0.02)
+    span = float(depths.max() - depths.min())
+    deep = float(np.clip((depth - depths.min()) / span, 0.0, 1.0)) if span > 0 else 1.0
+    score = (0.3 * antipodal + 0.2 * centred + 0.15 * support + 0.15 * aligned + 0.1 * margin
+             + 0.1 * deep)
+    R = np.stack([np.cross(y, z_axis), y, z_axis], axis=1)
+    return GraspCandidate(T_obj_grip=make_transform(R, origin), width_m=width,
+                          score=float(score), contacts_obj=np.zeros((2, 3)),
+                          center_obj=centre, depth_m=depth, antipodal=antipodal,
+                          preshape_m=preshape)
+
+
+def evaluate_grasp(cloud: FusedCloud, candidate: GraspCandidate, z_axis: np.ndarray,
+                   config: GraspConfig = GraspConfig(),
+                   depth_m: float | None = None) -> GraspCandidate | None:
+    """Re-check a candidate turned about its closing axis to a new approach ``z_axis`` (3,)
+    (object frame, perpendicular to the closing axis) and optionally moved to a new depth
+    ``depth_m``: the width, the pads and the gripper's clearance are recomputed on the cloud.
+    Returns the new candidate, or None if invalid."""
+    y = candidate.T_obj_grip[:3, 1]
+    z_axis = np.asarray(z_axis, dtype=np.float64).reshape(3)
+    z_axis = z_axis - (z_axis @ y) * y
+    if np.linalg.norm(z_axis) < 1e-6:
+        raise InputError("z_axis: must not be parallel to the closing axis")
+    z_axis /= np.linalg.norm(z_axis)
+    x_axis = np.cross(y, z_axis)
+    q = cloud.points - candidate.center_obj                      # (N, 3)
+    depths = np.asarray(config.depths_m, dtype=np.float64)
+    cand = _evaluate_frame(q @ y, q @ x_axis, q @ z_axis, cloud.normals @ y,
+                           candidate.center_obj, y, z_axis,
+                           candidate.depth_m if depth_m is None else float(depth_m),
+                           cloud.centroid,
+                           0.5 * float(np.linalg.norm(cloud.extent)), depths, config)
+    return None if cand is None else replace(cand, contacts_obj=candidate.contacts_obj)
+
+
+def turned_toward(candidate: GraspCandidate, direction_obj: np.ndarray,
+                  max_angle_rad: float) -> np.ndarray:
+    """The approach (3,) of ``candidate`` turned about its closing axis toward
+    ``direction_obj`` (object frame) by at most ``max_angle_rad``."""
+    x_axis, _, z_axis = candidate.T_obj_grip[:3, :3].T
+    d = np.asarray(direction_obj, dtype=np.float64).reshape(3)
+    phi = float(np.clip(np.arctan2(d @ x_axis, d @ z_axis), -max_angle_rad, max_angle_rad))
+    return np.cos(phi) * z_axis + np.sin(phi) * x_axis
+
+
+def _hits_gripper(px: np.ndarray, py: np.ndarray, pz: np.ndarray, open_half: float) -> bool:
+    """Whether cloud points (gripper-frame coordinates, each (N,)) touch the palm, the wrist or
+    the open fingers swept back along the approach."""
+    for lo, hi in (PALM_BOX, WRIST_BOX):
+        if np.any((px > lo[0]) & (px < hi[0]) & (py > lo[1]) & (py < hi[1])
+                  & (pz > lo[2]) & (pz < hi[2])):
+            return True
+    in_x = np.abs(px) < FINGER_HALF_WIDTH_M
+    in_z = pz < FINGER_Z_RANGE[1]  # anything in front of the palm the fingers pass by
+    ay = np.abs(py)
+    in_y = (ay > open_half) & (ay < open_half + FINGER_THICKNESS_M)
+    return bool(np.any(in_x & in_y & in_z))

@@ -1,0 +1,426 @@
+"""The robotics component as one small typed API: reference views in, a world-frame grasp out.
+
+Build a :class:`GraspPipeline` once from the reference views of an object (this fuses them and
+synthesises the grasp candidates in the object frame); then call :meth:`GraspPipeline.plan` per
+camera frame with the query RGB-D, the target mask, the intrinsics and the camera extrinsics.
+The pose estimator is anything with ``estimate(query, references) -> PoseEstimate`` (or a plain
+callable with that signature), e.g. ``coordar.PoseEstimator``.
+
+The result, :class:`GraspPlan`, carries the pose estimate, the chosen gripper pose
+``T_world_grip`` (frame ``panda_grasptarget``, see :mod:`graspkit.kinematics`), the opening width,
+the arm configurations of the pre-grasp and the grasp, or the reason it declines:
+
+- ``no_pose``: the estimator raised a (``ValueError``-derived) estimation error;
+- ``low_confidence``: the estimate's confidence is below ``min_confidence``;
+- ``no_grasp_candidates``: no antipodal grasp fits the gripper (e.g. the object is too wide);
+- ``no_reachable_grasp``: every candidate is out of reach, collides, or approaches from below.
+
+Nothing here needs PyBullet; pass a ``collision_checker`` (e.g.
+:class:`graspkit.collision.PyBulletCollisionChecker`) to test the arm against the world.
+
+Example:
+    >>> pipeline = GraspPipeline(references, estimator, T_world_base=T_world_base,
+    ...                          support_height_m=0.625)
+    >>> plan = pipeline.plan_frame(rgb, depth, mask, K, T_world_cam)
+    >>> plan.ok, plan.decline_reason
+    (True, None)
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Callable, Protocol, Sequence, Union, runtime_checkable
+
+import numpy as np
+
+from coordar.errors import InputError
+from coordar.geometry.transforms import invert, transform_points
+from coordar.types import PoseEstimate, RGBDView
+from coordar.validation import check_transform
+from graspkit.collision import PlaneCheck, gripper_min_heights
+from graspkit.grasps import (
+    FusedCloud, GraspCandidate, GraspConfig, evaluate_grasp, flipped, fuse_reference_points,
+    synthesize_grasps,
+)
+from graspkit.kinematics import PandaKinematics
+from graspkit.robot import MAX_OPENING_M
+
+NO_POSE = "no_pose"
+LOW_CONFIDENCE = "low_confidence"
+NO_GRASP_CANDIDATES = "no_grasp_candidates"
+NO_REACHABLE_GRASP = "no_reachable_grasp"
+
+
+@runtime_checkable
+class PoseEstimatorLike(Protocol):
+    """Anything that estimates the query's object pose from reference views."""
+
+    def estimate(self, query: RGBDView, references: Sequence[RGBDView]) -> PoseEstimate: ...
+
+
+EstimatorArg = Union[PoseEstimatorLike, Callable[[RGBDView, Sequence[RGBDView]], PoseEstimate]]
+
+
+class ConfigurationChecker(Protocol):
+    """Collision test of an arm configuration: returns a truthy value when it collides."""
+
+    def collides(self, q_arm: np.ndarray, opening_m: float = MAX_OPENING_M) -> object: ...
+
+
+@dataclass(frozen=True)
+class PipelineConfig:
+    """Grasp selection settings.
+
+    Attributes:
+        min_confidence: estimates below this confidence are declined.
+        max_tilt_deg: approaches more than this from straight down are not considered.
+        align_max_deg: candidates are turned about their closing axis toward a vertical
+            approach by up to this much (the synthesis samples approaches every 30 degrees).
+        top_down_weight: weight of approach verticality vs the candidate's own score.
+        max_tries: candidates tried with IK (best first) before declining.
+        pregrasp_distance_m: stand-off of the pre-grasp along the approach (must match the
+            executor's).
+        approach_checks: intermediate poses between pre-grasp and grasp collision-checked.
+        closing_checks: finger openings from the object's width up to fully open checked at
+            the grasp (a distractor between the fingers and the object is a collision).
+        support_clearance_m: the gripper must stay this far above the support plane.
+        max_backoff_m: a grasp that would dip under the plane is moved back along its approach
+            by up to this much (a shallower grasp) before it is given up.
+        grasp: grasp synthesis settings.
+    """
+
+    min_confidence: float = 0.1
+    max_tilt_deg: float = 60.0
+    align_max_deg: float = 20.0
+    top_down_weight: float = 0.4
+    max_tries: int = 120
+    pregrasp_distance_m: float = 0.10
+    approach_checks: int = 2
+    closing_checks: int = 3
+    support_clearance_m: float = 0.0015
+    max_backoff_m: float = 0.015
+    grasp: GraspConfig = GraspConfig()
+
+
+@dataclass
+class GraspPlan:
+    """The pipeline's answer for one frame.
+
+    Attributes:
+        pose: the estimate (None when the estimator failed).
+        T_world_obj: 4x4 estimated object pose in the world, or None.
+        T_world_grip: 4x4 chosen gripper pose (``panda_grasptarget``) in the world, or None.
+        opening_m: object width between the pads at that grasp (metres).
+        preshape_m: finger opening for the approach (metres); the gripper approaches this open
+            and closes on the object.
+        q_pregrasp, q_grasp: (7,) arm joint angles (radians) of the pre-grasp and grasp poses.
+        candidate: the object-frame candidate that was chosen.
+        decline_reason: None when a grasp was chosen, else one of the module's reasons.
+        detail: a human-readable explanation of a decline.
+        tried: candidates examined.
+        object_center_obj: (3,) the object's centre in its own frame (reference cloud's
+            bounding-box centre), used to aim the place.
+        timing_ms: wall time per stage.
+    """
+
+    pose: PoseEstimate | None = None
+    T_world_obj: np.ndarray | None = None
+    T_world_grip: np.ndarray | None = None
+    opening_m: float = float("nan")
+    preshape_m: float = float("nan")
+    q_pregrasp: np.ndarray | None = None
+    q_grasp: np.ndarray | None = None
+    candidate: GraspCandidate | None = None
+    decline_reason: str | None = None
+    detail: str = ""
+    tried: int = 0
+    object_center_obj: np.ndarray | None = None
+    timing_ms: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def ok(self) -> bool:
+        return self.decline_reason is None
+
+    @property
+    def T_grip_obj(self) -> np.ndarray | None:
+        """The believed object pose in the gripper at the grasp, or None."""
+        if self.T_world_grip is None or self.T_world_obj is None:
+            return None
+        return invert(self.T_world_grip) @ self.T_world_obj
+
+    @property
+    def object_center_world(self) -> np.ndarray | None:
+        """(3,) believed centre of the object in the world (the reference cloud's bounding-box
+        centre through ``T_world_obj``), or None."""
+        if self.T_world_obj is None or self.object_center_obj is None:
+            return None
+        return self.T_world_obj[:3, :3] @ self.object_center_obj + self.T_world_obj[:3, 3]
+
+
+@dataclass(frozen=True)
+class _World:
+    T_world_base: np.ndarray
+    T_base_world: np.ndarray
+    checker: ConfigurationChecker | None
+    plane: PlaneCheck | None
+    home_x_world: np.ndarray
+
+
+class GraspPipeline:
+    """Pose-driven grasp planning for one object known by its reference views.
+
+    Args:
+        references: reference views of the object with known ``T_cam_obj``.
+        estimator: object with ``estimate(query, references)`` or a callable of that shape.
+        kinematics: the robot model (default :class:`PandaKinematics`).
+        T_world_base: 4x4 robot base pose in the world (metres).
+        config: selection settings.
+        collision_checker: optional arm-vs-world test (see :class:`ConfigurationChecker`).
+        support_height_m: optional world z of the table the object stands on; the gripper is
+            kept above it without any simulator.
+    """
+
+    def __init__(self, references: Sequence[RGBDView], estimator: EstimatorArg,
+                 kinematics: PandaKinematics | None = None,
+                 T_world_base: np.ndarray = np.eye(4), config: PipelineConfig = PipelineConfig(),
+                 collision_checker: ConfigurationChecker | None = None,
+                 support_height_m: float | None = None) -> None:
+        if not (isinstance(estimator, PoseEstimatorLike) or callable(estimator)):
+            raise InputError("estimator: needs an estimate(query, references) method or must be "
+                             "callable as estimator(query, references)")
+        self.references = list(references)
+        t0 = time.perf_counter()
+        self.cloud: FusedCloud = fuse_reference_points(
+            self.references, config.grasp.voxel_m, config.grasp.normal_neighbours)
+        self.candidates: list[GraspCandidate] = synthesize_grasps(self.cloud, config.grasp)
+        self.build_ms = 1000 * (time.perf_counter() - t0)
+        self.estimator = estimator
+        self.kin = kinematics or PandaKinematics()
+        self.config = config
+        self.T_world_base = check_transform(T_world_base, "T_world_base")
+        self.collision_checker = collision_checker
+        self.support_height_m = support_height_m
+
+    def _world(self, T_world_base, collision_checker, support_height_m) -> "_World":
+        """The robot's surroundings for one call: the constructor's unless overridden."""
+        T = self.T_world_base if T_world_base is None else check_transform(
+            T_world_base, "T_world_base")
+        height = self.support_height_m if support_height_m is None else support_height_m
+        return _World(
+            T_world_base=T, T_base_world=invert(T),
+            checker=self.collision_checker if collision_checker is None else collision_checker,
+            plane=None if height is None else PlaneCheck(float(height),
+                                                         self.config.support_clearance_m),
+            # Of a grasp and its half-turn twin, the one whose x axis is nearer the home
+            # posture's needs less wrist rotation.
+            home_x_world=(T @ self.kin.forward(self.kin.home_q))[:3, 0])
+
+    # ---------------------------------------------------------------------------- estimation
+    def _estimate(self, query: RGBDView) -> PoseEstimate:
+        if isinstance(self.estimator, PoseEstimatorLike):
+            return self.estimator.estimate(query, self.references)
+        return self.estimator(query, self.references)
+
+    def plan_frame(self, rgb: np.ndarray, depth: np.ndarray, mask: np.ndarray, K: np.ndarray,
+                   T_world_cam: np.ndarray, q_current: np.ndarray | None = None,
+                   **world) -> GraspPlan:
+        """:meth:`plan` from raw arrays: rgb HxWx3 uint8, depth HxW metres, target mask HxW
+        bool, K 3x3, T_world_cam 4x4 (keyword overrides as in :meth:`plan`)."""
+        query = RGBDView(rgb=rgb, depth=depth, mask=mask, K=K, T_world_cam=T_world_cam)
+        return self.plan(query, q_current, **world)
+
+    def plan(self, query: RGBDView, q_current: np.ndarray | None = None, *,
+             T_world_base: np.ndarray | None = None,
+             collision_checker: ConfigurationChecker | None = None,
+             support_height_m: float | None = None) -> GraspPlan:
+        """Estimate the object pose in ``query`` and choose a grasp.
+
+        Args:
+            query: the camera frame with the target mask; ``query.T_world_cam`` is required.
+            q_current: (7,) current arm joint angles, the IK seed (default the home posture).
+            T_world_base, collision_checker, support_height_m: override the constructor's
+                for this call (e.g. a new scene per frame).
+        """
+        if query.T_world_cam is None:
+            raise InputError("query: T_world_cam (camera extrinsics) is required")
+        plan = GraspPlan(object_center_obj=self.cloud.center)
+        t0 = time.perf_counter()
+        try:
+            estimate = self._estimate(query)
+        except ValueError as err:  # the project's estimation errors are ValueErrors
+            plan.decline_reason, plan.detail = NO_POSE, f"estimator failed: {err}"
+            return plan
+        plan.timing_ms["estimate"] = 1000 * (time.perf_counter() - t0)
+        if not isinstance(estimate, PoseEstimate):
+            raise InputError(f"estimator: returned {type(estimate).__name__}, not PoseEstimate")
+        plan.pose = estimate
+        try:
+            T_cam_obj = check_transform(estimate.T_cam_obj, "estimate.T_cam_obj")
+        except ValueError as err:
+            plan.decline_reason, plan.detail = NO_POSE, str(err)
+            return plan
+        if not estimate.confidence >= self.config.min_confidence:
+            plan.decline_reason = LOW_CONFIDENCE
+            plan.detail = (f"confidence {estimate.confidence:.3f} is below "
+                           f"{self.config.min_confidence}")
+            return plan
+        plan.T_world_obj = query.T_world_cam @ T_cam_obj
+        t1 = time.perf_counter()
+        self.select(plan, plan.T_world_obj, q_current, T_world_base=T_world_base,
+                    collision_checker=collision_checker, support_height_m=support_height_m)
+        plan.timing_ms["select"] = 1000 * (time.perf_counter() - t1)
+        return plan
+
+    # ----------------------------------------------------------------------------- selection
+    def _aligned(self, T_world_obj: np.ndarray) -> np.ndarray:
+        """(M, 3) candidate approaches (object frame) turned about their closing axes toward
+        straight down by at most ``align_max_deg``."""
+        down_obj = T_world_obj[:3, :3].T @ np.array([0.0, 0.0, -1.0])          # (3,)
+        R = np.stack([c.T_obj_grip[:3, :3] for c in self.candidates])          # (M, 3, 3)
+        x, z = R[:, :, 0], R[:, :, 2]                                           # (M, 3) each
+        limit = np.deg2rad(self.config.align_max_deg)
+        phi = np.clip(np.arctan2(x @ down_obj, z @ down_obj), -limit, limit)    # (M,)
+        return np.cos(phi)[:, None] * z + np.sin(phi)[:, None] * x              # (M, 3)
+
+    def ranked_world_grasps(self, T_world_obj: np.ndarray, T_world_base: np.ndarray | None = None,
+                            support_height_m: float | None = None,
+                            ) -> tuple[list[tuple[float, np.ndarray, GraspCandidate]], dict]:
+        """Candidates mapped into the world and ranked, best first.
+
+        Each candidate is first turned about its closing axis toward a vertical approach (by at
+        most ``align_max_deg``; the turned grasp is re-checked on the cloud when it is tried).
+        Approaches more than ``max_tilt_deg`` from straight down are dropped, and so are grasps
+        whose open gripper would dip under the support plane (when one is known); each grasp is
+        turned to the half-turn twin nearer the home wrist angle. The score mixes the
+        candidate's own score with approach verticality (``top_down_weight``).
+
+        Returns:
+            (ranked, counts): (score, T_world_grip (4, 4), candidate) triples, where the
+            candidate is still the unturned one, and how many candidates each filter removed.
+        """
+        T_world_obj = check_transform(T_world_obj, "T_world_obj")
+        world = self._world(T_world_base, None, support_height_m)
+        cfg = self.config
+        if not self.candidates:
+            return [], {}
+        z = self._aligned(T_world_obj)                                          # (M, 3)
+        y = np.stack([c.T_obj_grip[:3, 1] for c in self.candidates])           # (M, 3)
+        center = np.stack([c.center_obj for c in self.candidates])              # (M, 3)
+        depth = np.array([c.depth_m for c in self.candidates])                  # (M,)
+        T_obj = np.zeros((len(z), 4, 4))
+        T_obj[:, :3, 0], T_obj[:, :3, 1], T_obj[:, :3, 2] = np.cross(y, z), y, z
+        T_obj[:, :3, 3] = center + depth[:, None] * z
+        T_obj[:, 3, 3] = 1.0
+        T = np.einsum("ij,mjk->mik", T_world_obj, T_obj)               # (M, 4, 4) world
+        twin = (T[:, :3, 0] @ world.home_x_world) < 0                  # (M,)
+        T[twin, :3, :2] *= -1.0                                        # half turn about z
+        down = -T[:, 2, 2]                                             # approach . -z_world
+        cos_tilt = np.cos(np.deg2rad(cfg.max_tilt_deg))
+        keep = down >= cos_tilt
+        counts = {"tilt": int((~keep).sum())}
+        if world.plane is not None:
+            # A grasp dipping under the table is backed off along its approach (shallower)
+            # by up to ``max_backoff_m`` until it clears; the pads are re-checked when tried.
+            preshape = np.array([c.preshape_m for c in self.candidates])
+            lowest = gripper_min_heights(T, preshape)
+            deficit = world.plane.height_m + world.plane.clearance_m - lowest      # (M,)
+            backoff = np.where(deficit > 0, deficit / np.maximum(down, 1e-6), 0.0) + np.where(
+                deficit > 0, 1e-4, 0.0)
+            clear = backoff <= cfg.max_backoff_m
+            counts["support_plane"] = int((keep & ~clear).sum())
+            keep &= clear
+            T[:, :3, 3] -= backoff[:, None] * T[:, :3, 2]
+        vertical = (down - cos_tilt) / (1.0 - cos_tilt)
+        own = np.array([c.score for c in self.candidates])
+        score = (1 - cfg.top_down_weight) * own + cfg.top_down_weight * vertical
+        order = [int(i) for i in np.argsort(-score, kind="stable") if keep[i]]
+        return [(float(score[i]), T[i], self.candidates[i]) for i in order], counts
+
+    def select(self, plan: GraspPlan, T_world_obj: np.ndarray,
+               q_current: np.ndarray | None = None, *, T_world_base: np.ndarray | None = None,
+               collision_checker: ConfigurationChecker | None = None,
+               support_height_m: float | None = None) -> GraspPlan:
+        """Fill ``plan`` with the best reachable, collision-free grasp for an object at
+        ``T_world_obj`` (or a decline reason). Usable with any pose source; keyword overrides
+        as in :meth:`plan`."""
+        cfg = self.config
+        world = self._world(T_world_base, collision_checker, support_height_m)
+        if plan.object_center_obj is None:
+            plan.object_center_obj = self.cloud.center
+        if plan.T_world_obj is None:
+            plan.T_world_obj = check_transform(T_world_obj, "T_world_obj")
+        if not self.candidates:
+            plan.decline_reason = NO_GRASP_CANDIDATES
+            plan.detail = ("no antipodal grasp fits the gripper's "
+                           f"{cfg.grasp.max_opening_m * 100:.0f} cm opening")
+            return plan
+        q_seed = self.kin.home_q if q_current is None else self.kin.check_q(q_current)
+        ranked, reasons = self.ranked_world_grasps(T_world_obj, world.T_world_base,
+                                                   support_height_m)
+        reasons = {k: v for k, v in reasons.items() if v}
+        T_obj_world = invert(T_world_obj)
+        for score, T_world_grip, cand in ranked[:cfg.max_tries]:
+            plan.tried += 1
+            # The turned grasp must still fit the cloud; otherwise fall back to the original.
+            z_obj = T_obj_world[:3, :3] @ T_world_grip[:3, 2]
+            origin_obj = T_obj_world[:3, :3] @ T_world_grip[:3, 3] + T_obj_world[:3, 3]
+            depth = float((origin_obj - cand.center_obj) @ z_obj)
+            turned = evaluate_grasp(self.cloud, cand, z_obj, cfg.grasp, depth_m=depth)
+            if turned is None:
+                reasons["turned_invalid"] = reasons.get("turned_invalid", 0) + 1
+                continue
+            T_world_grip = T_world_obj @ turned.T_obj_grip
+            if T_world_grip[:3, 0] @ world.home_x_world < 0:
+                T_world_grip = flipped(T_world_grip)
+            if world.plane is not None and not world.plane.gripper_clear(T_world_grip,
+                                                                         turned.preshape_m):
+                reasons["support_plane"] = reasons.get("support_plane", 0) + 1
+                continue
+            why = self._feasible(T_world_grip, turned.width_m, turned.preshape_m, q_seed, world)
+            if isinstance(why, str):
+                reasons[why] = reasons.get(why, 0) + 1
+                continue
+            plan.T_world_grip, plan.candidate = T_world_grip, turned
+            plan.opening_m, plan.preshape_m = turned.width_m, turned.preshape_m
+            plan.q_pregrasp, plan.q_grasp = why
+            return plan
+        plan.decline_reason = NO_REACHABLE_GRASP
+        plan.detail = (f"{len(ranked)} of {len(self.candidates)} candidates approach from above "
+                       f"clear of the table; tried {plan.tried}; rejected: {reasons or 'none'}")
+        return plan
+
+    def _feasible(self, T_world_grip: np.ndarray, width_m: float, preshape_m: float,
+                  q_seed: np.ndarray, world: "_World") -> str | tuple[np.ndarray, np.ndarray]:
+        """Joint angles (pre-grasp, grasp) of a feasible grasp, or why it is not."""
+        cfg = self.config
+        T_base_world = world.T_base_world
+        T_pre = T_world_grip.copy()
+        T_pre[:3, 3] -= cfg.pregrasp_distance_m * T_world_grip[:3, 2]
+        grasp = self.kin.inverse(T_base_world @ T_world_grip, q_init=q_seed)
+        if not grasp.success:
+            return "ik"
+        pre = self.kin.inverse(T_base_world @ T_pre, q_init=grasp.q)
+        if not pre.success:
+            return "ik"
+        if world.checker is not None:
+            path = [pre.q]
+            for k in range(1, cfg.approach_checks + 1):
+                T_mid = T_world_grip.copy()
+                T_mid[:3, 3] = T_pre[:3, 3] + (T_world_grip[:3, 3] - T_pre[:3, 3]) * k / (
+                    cfg.approach_checks + 1)
+                mid = self.kin.inverse(T_base_world @ T_mid, q_init=pre.q)
+                if mid.success:
+                    path.append(mid.q)
+            path.append(grasp.q)
+            if any(world.checker.collides(q, preshape_m) for q in path):
+                return "collision"
+            # Closing: nothing else may sit between the fingers and the object.
+            for opening in np.linspace(width_m, preshape_m, cfg.closing_checks + 1)[:-1]:
+                if world.checker.collides(grasp.q, float(opening)):
+                    return "closing_collision"
+        return pre.q, grasp.q
+
+    def object_points_world(self, T_world_obj: np.ndarray) -> np.ndarray:
+        """The fused reference cloud (N, 3) placed at ``T_world_obj`` (metres)."""
+        return transform_points(T_world_obj, self.cloud.points)

@@ -1,0 +1,396 @@
+"""Pick-and-place trials: a cluttered table, a camera view of the target, a pose source, the
+grasp pipeline, the Panda's execution, and the success checks.
+
+One trial (:func:`run_trial`), for a given object, seed and pose source:
+
+1. a :class:`sim_scenes.scene.TabletopScene` is built with the target among distractors (the
+   table surface is z = 0); the Panda stands on the table 0.5 m behind the target; a target
+   spot is chosen on free table within reach and marked;
+2. the robot's camera renders a full-frame RGB-D view with the target mask (depth noise on);
+3. :class:`graspkit.pipeline.GraspPipeline` (built once per object from its reference views)
+   estimates the pose with the pose source and picks a reachable, collision-free grasp;
+4. :class:`graspkit.execution.Executor` runs it and judges pick and place.
+
+The scene of trial ``i`` depends only on ``(seed, i)``, so every pose source sees the same
+scenes and a run is reproducible. Any failure is a counted reason (the pipeline's declines, the
+executor's failures, ``target_not_visible``, or ``error`` for an unexpected exception, whose
+message is kept in the trial record); a trial never stops the run.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass, field, replace
+from typing import Callable, Sequence
+
+import numpy as np
+import pybullet as p
+
+from coordar.errors import InputError
+from coordar.geometry.transforms import (
+    look_at, make_transform, rotation_angle, translation_distance,
+)
+from coordar.types import RGBDView
+from graspkit.collision import PyBulletCollisionChecker
+from graspkit.execution import ExecutionConfig, Executor
+from graspkit.kinematics import PandaKinematics
+from graspkit.pipeline import GraspPipeline, PipelineConfig
+from graspkit.pose_sources import GROUND_TRUTH, make_pose_source
+from graspkit.robot import PandaRobot, PhysicsConfig, configure_physics
+
+TARGET_NOT_VISIBLE = "target_not_visible"
+ERROR = "error"
+
+
+@dataclass(frozen=True)
+class TrialConfig:
+    """Settings of a trial run (metres, radians unless named otherwise).
+
+    Attributes:
+        refs: reference views per object.
+        ref_size_px: (width, height) of the reference images.
+        ref_sessions: registration-station sessions (resting poses) the views are split over.
+        camera_size_px: (width, height) of the robot camera.
+        camera_fov_deg: its vertical field of view.
+        camera_distance_m: (min, max) camera distance from the target.
+        camera_elevation_deg: (min, max) camera elevation above the table.
+        camera_azimuth_deg: (min, max) azimuth about the target, 0 = facing the robot from the
+            far side (the arm stays out of the view).
+        depth_noise: apply the sensor noise model to the robot camera's depth.
+        min_visible_px: fewer visible target pixels than this from every one of
+            ``camera_tries`` camera poses means ``target_not_visible``.
+        camera_tries: camera poses drawn until the target is visible enough.
+        distractors: (min, max) distractor count.
+        robot_distance_m: horizontal distance from the robot base to the target.
+        spot_radius_m: (min, max) distance of the target spot from the target.
+        spot_clearance_m: the spot keeps this distance from every object's footprint.
+        snapshots: how many trials (the first ones) keep snapshot images.
+    """
+
+    refs: int = 8
+    ref_size_px: tuple[int, int] = (320, 240)
+    ref_sessions: int = 2
+    camera_size_px: tuple[int, int] = (320, 240)
+    camera_fov_deg: float = 50.0
+    camera_distance_m: tuple[float, float] = (0.45, 0.65)
+    camera_elevation_deg: tuple[float, float] = (35.0, 65.0)
+    camera_azimuth_deg: tuple[float, float] = (-70.0, 70.0)
+    depth_noise: bool = True
+    min_visible_px: int = 32
+    camera_tries: int = 5
+    distractors: tuple[int, int] = (2, 5)
+    robot_distance_m: float = 0.5
+    spot_radius_m: tuple[float, float] = (0.18, 0.30)
+    spot_clearance_m: float = 0.05
+    snapshots: int = 3
+    pipeline: PipelineConfig = PipelineConfig()
+    execution: ExecutionConfig = ExecutionConfig()
+    physics: PhysicsConfig = PhysicsConfig()
+
+
+@dataclass
+class TrialRecord:
+    """The outcome of one trial (JSON-friendly)."""
+
+    trial: int
+    object_name: str
+    pose_source: str
+    success: bool = False
+    picked: bool = False
+    placed: bool = False
+    failure: str | None = None
+    detail: str = ""
+    rot_err_deg: float | None = None
+    trans_err_mm: float | None = None
+    confidence: float | None = None
+    grasp_width_m: float | None = None
+    lift_m: float | None = None
+    place_error_m: float | None = None
+    wall_s: float = 0.0
+    snapshot: dict = field(default_factory=dict, repr=False)
+
+
+# ------------------------------------------------------------------------------ references
+def render_references(record, k: int, size_px: tuple[int, int], seed: int,
+                      sessions: int = 2) -> list[RGBDView]:
+    """``k`` reference views of ``record`` from sim_scenes' registration station (object alone
+    on a plain surface, cameras over the upper hemisphere), ``size_px`` = (W, H).
+
+    The views are split over ``sessions`` station sessions with different resting poses (as
+    when an object is turned over and registered again), so the fused cloud also covers the
+    side it rested on in the first session. Every view carries its own ``T_cam_obj``.
+    """
+    from sim_scenes.station import capture_references
+
+    width, height = size_px
+    sessions = max(1, min(sessions, k))
+    views: list[RGBDView] = []
+    for s in range(sessions):
+        n = k // sessions + (1 if s < k % sessions else 0)
+        views += capture_references(record, k=n, seed=seed + 7919 * s, width=width,
+                                    height=height)
+    return views
+
+
+# ----------------------------------------------------------------------------------- scene
+@dataclass
+class TrialWorld:
+    """One built trial world: the scene, the robot and the target spot."""
+
+    scene: object
+    robot: PandaRobot
+    place_xy: np.ndarray
+    T_world_cam: np.ndarray
+    K: np.ndarray
+    spot_body: int
+
+
+def camera_intrinsics(width: int, height: int, fov_y_deg: float) -> np.ndarray:
+    f = height / (2.0 * np.tan(np.deg2rad(fov_y_deg) / 2.0))
+    return np.array([[f, 0.0, (width - 1) / 2.0], [0.0, f, (height - 1) / 2.0], [0.0, 0.0, 1.0]])
+
+
+def build_world(record, pool: Sequence, rng: np.random.Generator, config: TrialConfig) -> TrialWorld:
+    """Lay out a trial: scene with distractors, the Panda, the target spot and the camera."""
+    from sim_scenes.scene import SceneConfig, TabletopScene
+
+    scene = TabletopScene(SceneConfig(distractors=config.distractors))
+    scene.build(record, rng, distractor_pool=list(pool))
+    configure_physics(scene.client, config.physics)
+    T_world_target = scene.object_pose(scene.target)
+    target_xy = T_world_target[:2, 3]
+    base_xy = target_xy - np.array([config.robot_distance_m, 0.0])
+    # Distractors under the robot's base would be knocked about: remove them.
+    for body in list(scene.distractors):
+        xy = np.array(p.getBasePositionAndOrientation(body.body_id,
+                                                      physicsClientId=scene.client)[0][:2])
+        if np.linalg.norm(xy - base_xy) < 0.15 + body.record.diameter_m / 2:
+            p.removeBody(body.body_id, physicsClientId=scene.client)
+            scene.distractors.remove(body)
+    robot = PandaRobot(scene.client, make_transform(np.eye(3), [base_xy[0], base_xy[1], 0.0]))
+    # Target spot: free table, in reach, beside the target.
+    footprints = [(target_xy, record.diameter_m / 2)] + [
+        (np.array(p.getBasePositionAndOrientation(b.body_id, physicsClientId=scene.client)[0][:2]),
+         b.record.diameter_m / 2) for b in scene.distractors]
+    spot = None
+    for _ in range(50):
+        radius = rng.uniform(*config.spot_radius_m)
+        angle = rng.uniform(np.deg2rad(40), np.deg2rad(140)) * rng.choice([-1.0, 1.0])
+        xy = target_xy + radius * np.array([np.cos(angle) * 0.5, np.sin(angle)])
+        reach = np.linalg.norm(xy - base_xy)
+        if not 0.35 <= reach <= 0.7:
+            continue
+        if all(np.linalg.norm(xy - c) > r + config.spot_clearance_m for c, r in footprints):
+            spot = xy
+            break
+    if spot is None:
+        spot = target_xy + np.array([0.0, 0.25 if rng.random() < 0.5 else -0.25])
+    vis = p.createVisualShape(p.GEOM_CYLINDER, radius=0.03, length=0.001,
+                              rgbaColor=[0.9, 0.1, 0.1, 1.0], physicsClientId=scene.client)
+    spot_body = p.createMultiBody(0, -1, vis, basePosition=[spot[0], spot[1], 0.0005],
+                                  physicsClientId=scene.client)
+    width, height = config.camera_size_px
+    K = camera_intrinsics(width, height, config.camera_fov_deg)
+    return TrialWorld(scene, robot, spot, np.eye(4), K, spot_body)
+
+
+def sample_camera(world: TrialWorld, config: TrialConfig, rng: np.random.Generator) -> np.ndarray:
+    """A camera pose ``T_world_cam`` looking at the target from the far side of the table."""
+    centre = world.scene.target_center()
+    distance = rng.uniform(*config.camera_distance_m)
+    elevation = np.deg2rad(rng.uniform(*config.camera_elevation_deg))
+    azimuth = np.deg2rad(rng.uniform(*config.camera_azimuth_deg))
+    eye = centre + distance * np.array([np.cos(elevation) * np.cos(azimuth),
+                                        np.cos(elevation) * np.sin(azimuth), np.sin(elevation)])
+    return look_at(eye, centre)
+
+
+def capture_query(world: TrialWorld, config: TrialConfig,
+                  rng: np.random.Generator) -> RGBDView | None:
+    """The robot camera's full-frame view of the target (with ground-truth ``T_cam_obj``).
+
+    Like a robot moving its camera when the target is hidden, up to ``camera_tries`` poses
+    are drawn until at least ``min_visible_px`` target pixels are seen; None when none is.
+    Sets ``world.T_world_cam``.
+    """
+    width, height = config.camera_size_px
+    view = None
+    for _ in range(config.camera_tries):
+        world.T_world_cam = sample_camera(world, config, rng)
+        out = world.scene.render(world.T_world_cam, world.K, width, height)
+        if int((out.seg == world.scene.target.body_id).sum()) >= config.min_visible_px:
+            view = world.scene.view(world.T_world_cam, world.K, width, height)
+            break
+    if view is None:
+        return None
+    if config.depth_noise:
+        from sim_scenes.noise import apply as noisy
+        depth = noisy(view.depth, rng)
+        mask = view.mask & (depth > 0)
+        if int(mask.sum()) < config.min_visible_px:
+            return None
+        view = RGBDView(view.rgb, depth, mask, view.K, view.T_cam_obj, view.T_world_cam)
+    return view
+
+
+# ----------------------------------------------------------------------------------- trials
+class ObjectPlanner:
+    """Per-object cache: reference views and a :class:`GraspPipeline` per pose source."""
+
+    def __init__(self, config: TrialConfig, estimators: dict[str, object],
+                 kinematics: PandaKinematics, seed: int) -> None:
+        self.config = config
+        self.estimators = estimators
+        self.kin = kinematics
+        self.seed = seed
+        self._cache: dict[str, tuple[list[RGBDView], dict[str, GraspPipeline]]] = {}
+
+    def pipeline(self, record, source: str) -> GraspPipeline:
+        if record.name not in self._cache:
+            refs = render_references(record, self.config.refs, self.config.ref_size_px,
+                                     seed=self.seed * 100_003 + record.object_id,
+                                     sessions=self.config.ref_sessions)
+            self._cache = {record.name: (refs, {})}  # one object at a time: keep memory flat
+        refs, pipelines = self._cache[record.name]
+        if source not in pipelines:
+            first = next(iter(pipelines.values()), None)
+            pipe = GraspPipeline(refs, self.estimators[source], self.kin,
+                                 config=self.config.pipeline)
+            if first is not None:  # same references, same candidates
+                pipe.cloud, pipe.candidates = first.cloud, first.candidates
+            pipelines[source] = pipe
+        return pipelines[source]
+
+
+def run_trial(trial: int, record, pool: Sequence, source: str, planner: ObjectPlanner,
+              seed: int, keep_snapshot: bool = False) -> TrialRecord:
+    """One pick-and-place trial; see the module docstring. Never raises."""
+    cfg = planner.config
+    out = TrialRecord(trial=trial, object_name=record.name, pose_source=source)
+    t0 = time.perf_counter()
+    world = None
+    try:
+        rng = np.random.default_rng([seed, trial])
+        world = build_world(record, pool, rng, cfg)
+        query = capture_query(world, cfg, rng)
+        if query is None:
+            out.failure = TARGET_NOT_VISIBLE
+            out.detail = f"fewer than {cfg.min_visible_px} px from {cfg.camera_tries} cameras"
+            return out
+        T_cam_obj_gt = query.T_cam_obj
+        if source != GROUND_TRUTH:  # only the ground-truth source may see the pose
+            query = replace(query, T_cam_obj=None)
+        pipeline = planner.pipeline(record, source)
+        obstacles = [world.scene.table_id] + [b.body_id for b in world.scene.distractors]
+        checker = PyBulletCollisionChecker(world.robot, obstacles)
+        plan = pipeline.plan(query, q_current=world.robot.arm_q(), T_world_base=world.robot.T_world_base,
+                             collision_checker=checker, support_height_m=0.0)
+        if plan.pose is not None:
+            out.confidence = float(plan.pose.confidence)
+            out.rot_err_deg = float(np.rad2deg(rotation_angle(plan.pose.T_cam_obj, T_cam_obj_gt)))
+            out.trans_err_mm = 1000 * translation_distance(plan.pose.T_cam_obj, T_cam_obj_gt)
+        if keep_snapshot:
+            out.snapshot["query"] = query.rgb.copy()
+            out.snapshot["mask"] = query.mask.copy()
+        if not plan.ok:
+            out.failure, out.detail = plan.decline_reason, plan.detail
+            return out
+        out.grasp_width_m = float(plan.opening_m)
+        executor = Executor(world.robot, planner.kin, cfg.execution, cfg.physics.timestep_s)
+        result = executor.execute(plan.T_world_grip, plan.opening_m, world.scene.target.body_id,
+                                  world.place_xy, object_center_world=plan.object_center_world,
+                                  q_pregrasp=plan.q_pregrasp, preshape_m=plan.preshape_m)
+        out.picked, out.placed, out.success = result.picked, result.placed, result.success
+        out.failure = result.failure
+        out.lift_m = float(result.lift_m)
+        out.place_error_m = None if np.isnan(result.place_error_m) else float(result.place_error_m)
+        if keep_snapshot:
+            width, height = cfg.camera_size_px
+            out.snapshot["after"] = world.scene.render(world.T_world_cam, world.K, width,
+                                                       height).rgb.copy()
+    except Exception as exc:  # a trial never stops the run: count it and keep the message
+        out.failure, out.detail = ERROR, f"{type(exc).__name__}: {exc}"
+        out.success = out.picked = out.placed = False
+    finally:
+        out.wall_s = time.perf_counter() - t0
+        if world is not None:
+            world.scene.close()
+    return out
+
+
+def summarize(records: Sequence[TrialRecord], source: str) -> dict:
+    """One results row for a pose source (rates in percent; ``place_rate`` is among the
+    picked trials; errors are means over trials that produced a pose)."""
+    rows = [r for r in records if r.pose_source == source]
+    n = len(rows)
+    picked = sum(r.picked for r in rows)
+    reasons: dict[str, int] = {}
+    for r in rows:
+        if r.failure is not None:
+            reasons[r.failure] = reasons.get(r.failure, 0) + 1
+    rot = [r.rot_err_deg for r in rows if r.rot_err_deg is not None]
+    trans = [r.trans_err_mm for r in rows if r.trans_err_mm is not None]
+    return {
+        "pose_source": source,
+        "trials": n,
+        "success_rate": 100.0 * sum(r.success for r in rows) / max(n, 1),
+        "pick_rate": 100.0 * picked / max(n, 1),
+        "place_rate": 100.0 * sum(r.placed for r in rows) / max(picked, 1),
+        "failure_reasons": dict(sorted(reasons.items())),
+        "mean_rot_err_deg": float(np.mean(rot)) if rot else None,
+        "mean_trans_err_mm": float(np.mean(trans)) if trans else None,
+        "s_per_trial": float(np.mean([r.wall_s for r in rows])) if rows else None,
+    }
+
+
+def run_trials(objects: Sequence, n_trials: int, pose_sources: Sequence[str], seed: int = 0,
+               config: TrialConfig = TrialConfig(), distractor_pool: Sequence | None = None,
+               estimators: dict[str, object] | None = None,
+               progress: Callable[[TrialRecord], None] | None = None,
+               ) -> tuple[list[dict], list[TrialRecord]]:
+    """Run ``n_trials`` trials per pose source on the same scenes.
+
+    Args:
+        objects: object records (:class:`sim_scenes.objects.ObjectRecord`); trial ``i`` uses
+            object ``perm[i % len(objects)]`` of a seeded permutation.
+        n_trials: trials per pose source.
+        pose_sources: names (see :mod:`graspkit.pose_sources`).
+        seed: the run's seed; scenes depend only on ``(seed, trial)``.
+        config: trial settings.
+        distractor_pool: records to draw distractors from (default ``objects``).
+        estimators: optional ready estimators by source name (else built by name).
+        progress: called with each finished :class:`TrialRecord`.
+
+    Returns:
+        (rows, records): one summary row per source (see :func:`summarize`) and every trial.
+    """
+    if n_trials <= 0:
+        raise InputError(f"n_trials: must be positive, got {n_trials}")
+    if not objects:
+        raise InputError("objects: the object list is empty")
+    if not pose_sources:
+        raise InputError("pose_sources: give at least one pose source")
+    estimators = dict(estimators or {})
+    for name in pose_sources:
+        if name not in estimators:
+            estimators[name] = make_pose_source(name)
+    pool = list(distractor_pool) if distractor_pool is not None else list(objects)
+    kin = PandaKinematics()
+    planner = ObjectPlanner(config, estimators, kin, seed)
+    order = np.random.default_rng(seed).permutation(len(objects))
+    records: list[TrialRecord] = []
+    for i in range(n_trials):
+        record = objects[int(order[i % len(objects)])]
+        for source in pose_sources:
+            rec = run_trial(i, record, pool, source, planner, seed,
+                            keep_snapshot=i < config.snapshots)
+            records.append(rec)
+            if progress is not None:
+                progress(rec)
+    rows = [summarize(records, s) for s in pose_sources]
+    return rows, records
+
+
+def config_to_json(config: TrialConfig) -> dict:
+    """The trial settings as plain JSON values."""
+    return asdict(config)

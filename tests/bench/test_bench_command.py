@@ -1,0 +1,129 @@
+"""``coordar bench`` end to end on a tiny set of rendered cases (sim_scenes, CPU)."""
+
+import json
+
+import numpy as np
+import pytest
+
+from coordar.bench.cases import BenchCase
+from coordar.cli import main
+
+ROW_KEYS = {"method", "steps", "refs", "selector", "n", "add_01d", "adds_01d", "adds_auc",
+            "add_auc", "ar", "ar_vsd", "ar_mssd", "ar_mspd", "ms_per_query", "by_rotation_bin"}
+BINS = {"0-30", "30-60", "60-90", "90-180"}
+SCORES = ROW_KEYS - {"method", "steps", "refs", "selector", "n", "ms_per_query",
+                     "by_rotation_bin"}
+
+
+@pytest.fixture(scope="module")
+def clean_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("bench")
+    argv = ["bench", "--objects", "test", "--pairs", "2", "--refs", "2", "--seed", "3",
+            "--methods", "o3d,gt-roc", "--noise", "off", "--out", str(out), "--gallery", "2"]
+    assert main(argv) == 0
+    return out, argv
+
+
+def test_results_json_is_well_formed_with_every_key(clean_run):
+    out, _ = clean_run
+    data = json.loads((out / "results.json").read_text())
+    assert data["config"]["pairs"] == 2 and data["config"]["refs"] == 2
+    rows = data["rows"]
+    got = {(r["method"], r["refs"], r["selector"]) for r in rows}
+    assert got == {("o3d", 1, "single"), ("o3d", 2, "fitness"), ("o3d", 2, "miou"),
+                   ("o3d", 2, "confidence"), ("o3d", 2, "miou+confidence"), ("o3d", 2, "oracle"),
+                   ("gt-roc", 1, "single"), ("gt-roc", 2, "miou"), ("gt-roc", 2, "confidence"),
+                   ("gt-roc", 2, "miou+confidence"), ("gt-roc", 2, "oracle")}
+    for r in rows:
+        assert ROW_KEYS <= set(r) and r["n"] == 2 and r["steps"] is None
+        for k in SCORES:
+            assert 0.0 <= r[k] <= 100.0, (k, r[k])
+        assert r["ms_per_query"] > 0
+        assert set(r["by_rotation_bin"]) == BINS
+        assert sum(b["n"] for b in r["by_rotation_bin"].values()) == 2
+        for b in r["by_rotation_bin"].values():
+            assert {"n", "add_01d", "adds_01d"} <= set(b)
+    for name in ("results.md", "recall_vs_threshold.png", "accuracy_by_rotation.png",
+                 "worst_cases.png"):
+        assert (out / name).stat().st_size > 0
+    assert "| gt-roc |" in (out / "results.md").read_text()
+
+
+def test_gt_roc_on_clean_depth_scores_100(clean_run):
+    out, _ = clean_run
+    rows = json.loads((out / "results.json").read_text())["rows"]
+    for r in rows:
+        if r["method"] == "gt-roc":
+            assert r["add_01d"] == 100.0 and r["adds_01d"] == 100.0, r
+            assert r["ar_mssd"] > 90.0
+
+
+def test_cases_are_recorded_cached_and_resumable(clean_run):
+    out, argv = clean_run
+    lines = (out / "cases.jsonl").read_text().splitlines()
+    assert len(lines) == 2 * (6 + 5)
+    recs = [json.loads(line) for line in lines]
+    for r in recs:
+        assert 0.0 <= r["rot_deg"] <= 180.0 and 0.3 <= r["visib_fract"] <= 1.0
+    cached = sorted((out / "cases").glob("*/case_*.npz"))
+    assert len(cached) == 2
+    case = BenchCase.load(cached[0])
+    assert case.query.shape == (480, 640) and case.k == 2 and case.query.T_cam_obj is None
+    # the angle to the single reference is the one the case asked for (exact camera placement)
+    assert case.rot_deg == pytest.approx(case.meta["target_rot_deg"], abs=1e-3)
+    # --resume with everything done runs nothing and rewrites the same figures
+    before = json.loads((out / "results.json").read_text())["rows"]
+    assert main(argv + ["--resume"]) == 0
+    assert len((out / "cases.jsonl").read_text().splitlines()) == len(lines)
+    after = json.loads((out / "results.json").read_text())["rows"]
+    assert [r["add_01d"] for r in after] == [r["add_01d"] for r in before]
+
+
+def test_case_rendering_is_deterministic_by_seed(clean_run):
+    from coordar.commands.bench import CaseBuilder, case_options
+    from coordar.cli import build_parser
+    from sim_scenes.objects import library
+
+    out, argv = clean_run
+    args = build_parser().parse_args(argv)
+    objects = library("test").objects
+    builder = CaseBuilder(objects, objects, case_options(args, "test"))
+    try:
+        fresh = builder.build(1)
+    finally:
+        builder.close()
+    cached = BenchCase.load(next((out / "cases").glob("*/case_00001.npz")))
+    assert fresh.object_name == cached.object_name
+    np.testing.assert_array_equal(fresh.query.depth, cached.query.depth)
+    np.testing.assert_allclose(fresh.T_cam_obj_gt, cached.T_cam_obj_gt)
+
+
+def test_coordar_methods_with_a_tiny_untrained_checkpoint(tmp_path):
+    from coordar.nn.model import CoordARConfig, CoordARNet
+
+    ckpt = tmp_path / "tiny"
+    CoordARNet(CoordARConfig.tiny()).save(ckpt)
+    out = tmp_path / "b"
+    argv = ["bench", "--objects", "test", "--pairs", "1", "--refs", "2", "--seed", "5",
+            "--methods", "coordar,coordar+icp,tokenizer-oracle", "--steps", "1,2",
+            "--checkpoint", str(ckpt), "--ablation", f"coordar-rgb={ckpt}", "--out", str(out),
+            "--gallery", "0"]
+    assert main(argv) == 0
+    rows = json.loads((out / "results.json").read_text())["rows"]
+    keys = {(r["method"], r["steps"], r["refs"], r["selector"]) for r in rows}
+    for m in ("coordar", "coordar+icp", "coordar-rgb"):
+        for s in (1, 2):
+            assert (m, s, 1, "single") in keys and (m, s, 2, "oracle") in keys
+    assert ("tokenizer-oracle", None, 1, "single") in keys
+    assert len(rows) == 3 * 2 * 5 + 5
+    for r in rows:
+        assert ROW_KEYS <= set(r) and r["n"] == 1  # an untrained net may miss: never a crash
+
+
+def test_bad_requests_fail_cleanly(tmp_path, capsys):
+    base = ["bench", "--objects", "test", "--pairs", "1", "--out", str(tmp_path)]
+    assert main(base + ["--methods", "o3d,magic"]) == 2
+    assert "unknown" in capsys.readouterr().err
+    assert main(base + ["--methods", "coordar", "--checkpoint", str(tmp_path / "none")]) == 2
+    with pytest.raises(SystemExit):
+        main(base + ["--steps", "0"])

@@ -1,0 +1,101 @@
+"""Pick-and-place trials end to end (sim_scenes table + Panda), their determinism, and the CLI."""
+
+import json
+import os
+
+import pytest
+
+from graspkit.cli import main
+from graspkit.pipeline import NO_GRASP_CANDIDATES
+from graspkit.trials import TrialConfig, run_trials
+from sim_scenes.objects import library
+
+ROW_KEYS = {"pose_source", "trials", "success_rate", "pick_rate", "place_rate",
+            "failure_reasons", "mean_rot_err_deg", "mean_trans_err_mm", "s_per_trial"}
+FAST = TrialConfig(refs=6, distractors=(1, 2), snapshots=1)
+
+
+def write_box_obj(path: str, size) -> None:
+    """A closed box mesh (metres), centred on its origin, faces wound outward (CCW)."""
+    hx, hy, hz = (s / 2 for s in size)
+    v = [(x, y, z) for x in (-hx, hx) for y in (-hy, hy) for z in (-hz, hz)]
+    faces = [(2, 4, 3, 1), (7, 8, 6, 5), (5, 6, 2, 1), (4, 8, 7, 3), (3, 7, 5, 1), (6, 8, 4, 2)]
+    with open(path, "w") as f:
+        for x, y, z in v:
+            f.write(f"v {x} {y} {z}\n")
+        for a, b, c, d in faces:
+            f.write(f"f {a} {b} {c}\nf {a} {c} {d}\n")
+
+
+@pytest.fixture(scope="module")
+def box_folder(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("boxes")
+    write_box_obj(os.path.join(folder, "box.obj"), (0.045, 0.035, 0.05))
+    return str(folder)
+
+
+@pytest.fixture(scope="module")
+def wide_folder(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("wide")
+    write_box_obj(os.path.join(folder, "wide.obj"), (0.12, 0.11, 0.10))
+    return str(folder)
+
+
+@pytest.fixture(scope="module")
+def pool(box_folder):
+    return library(box_folder).objects
+
+
+def test_gt_trials_pick_and_place_a_box(box_folder, pool):
+    objects = library(box_folder).objects
+    rows, records = run_trials(objects, 2, ["gt"], seed=3, config=FAST, distractor_pool=pool)
+    assert set(rows[0]) == ROW_KEYS
+    assert rows[0]["success_rate"] == 100.0, [r.detail or r.failure for r in records]
+    for r in records:
+        assert r.picked and r.placed and r.lift_m >= 0.10 and r.place_error_m <= 0.03
+        assert r.rot_err_deg < 1e-3 and r.trans_err_mm < 1e-3
+
+
+def test_object_too_wide_is_a_counted_failure_not_a_crash(wide_folder, pool):
+    objects = library(wide_folder).objects
+    rows, records = run_trials(objects, 2, ["gt"], seed=0, config=FAST, distractor_pool=pool)
+    assert rows[0]["success_rate"] == 0.0
+    assert rows[0]["failure_reasons"] == {NO_GRASP_CANDIDATES: 2}
+    assert all(r.failure == NO_GRASP_CANDIDATES for r in records)
+
+
+def test_trials_are_deterministic_under_a_seed(box_folder, pool):
+    objects = library(box_folder).objects
+    config = TrialConfig(refs=6, distractors=(2, 3), snapshots=0)
+    _, first = run_trials(objects, 1, ["gt"], seed=11, config=config, distractor_pool=pool)
+    _, second = run_trials(objects, 1, ["gt"], seed=11, config=config, distractor_pool=pool)
+    for a, b in zip(first, second):
+        assert (a.success, a.failure, a.grasp_width_m) == (b.success, b.failure, b.grasp_width_m)
+        assert a.lift_m == b.lift_m and a.place_error_m == b.place_error_m
+
+
+def test_cli_writes_results_summary_and_snapshots(box_folder, tmp_path):
+    out = str(tmp_path / "run")
+    code = main(["trials", "--objects", box_folder, "--trials", "1", "--pose-source", "gt",
+                 "--refs", "6", "--seed", "1", "--distractors", "1,2", "--snapshots", "1",
+                 "--out", out])
+    assert code == 0
+    with open(os.path.join(out, "results.json")) as f:
+        results = json.load(f)
+    assert set(results) == {"config", "rows"}
+    assert [set(r) for r in results["rows"]] == [ROW_KEYS]
+    row = results["rows"][0]
+    assert row["pose_source"] == "gt" and row["trials"] == 1
+    assert results["config"]["seed"] == 1 and results["config"]["refs"] == 6
+    assert os.path.getsize(os.path.join(out, "summary.md")) > 100
+    snaps = os.listdir(os.path.join(out, "snapshots"))
+    assert snaps and all(s.endswith(".png") for s in snaps)
+    with open(os.path.join(out, "trials.json")) as f:
+        assert len(json.load(f)) == 1
+
+
+def test_cli_refuses_an_unknown_pose_source(box_folder, tmp_path, capsys):
+    code = main(["trials", "--objects", box_folder, "--trials", "1", "--pose-source",
+                 "gt,nonexistent", "--out", str(tmp_path / "x")])
+    assert code == 2
+    assert "nonexistent" in capsys.readouterr().err

@@ -1,0 +1,164 @@
+"""CoordARNet: shapes through every module, prediction API, determinism, checkpoints."""
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from coordar.errors import CheckpointError, InputError
+from coordar.nn.encoders import ConvStem, ViTEncoder
+from coordar.nn.fusion import Fusion
+from coordar.nn.inputs import make_inputs
+from coordar.nn.model import CoordARConfig, CoordARNet, RocPrediction
+from coordar.train.synthetic import make_pairs
+
+PAIRS = make_pairs(2, seed=4)
+KEYS = ["ref_rgb", "ref_depth", "ref_mask", "ref_K", "qry_rgb", "qry_depth", "qry_mask", "qry_K"]
+ARGS = [PAIRS[k] for k in KEYS]
+
+
+def _inputs():
+    return make_inputs(*[torch.from_numpy(a) for a in ARGS])
+
+
+@pytest.fixture(scope="module")
+def net():
+    torch.manual_seed(0)
+    return CoordARNet(CoordARConfig.tiny()).eval()
+
+
+def test_encoder_and_fusion_shapes():
+    assert ConvStem(3, 32)(torch.zeros(2, 3, 128, 128)).shape == (2, 64, 32)
+    enc = ViTEncoder(4, 32, depth=1, heads=2, tokens=64)
+    f = enc(torch.zeros(2, 4, 128, 128))
+    assert f.shape == (2, 64, 32) and f.dtype == torch.float32
+    fused = Fusion(32, depth=1, heads=2, tokens=64)(f, f, f)
+    assert fused.shape == (2, 64, 32)
+
+
+@pytest.mark.parametrize("query_geometry", [True, False])
+def test_training_forward_shapes(query_geometry):
+    net = CoordARNet(CoordARConfig.tiny(query_geometry=query_geometry))
+    assert hasattr(net, "geo_encoder") == query_geometry
+    inp = _inputs()
+    cond = net.encode(inp.ref_rgb, inp.ref_roc, inp.qry_rgb, inp.qry_geo)
+    assert cond.shape == (2, 64, 32)
+    ids = torch.zeros(2, 64, dtype=torch.long)
+    masked = torch.ones(2, 64, dtype=torch.bool)
+    logits = net.forward_inputs(inp, ids, masked)
+    assert logits.shape == (2, 64, net.config.tokenizer.codebook_size)
+    with pytest.raises(InputError, match="ids"):
+        net.forward_inputs(inp)
+
+
+def test_regression_head_shapes_and_prediction():
+    net = CoordARNet(CoordARConfig.tiny(head="regression")).eval()
+    out = net.forward_inputs(_inputs())
+    assert out.shape == (2, 4, 128, 128)
+    pred = net.predict_roc(*ARGS)
+    assert pred.roc.shape == (2, 128, 128, 3) and (pred.token_ids == -1).all()
+
+
+def test_tokenizer_frozen_and_stays_in_eval(net):
+    assert not any(p.requires_grad for p in net.tokenizer.parameters())
+    net.train()
+    assert not net.tokenizer.training
+    net.eval()
+
+
+def test_predict_roc_numpy_shapes_dtypes(net):
+    pred = net.predict_roc(*ARGS, steps=4, schedule="linear", order="raster")
+    assert isinstance(pred, RocPrediction)
+    assert pred.roc.shape == (2, 128, 128, 3) and pred.roc.dtype == np.float32
+    assert pred.mask.shape == (2, 128, 128) and pred.mask.dtype == bool
+    assert pred.mask_prob.shape == pred.pixel_confidence.shape == (2, 128, 128)
+    assert pred.token_ids.shape == (2, 8, 8) and pred.token_ids.dtype == np.int64
+    assert pred.token_confidence.shape == (2, 8, 8)
+    assert pred.ref_center.shape == (2, 3) and pred.ref_diameter.shape == (2,)
+    assert ((pred.token_confidence > 0) & (pred.token_confidence <= 1)).all()
+    assert np.all(pred.roc[~pred.mask] == 0)
+    assert pred.mean_token_confidence().shape == (2,)
+
+
+def test_predict_roc_tensors_stay_tensors(net):
+    pred = net.predict_roc(*[torch.from_numpy(a) for a in ARGS])
+    assert isinstance(pred.roc, torch.Tensor) and pred.roc.shape == (2, 128, 128, 3)
+
+
+def test_predict_roc_deterministic_under_seed(net):
+    a = net.predict_roc(*ARGS, steps=8, order="random", temperature=1.0, seed=3)
+    b = net.predict_roc(*ARGS, steps=8, order="random", temperature=1.0, seed=3)
+    np.testing.assert_array_equal(a.token_ids, b.token_ids)
+    np.testing.assert_array_equal(a.roc, b.roc)
+
+
+def test_predict_views_and_bad_shapes(net):
+    class V:  # anything with rgb, depth, mask, K (e.g. CroppedView)
+        def __init__(self, side, i):
+            self.rgb, self.depth = PAIRS[f"{side}_rgb"][i], PAIRS[f"{side}_depth"][i]
+            self.mask, self.K = PAIRS[f"{side}_mask"][i], PAIRS[f"{side}_K"][i]
+    pred = net.predict_views([V("ref", 0)], [V("qry", 0)])
+    assert pred.roc.shape == (1, 128, 128, 3)
+    with pytest.raises(InputError, match="ref_rgb"):
+        net.predict_roc(*[a[:, :64] if a.ndim >= 3 and a.shape[1] == 128 else a for a in ARGS])
+
+
+def test_checkpoint_round_trip(tmp_path, net):
+    net.save(tmp_path / "m", half=False)
+    back = CoordARNet.from_checkpoint(tmp_path / "m")
+    for (k, v), (k2, v2) in zip(net.state_dict().items(), back.state_dict().items()):
+        assert k == k2 and torch.equal(v, v2)
+    net.save(tmp_path / "h")  # fp16 shipping weights
+    header = json.loads((tmp_path / "h.json").read_text())
+    assert header["dtype"] == "float16" and header["kind"] == "coordar"
+    half = CoordARNet.from_checkpoint(tmp_path / "h")
+    a, b = net.predict_roc(*ARGS), half.predict_roc(*ARGS)
+    assert np.abs(a.roc - b.roc).mean() < 0.05
+
+
+def test_bad_checkpoints_refused(tmp_path, net):
+    with pytest.raises(CheckpointError, match="missing"):
+        CoordARNet.from_checkpoint(tmp_path / "nothing")
+    net.save(tmp_path / "m")
+    w = tmp_path / "m.safetensors"
+    data = w.read_bytes()
+    w.write_bytes(data[: len(data) // 2])
+    with pytest.raises(CheckpointError, match="m.safetensors.*truncated"):
+        CoordARNet.from_checkpoint(tmp_path / "m")
+    w.write_bytes(data)
+    cfg = json.loads((tmp_path / "m.json").read_text())
+    cfg["config"]["model"]["width"] = 48
+    cfg["config"]["model"]["heads"] = 3
+    (tmp_path / "m.json").write_text(json.dumps(cfg))
+    with pytest.raises(CheckpointError, match="m.safetensors.*shape mismatch"):
+        CoordARNet.from_checkpoint(tmp_path / "m")
+    cfg["config"]["model"]["width"] = 32
+    cfg["config"]["model"]["heads"] = 2
+    cfg["config"]["model"]["query_geometry"] = False
+    (tmp_path / "m.json").write_text(json.dumps(cfg))
+    with pytest.raises(CheckpointError, match="unexpected tensors"):
+        CoordARNet.from_checkpoint(tmp_path / "m")
+    (tmp_path / "m.json").write_text("{not json")
+    with pytest.raises(CheckpointError, match="m.json"):
+        CoordARNet.from_checkpoint(tmp_path / "m")
+    (tmp_path / "m.json").unlink()
+    with pytest.raises(CheckpointError, match="m.json.*missing"):
+        CoordARNet.from_checkpoint(tmp_path / "m")
+
+
+def test_pretrained_rgb_weights_local_only(tmp_path, net):
+    from safetensors.torch import save_file
+
+    enc = net.rgb_encoder
+    with pytest.raises(CheckpointError, match="only local files"):
+        enc.load_local_weights("https://example.com/vit.safetensors")
+    with pytest.raises(CheckpointError, match="missing"):
+        enc.load_local_weights(tmp_path / "none.safetensors")
+    other = ViTEncoder(3, 32, depth=1, heads=2, tokens=64)
+    save_file({f"backbone.{k}": v.contiguous() for k, v in other.state_dict().items()},
+              str(tmp_path / "vit.safetensors"))
+    fresh = ViTEncoder(3, 32, depth=1, heads=2, tokens=64)
+    loaded, skipped = fresh.load_local_weights(tmp_path / "vit.safetensors")
+    assert not skipped and len(loaded) == len(other.state_dict())
+    assert torch.equal(fresh.pos, other.pos)

@@ -1,0 +1,110 @@
+"""Training runs end to end on a tiny analytic dataset: budget, checkpoints, resume, overfit."""
+
+import json
+from dataclasses import replace
+
+import pytest
+import torch
+
+from coordar.cli import main as cli_main
+from coordar.errors import CheckpointError
+from coordar.nn.model import CoordARConfig, CoordARNet
+from coordar.nn.tokenizer import load_tokenizer
+from coordar.train.config import (
+    AugmentConfig, EstimatorTrainConfig, LoopConfig, TokenizerTrainConfig,
+)
+from coordar.train.estimator import train_estimator
+from coordar.train.synthetic import make_pairs, save_pairs
+from coordar.train.tokenizer import train_tokenizer
+
+ARRAYS = make_pairs(12, seed=7)
+FAST = LoopConfig(minutes=5.0, batch_size=4, warmup_steps=2, checkpoint_minutes=60.0,
+                  log_every=2, threads=1, bf16=False)
+
+
+@pytest.fixture(scope="module")
+def tokenizer_run(tmp_path_factory):
+    run = tmp_path_factory.mktemp("tok")
+    cfg = TokenizerTrainConfig(loop=replace(FAST, max_steps=6), model="tiny")
+    metrics = train_tokenizer(ARRAYS, run, cfg, val_count=2)
+    return run, metrics
+
+
+def test_tokenizer_run_writes_usable_checkpoint(tokenizer_run):
+    run, metrics = tokenizer_run
+    for name in ("model.safetensors", "model.json", "state.safetensors", "state.json",
+                 "loss.png", "log.jsonl", "config.json"):
+        assert (run / name).exists(), name
+    assert metrics["step"] == 6
+    for key in ("loss", "perplexity", "usage", "error_mm", "error_frac_d"):
+        assert key in metrics
+    tok = load_tokenizer(run / "model")
+    assert json.loads((run / "model.json").read_text())["dtype"] == "float16"
+    assert tok.tokenize(torch.zeros(1, 4, 128, 128)).shape == (1, 64)
+
+
+def test_tokenizer_resume_continues_step_count(tokenizer_run, tmp_path):
+    run, _ = tokenizer_run
+    import shutil
+    shutil.copytree(run, tmp_path / "r", dirs_exist_ok=True)
+    cfg = TokenizerTrainConfig(loop=replace(FAST, max_steps=9), model="tiny")
+    metrics = train_tokenizer(ARRAYS, tmp_path / "r", cfg, resume=True, val_count=2)
+    assert metrics["step"] == 9
+    state = json.loads((tmp_path / "r" / "state.json").read_text())
+    assert state["meta"]["step"] == 9
+    with pytest.raises(CheckpointError, match="state.json.*missing"):
+        train_tokenizer(ARRAYS, tmp_path / "empty", cfg, resume=True)
+
+
+def test_budget_stops_cleanly_with_checkpoint(tmp_path):
+    cfg = TokenizerTrainConfig(loop=replace(FAST, minutes=0.05), model="tiny")
+    train_tokenizer(ARRAYS, tmp_path, cfg, val_count=0)  # 3 s budget, no step limit
+    load_tokenizer(tmp_path / "model")
+
+
+def test_estimator_overfits_a_handful_of_pairs(tokenizer_run, tmp_path):
+    run, _ = tokenizer_run
+    arrays = {k: v[:4] for k, v in ARRAYS.items()}
+    loop = replace(FAST, max_steps=120, lr=3e-3, warmup_steps=5, log_every=10)
+    cfg = EstimatorTrainConfig(loop=loop, augment=AugmentConfig.none(), model="tiny",
+                               mask_ratio_min=0.9)
+    model = CoordARConfig.tiny(tokenizer=load_tokenizer(run / "model").config, width=64,
+                               heads=4, fusion_depth=2, decoder_depth=2)
+    train_estimator(arrays, tmp_path, str(run / "model"), cfg, val_count=0, model_config=model)
+    hist = [json.loads(line) for line in (tmp_path / "log.jsonl").read_text().splitlines()]
+    first, last = hist[0]["loss"], hist[-1]["loss"]
+    assert last < first / 4, (first, last)
+    assert hist[-1]["token_acc"] > 0.7
+    net = CoordARNet.from_checkpoint(tmp_path / "model")
+    assert net.config.width == 64
+
+
+def test_cli_tokenizer_then_estimator_then_init_and_regression(tmp_path):
+    data = tmp_path / "pairs.npz"
+    save_pairs(data, ARRAYS)
+    common = ["--model", "tiny", "--batch-size", "2", "--max-steps", "2", "--threads", "1",
+              "--val-count", "1", "--warmup-steps", "1", "--log-every", "1"]
+    assert cli_main(["train", "tokenizer", "--data", str(data), "--out", str(tmp_path / "t"),
+                     *common]) == 0
+    assert cli_main(["train", "estimator", "--data", str(data), "--tokenizer",
+                     str(tmp_path / "t" / "model"), "--out", str(tmp_path / "e"),
+                     "--no-query-geometry", *common]) == 0
+    net = CoordARNet.from_checkpoint(tmp_path / "e" / "model")
+    assert not net.config.query_geometry
+    resumed = list(common)
+    resumed[resumed.index("--max-steps") + 1] = "4"  # 4 steps in total
+    assert cli_main(["train", "estimator", "--data", str(data), "--tokenizer",
+                     str(tmp_path / "t" / "model"), "--out", str(tmp_path / "e"), "--resume",
+                     *resumed]) == 0
+    state = json.loads((tmp_path / "e" / "state.json").read_text())
+    assert state["meta"]["step"] == 4
+    assert not CoordARNet.from_checkpoint(tmp_path / "e" / "model").config.query_geometry
+    # fine-tune from the shipped-style checkpoint, no tokenizer needed
+    assert cli_main(["train", "estimator", "--data", str(data), "--init",
+                     str(tmp_path / "e" / "model"), "--out", str(tmp_path / "f"), *common]) == 0
+    assert cli_main(["train", "estimator", "--data", str(data), "--tokenizer",
+                     str(tmp_path / "t" / "model"), "--out", str(tmp_path / "g"),
+                     "--head", "regression", "--no-bf16", *common]) == 0
+    assert CoordARNet.from_checkpoint(tmp_path / "g" / "model").config.head == "regression"
+    log = [json.loads(l) for l in (tmp_path / "e" / "log.jsonl").read_text().splitlines()]
+    assert any("val_add_proxy" in h for h in log)
