@@ -20,7 +20,7 @@ from coordar.geometry.roc import RocFrame
 from coordar.pose.ransac import RansacConfig
 from coordar.pose.roc_solver import RocSolution, solve_pose_from_roc
 from coordar.preprocess import CroppedView, zoom_in
-from coordar.selection import miou_scores, select
+from coordar.selection import fused_scores, miou_scores, select
 from coordar.types import Hypothesis, PoseEstimate, RGBDView
 
 #: The checkpoint shipped in the repository (``.safetensors`` weights + ``.json`` config).
@@ -156,7 +156,8 @@ class PoseEstimator:
         Args:
             query: the query view (its ``T_cam_obj`` is ignored).
             references: one view or a list; each needs ``T_cam_obj``.
-            selector: ``miou`` | ``confidence`` | ``miou+confidence`` | ``oracle``.
+            selector: ``miou`` (the paper's) | ``fused`` | ``confidence`` | ``miou+confidence``
+                | ``oracle``.
             ground_truth: ``(T_cam_obj_gt, model_points)`` for the ``oracle`` selector only.
 
         Returns:
@@ -210,8 +211,13 @@ class PoseEstimator:
         timing["select"] = (time.perf_counter() - t2) * 1e3
         timing["total"] = (time.perf_counter() - t0) * 1e3
         h = hypotheses[best]
+        # confidence: how well the pose explains the query, geometrically (the fused reference
+        # cloud rendered through it: silhouette IoU x depth agreement, in [0, 1])
+        posed = [refs[i] for i in usable]
+        confidence = (h.score if selector == "fused"
+                      else float(fused_scores([h], query, posed)[0]))
         return PoseEstimate(
             T_cam_obj=h.T_cam_obj, reference_index=h.reference_index,
-            confidence=float(np.clip(h.token_confidence * h.inlier_ratio, 0.0, 1.0)),
+            confidence=float(np.clip(confidence, 0.0, 1.0)),
             inlier_ratio=h.inlier_ratio, roc_map=h.roc_map, timing_ms=timing,
             hypotheses=hypotheses, skipped=skipped)

@@ -1,5 +1,11 @@
 """Choosing among pose hypotheses made from several references (pipeline step 5).
 
+``fused`` goes one step further with what the references already give: their points, all mapped
+into the object frame by their known poses, form one cloud of the object's surface; it is
+rendered through each hypothesis with a z-buffer, and the score is the silhouette IoU with the
+query mask times the fraction of overlapping pixels whose rendered depth agrees with the query
+depth (within 5 % of the diameter). It is also the estimator's confidence.
+
 ``miou`` is the paper's selector: every reference's object points are re-projected into the
 query through a hypothesis, z-buffered, and compared with the query mask by IoU; the score of a
 hypothesis is the mean IoU over all references. Query pixels where the observed depth is clearly
@@ -19,7 +25,7 @@ from coordar.geometry.camera import backproject
 from coordar.geometry.transforms import invert, transform_points
 from coordar.types import Hypothesis, RGBDView
 
-SELECTORS = ("miou", "confidence", "miou+confidence", "oracle")
+SELECTORS = ("miou", "fused", "confidence", "miou+confidence", "oracle")
 
 
 def render_point_depth(points_cam: np.ndarray, K: np.ndarray, shape: tuple[int, int],
@@ -90,6 +96,42 @@ def miou_scores(hypotheses: list[Hypothesis], query: RGBDView, references: list[
     return scores
 
 
+def fused_reference_cloud(references: list[RGBDView], max_points: int = 8000) -> np.ndarray:
+    """(N, 3) object-frame points of every reference together (subsampled, seeded)."""
+    cloud = np.concatenate([reference_points_in_object(r, max_points) for r in references])
+    if len(cloud) > max_points:
+        cloud = cloud[np.random.default_rng(0).choice(len(cloud), max_points, replace=False)]
+    return cloud
+
+
+def consistency_score(points_obj: np.ndarray, T_cam_obj: np.ndarray, query: RGBDView,
+                      splat_px: int, depth_tol_m: float, occlusion_tol_m: float = 0.01
+                      ) -> float:
+    """Silhouette IoU x depth agreement of object points rendered through ``T_cam_obj``."""
+    rendered = render_point_depth(transform_points(T_cam_obj, points_obj), query.K,
+                                  query.shape, splat_px)
+    drawn = rendered > 0
+    occluded = drawn & ~query.mask & (query.depth > 0) & (query.depth < rendered - occlusion_tol_m)
+    union = (drawn | query.mask) & ~occluded
+    inter = drawn & query.mask
+    iou = inter.sum() / max(union.sum(), 1)
+    both = inter & (query.depth > 0)
+    agree = (np.abs(rendered[both] - query.depth[both]) < depth_tol_m).mean() if both.any() else 0.0
+    return float(iou * agree)
+
+
+def fused_scores(hypotheses: list[Hypothesis], query: RGBDView, references: list[RGBDView]
+                 ) -> np.ndarray:
+    """(H,) :func:`consistency_score` of the fused reference cloud for each hypothesis."""
+    from coordar.geometry.roc import estimate_diameter
+
+    cloud = fused_reference_cloud(references)
+    splat = max(splat_radius(r, query) for r in references)
+    tol = 0.05 * estimate_diameter(query.depth, query.mask, query.K)
+    return np.array([consistency_score(cloud, h.T_cam_obj, query, splat, tol)
+                     for h in hypotheses])
+
+
 def confidence_scores(hypotheses: list[Hypothesis]) -> np.ndarray:
     """(H,) token confidence x inlier ratio (token confidence counts 1 when unavailable)."""
     return np.array([(1.0 if math.isnan(h.token_confidence) else h.token_confidence)
@@ -113,7 +155,8 @@ def select(hypotheses: list[Hypothesis], query: RGBDView, references: list[RGBDV
         hypotheses: one per usable reference.
         query: the query view (full frame, its mask and depth).
         references: all reference views (posed).
-        selector: one of ``SELECTORS``.
+        selector: one of ``SELECTORS``: ``miou`` (the paper's), ``fused``, ``confidence``
+            (token confidence x inlier ratio), ``miou+confidence``, ``oracle``.
         ground_truth: ``(T_cam_obj_gt, model_points)``, required by ``oracle`` and refused by
             every other selector.
     """
@@ -129,6 +172,8 @@ def select(hypotheses: list[Hypothesis], query: RGBDView, references: list[RGBDV
         raise InputError("ground_truth: only the 'oracle' selector may use ground truth")
     elif selector == "miou":
         scores = miou_scores(hypotheses, query, references)
+    elif selector == "fused":
+        scores = fused_scores(hypotheses, query, references)
     elif selector == "confidence":
         scores = confidence_scores(hypotheses)
     else:

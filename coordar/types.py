@@ -110,7 +110,9 @@ class PoseEstimate:
     Attributes:
         T_cam_obj: 4x4 object pose in the query camera (metres).
         reference_index: the reference the chosen hypothesis came from.
-        confidence: in [0, 1], how much to trust the pose.
+        confidence: in [0, 1], how well the pose explains the query: the references' fused
+            points rendered through it, silhouette IoU with the query mask x the fraction of
+            overlapping pixels whose depth agrees (see ``coordar.selection.consistency_score``).
         inlier_ratio: RANSAC inlier fraction of the chosen hypothesis.
         roc_map: predicted query ROC map of the chosen hypothesis (crop resolution), or None.
         timing_ms: wall time per stage in milliseconds.

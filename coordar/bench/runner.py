@@ -36,8 +36,8 @@ from coordar.metrics import BOP19_VSD_TAUS, MeshDepthRenderer, PoseErrors, evalu
 from coordar.selection import select
 
 #: Selectors of the K-reference rows, in row order (``fitness`` only for o3d).
-COORDAR_SELECTORS = ("miou", "confidence", "miou+confidence", "oracle")
-O3D_SELECTORS = ("fitness", "miou", "confidence", "miou+confidence", "oracle")
+COORDAR_SELECTORS = ("miou", "fused", "confidence", "miou+confidence", "oracle")
+O3D_SELECTORS = ("fitness", "miou", "fused", "confidence", "miou+confidence", "oracle")
 SINGLE = "single"
 
 

@@ -55,3 +55,12 @@ def test_confidence_selector_prefers_confident(scene):
     hyps = [Hypothesis(T_gt, 0, 0.2, 0.9), Hypothesis(T_gt, 1, 0.9, 0.8)]
     assert select(hyps, query, refs, "confidence") == 1
     assert hyps[1].score == pytest.approx(0.72)
+
+
+def test_fused_selector_scores_true_pose_near_one_and_picks_it(scene):
+    mesh, refs, query, T_gt = scene
+    wrong = T_gt @ make_transform(axis_angle_to_matrix([1, 0, 0], np.deg2rad(50)), [0, 0, 0])
+    hyps = [Hypothesis(wrong, 0, 1.0, 1.0), Hypothesis(T_gt, 1, 1.0, 1.0)]
+    assert select(hyps, query, refs, "fused") == 1
+    # the fused cloud covers the whole visible object: the true pose explains the query
+    assert hyps[1].score > 0.85 and hyps[0].score < hyps[1].score - 0.2
