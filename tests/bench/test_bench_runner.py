@@ -73,11 +73,12 @@ def test_gt_roc_runner_fills_every_variant_with_exact_poses(case):
     net = GroundTruthRocNet(resolution=64)
     runner = MethodRunner("gt-roc", PoseEstimator(net), ground_truth_net=net)
     assert [v.selector for v in runner.variants(2)] == [
-        "single", "miou", "confidence", "miou+confidence", "oracle"]
+        "single", "miou", "fused", "confidence", "miou+confidence", "oracle"]
     assert [v.refs for v in runner.variants(1)] == [1]
     records = run_cases([case], [runner])
     assert [(r["refs"], r["selector"]) for r in records] == [
-        (1, "single"), (2, "miou"), (2, "confidence"), (2, "miou+confidence"), (2, "oracle")]
+        (1, "single"), (2, "miou"), (2, "fused"), (2, "confidence"), (2, "miou+confidence"),
+        (2, "oracle")]
     for r in records:
         assert r["ok"] and r["add_m"] < 1e-3 and r["ms"] > 0
         assert max(r["vsd"]) < 0.05 and r["mspd_px"] < 1.0
@@ -92,7 +93,7 @@ class Failing:
 def test_a_failed_estimate_is_a_recorded_miss(case):
     got = []
     records = run_cases([case], [MethodRunner("broken", Failing())], on_record=got.append)
-    assert got == records and len(records) == 5
+    assert got == records and len(records) == 6
     for r in records:
         assert not r["ok"] and r["add_m"] is None and r["vsd"] == [1.0] * 10
         assert "EstimationError" in r["error"]
