@@ -20,7 +20,7 @@ from coordar.geometry.roc import RocFrame
 from coordar.pose.ransac import RansacConfig
 from coordar.pose.roc_solver import RocSolution, solve_pose_from_roc
 from coordar.preprocess import CroppedView, zoom_in
-from coordar.selection import fused_scores, miou_scores, select
+from coordar.selection import fused_scores, select
 from coordar.types import Hypothesis, PoseEstimate, RGBDView
 
 #: The checkpoint shipped in the repository (``.safetensors`` weights + ``.json`` config).
@@ -40,8 +40,9 @@ class EstimatorConfig:
         seed: seeds generation order/sampling and RANSAC.
         ransac: the robust fit; its threshold is a fraction of the estimated diameter.
         refine_icp: point-to-plane ICP of the query points onto the reference points after
-            RANSAC, accepted only when it does not lower the reprojected-mask IoU (NOTES.md: raw
-            ICP helps small rotations and hurts large ones).
+            RANSAC, accepted only when it does not lower the geometric consistency score
+            (``coordar.selection.consistency_score``; NOTES.md: raw ICP helps small rotations and
+            hurts large ones, so it needs a gate).
         min_mask_prob: pixels whose decoded mask probability is below this are not used.
     """
 
@@ -142,7 +143,8 @@ class PoseEstimator:
             pred.roc, pred.valid, pred.query_crop.depth, pred.query_crop.K, pred.frame,
             reference.T_cam_obj, weights=pred.pixel_confidence,
             ransac=replace(self.config.ransac, seed=self.config.seed), icp_points_ref=points_ref)
-        before, after = miou_scores(
+        # the gate: keep ICP only if the pose explains the query at least as well as before
+        before, after = fused_scores(
             [Hypothesis(sol.T_query_obj, 0, 0, 0), Hypothesis(refined.T_query_obj, 0, 0, 0)],
             query, [reference])
         return refined if after >= before else sol

@@ -2,12 +2,15 @@
 needed), and the whole robot against a PyBullet world (closest-point queries).
 
 Gripper geometry (the Panda hand as boxes, in the gripper frame ``panda_grasptarget``: z the
-approach, y the closing axis; measured from the URDF's collision meshes, slightly padded):
+approach, y the closing axis; measured from the convex hulls of the URDF's collision meshes,
+which is what PyBullet collides):
 
 - palm: x +-0.032, y +-0.104, z from -0.131 to -0.039 (the hand body; ``panda_hand`` is at
   z = -0.105);
-- each finger: x +-0.0105, from y = opening / 2 to opening / 2 + 0.0264 (mirrored for the other
-  finger), z from -0.047 to +0.0072 (the fingertips are 7.2 mm beyond the gripper origin);
+- each finger, from its inner face at y = opening / 2 outward (mirrored for the other finger):
+  the tip x +-0.0088, 0.0143 thick, z from -0.0106 to +0.0072 (the fingertips are 7.2 mm beyond
+  the gripper origin); the base x +-0.0105, 0.0264 thick, z from -0.0466 to -0.0106. The inner
+  faces are the contact pads, over the whole finger length (z from -0.0466 to +0.0072);
 - wrist: x, y +-0.06, z from -0.25 to -0.131 (flange and link 7, behind the palm).
 """
 
@@ -25,11 +28,27 @@ from graspkit.robot import FINGER_JOINTS, MAX_OPENING_M, PandaRobot
 
 PALM_BOX = (np.array([-0.032, -0.104, -0.131]), np.array([0.032, 0.104, -0.039]))
 WRIST_BOX = (np.array([-0.06, -0.06, -0.25]), np.array([0.06, 0.06, -0.131]))
-FINGER_HALF_WIDTH_M = 0.0105
-FINGER_THICKNESS_M = 0.0264
-FINGER_Z_RANGE = (-0.047, 0.0072)
+#: Finger parts as (half width along x, thickness outward from the inner face, z lo, z hi).
+FINGER_PARTS = ((0.0088, 0.0143, -0.0106, 0.0072), (0.0105, 0.0264, -0.0466, -0.0106))
+#: Half width (x) of the narrowest part of the pads, the fingertip.
+FINGER_HALF_WIDTH_M = 0.0088
+#: Contact pad extent along the approach axis (gripper frame z).
+FINGER_Z_RANGE = (-0.0466, 0.0072)
 #: The fingertips' distance beyond the gripper origin along the approach axis (metres).
 FINGERTIP_Z_M = FINGER_Z_RANGE[1]
+
+
+def finger_boxes(opening_m: float, swept_back_m: float = 0.0
+                 ) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Boxes (lo (3,), hi (3,)) of both fingers in the gripper frame, the base part extended
+    ``swept_back_m`` back along -z (the volume swept during a straight approach)."""
+    half = float(np.clip(opening_m, 0.0, MAX_OPENING_M)) / 2.0
+    boxes = []
+    for k, (hx, thick, z_lo, z_hi) in enumerate(FINGER_PARTS):
+        z_lo = z_lo - (swept_back_m if k == len(FINGER_PARTS) - 1 else 0.0)
+        boxes.append((np.array([-hx, half, z_lo]), np.array([hx, half + thick, z_hi])))
+        boxes.append((np.array([-hx, -half - thick, z_lo]), np.array([hx, -half, z_hi])))
+    return boxes
 
 
 def gripper_boxes(opening_m: float, swept_back_m: float = 0.0,
@@ -42,12 +61,7 @@ def gripper_boxes(opening_m: float, swept_back_m: float = 0.0,
             fingers sweep during a straight approach of that length.
         padding_m: grow every box by this much on every side.
     """
-    half = float(np.clip(opening_m, 0.0, MAX_OPENING_M)) / 2.0
-    z_lo, z_hi = FINGER_Z_RANGE[0] - swept_back_m, FINGER_Z_RANGE[1]
-    fx = FINGER_HALF_WIDTH_M
-    boxes = [PALM_BOX, WRIST_BOX,
-             (np.array([-fx, half, z_lo]), np.array([fx, half + FINGER_THICKNESS_M, z_hi])),
-             (np.array([-fx, -half - FINGER_THICKNESS_M, z_lo]), np.array([fx, -half, z_hi]))]
+    boxes = [PALM_BOX, WRIST_BOX] + finger_boxes(opening_m, swept_back_m)
     pad = np.full(3, padding_m)
     return [(lo - pad, hi + pad) for lo, hi in boxes]
 

@@ -7,8 +7,9 @@ after release and retreat, the object's centre (the middle of its world bounding
 within ``place_tolerance_m`` (3 cm, in the table plane) of the target spot.
 
 Failure reasons (strings, counted by the trials): ``ik_failure`` (no joint path for a stage),
-``slipped`` (not lifted or not held through the hold), ``dropped`` (lost while moving to the
-target or lowering), ``missed_target`` (released too far from the spot).
+``missed_grasp`` (the fingers closed without touching the object), ``slipped`` (not lifted or
+not held through the hold), ``dropped`` (lost while moving to the target or lowering),
+``missed_target`` (released too far from the spot).
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ from graspkit.robot import MAX_OPENING_M, PandaRobot
 
 #: Failure reasons this module can report.
 IK_FAILURE = "ik_failure"
+MISSED_GRASP = "missed_grasp"
 SLIPPED = "slipped"
 DROPPED = "dropped"
 MISSED_TARGET = "missed_target"
@@ -295,6 +297,10 @@ class Executor:
         self.robot.command_gripper(max(0.0, opening_m - cfg.grip_squeeze_m))
         self._step(int(cfg.close_s / self.dt))
         result.stages.append("closed")
+        if not any(self.robot.finger_contacts(object_body)):
+            result.failure = MISSED_GRASP  # closed on air: the object was not where believed
+            result.sim_time_s = self._steps * self.dt
+            return result
 
         # Lift, then hold while checking both fingers stay in contact.
         self._follow(lift_path, cfg.lift_height_m)

@@ -1,10 +1,20 @@
 """Model-free parallel-jaw grasp synthesis from reference views (no mesh).
 
 The reference views' object points are fused into the object frame with their known poses
-(:func:`fuse_reference_points`); antipodal contact pairs are found on that cloud and turned into
-gripper poses around each pair's closing axis (:func:`synthesize_grasps`). A candidate is kept
-only if the object is narrower than the opening minus clearance across the finger pads, and if
-neither the open fingers (swept along the approach) nor the palm touch the cloud.
+(:func:`fuse_reference_points`); antipodal contact pairs are proposed on that cloud from seeds
+spread over normal directions (:func:`normal_space_sample`) and turned into gripper poses around
+each pair's closing axis at several approach angles and depths (:func:`synthesize_grasps`). A
+gripper pose is kept only if, with the geometry of :mod:`graspkit.collision`:
+
+- the object under the pads is narrower than the opening minus clearance;
+- neither the palm nor the pre-shaped fingers, swept along the approach, touch the cloud;
+- the normals at the extreme points under each pad (where the pads will touch) lie inside the
+  friction cone of the closing axis, and the two contact patches face each other (their
+  centres are not offset across the pad or along the approach).
+
+Candidates are scored in [0, 1] from antipodality, closeness to the cloud's centre, contact
+support, patch alignment, width margin and depth. :func:`evaluate_grasp` re-checks a candidate
+after it is re-oriented at run time.
 
 A grasp is ``T_obj_grip``: the pose of the gripper frame ``panda_grasptarget`` in the object
 frame (z the approach direction, y the closing axis; see :mod:`graspkit.kinematics`). At run time
@@ -24,7 +34,7 @@ from coordar.geometry.camera import backproject
 from coordar.geometry.transforms import invert, make_transform, transform_points
 from coordar.types import RGBDView
 from graspkit.collision import (
-    FINGER_HALF_WIDTH_M, FINGER_THICKNESS_M, FINGER_Z_RANGE, PALM_BOX, WRIST_BOX,
+    FINGER_HALF_WIDTH_M, FINGER_PARTS, FINGER_Z_RANGE, PALM_BOX, WRIST_BOX,
 )
 from graspkit.robot import MAX_OPENING_M
 
@@ -41,10 +51,16 @@ class GraspConfig:
             each side (at most ``max_opening_m``), like a pre-shaped hand.
         max_patch_offset_m: the two contact patches' centres (across the pad and along the
             approach) may be offset at most this much, else the squeeze twists the object.
+        contact_points: the most extreme points on each side under the pads whose (median)
+            normal must lie inside the friction cone.
         min_width_m: thinner contact pairs are ignored (noise).
-        voxel_m: the fused cloud is voxel-downsampled to this size.
+        voxel_m: the fused cloud is voxel-downsampled to at most this size (smaller for thin
+            objects, see :func:`fuse_reference_points`).
         normal_neighbours: neighbours used to estimate normals.
-        friction_cone_deg: each contact normal must lie within this angle of the closing axis.
+        friction_cone_deg: the normals where the pads touch must lie within this angle of the
+            closing axis.
+        pair_cone_deg: looser cone for proposing contact pairs (seed point and exit point),
+            before the pads' contacts are checked with ``friction_cone_deg``.
         seeds: contact points tried as the first contact.
         line_radius_m: points this close to a closing line count as on it.
         approaches: approach directions tried per contact pair (evenly around the axis).
@@ -58,10 +74,12 @@ class GraspConfig:
     clearance_m: float = 0.006
     preshape_margin_m: float = 0.015
     max_patch_offset_m: float = 0.012
+    contact_points: int = 5
     min_width_m: float = 0.004
     voxel_m: float = 0.003
     normal_neighbours: int = 16
-    friction_cone_deg: float = 25.0
+    friction_cone_deg: float = 35.0
+    pair_cone_deg: float = 45.0
     seeds: int = 300
     line_radius_m: float = 0.004
     approaches: int = 12
@@ -186,6 +204,35 @@ def flipped(T_obj_grip: np.ndarray) -> np.ndarray:
     return T_obj_grip @ np.diag([-1.0, -1.0, 1.0, 1.0])
 
 
+#: 26 bin directions for normal-space sampling (cube faces, edges and corners).
+_NORMAL_BINS = np.array([(x, y, z) for x in (-1, 0, 1) for y in (-1, 0, 1) for z in (-1, 0, 1)
+                         if (x, y, z) != (0, 0, 0)], dtype=np.float64)
+_NORMAL_BINS /= np.linalg.norm(_NORMAL_BINS, axis=1, keepdims=True)
+
+
+def normal_space_sample(normals: np.ndarray, n: int, rng: np.random.Generator) -> np.ndarray:
+    """Indices of ``n`` points (at most all) spread evenly over normal directions.
+
+    Points are binned by their nearest of 26 directions and drawn from the bins in turn, so
+    the small faces of a flat object (its rim, where top-down grasps close) get as many seeds
+    as its large faces (normal-space sampling, Rusinkiewicz and Levoy 2001).
+    """
+    n = min(int(n), len(normals))
+    bins = np.argmax(normals @ _NORMAL_BINS.T, axis=1)               # (N,)
+    pools = [rng.permutation(np.flatnonzero(bins == b)) for b in range(len(_NORMAL_BINS))]
+    pools = [pool for pool in pools if len(pool)]
+    picked: list[int] = []
+    depth = 0
+    while len(picked) < n:
+        for pool in pools:
+            if depth < len(pool):
+                picked.append(int(pool[depth]))
+                if len(picked) == n:
+                    break
+        depth += 1
+    return np.array(picked, dtype=np.int64)
+
+
 def _perpendicular_basis(axis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     helper = np.array([1.0, 0.0, 0.0]) if abs(axis[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
     u = np.cross(axis, helper)
@@ -193,7 +240,9 @@ def _perpendicular_basis(axis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return u, np.cross(axis, u)
 
 
-def synthesize_grasps(cloud: FusedCloud, config: GraspConfig = GraspConfig()) -> list[GraspCandidate]:
+def synthesize_grasps(cloud: FusedCloud, config: GraspConfig = GraspConfig(),
+                      approach_hint: np.ndarray | None = None,
+                      max_tilt_deg: float = 60.0) -> list[GraspCandidate]:
     """Antipodal parallel-jaw candidates on a fused cloud, best first.
 
     For each seed point, the closing line runs along its inward normal; the farthest point of
@@ -201,6 +250,11 @@ def synthesize_grasps(cloud: FusedCloud, config: GraspConfig = GraspConfig()) ->
     ``config.approaches`` directions around that axis and each depth, the gripper frame is
     built, re-centred between the extreme points under the pads, and kept when the width fits
     and the palm and the swept open fingers are free of the cloud.
+
+    With ``approach_hint`` (a unit vector in the object frame, e.g. gravity once the object's
+    pose is known), only contact pairs whose closing axis allows an approach within
+    ``max_tilt_deg`` of the hint are tried, and the approaches are the one closest to the hint
+    and others 15 and 30 degrees from it.
 
     Returns:
         Up to ``config.max_candidates`` :class:`GraspCandidate`, sorted by score (may be empty:
@@ -211,12 +265,20 @@ def synthesize_grasps(cloud: FusedCloud, config: GraspConfig = GraspConfig()) ->
         raise InputError(f"cloud: needs at least 10 points, got {len(P)}")
     cfg = config
     max_width = cfg.max_opening_m - 2 * cfg.clearance_m
-    cos_fc = np.cos(np.deg2rad(cfg.friction_cone_deg))
+    cos_pair = np.cos(np.deg2rad(cfg.pair_cone_deg))
     centroid = cloud.centroid
     radius = 0.5 * float(np.linalg.norm(cloud.extent))
     rng = np.random.default_rng(cfg.seed)
-    seeds = rng.choice(len(P), size=min(cfg.seeds, len(P)), replace=False)
-    angles = np.arange(cfg.approaches) * (2 * np.pi / cfg.approaches)
+    sin_tilt = np.sin(np.deg2rad(max_tilt_deg))
+    if approach_hint is None:
+        seeds = normal_space_sample(Nrm, cfg.seeds, rng)
+        angles = np.arange(cfg.approaches) * (2 * np.pi / cfg.approaches)
+    else:
+        hint = np.asarray(approach_hint, dtype=np.float64).reshape(3)
+        hint = hint / np.linalg.norm(hint)
+        pool = np.flatnonzero(np.abs(Nrm @ hint) < sin_tilt)
+        seeds = pool[normal_space_sample(Nrm[pool], cfg.seeds, rng)] if len(pool) else pool
+        offsets = np.deg2rad([0.0, -15.0, 15.0, -30.0, 30.0])
     depths = np.asarray(cfg.depths_m, dtype=np.float64)
 
     found: list[GraspCandidate] = []
@@ -230,11 +292,11 @@ def synthesize_grasps(cloud: FusedCloud, config: GraspConfig = GraspConfig()) ->
         if not on_line.any():
             continue
         j = np.flatnonzero(on_line)[np.argmax(t[on_line])]       # farthest exit point
-        if t[j] > max_width or Nrm[j] @ a < cos_fc:
+        if t[j] > max_width or Nrm[j] @ a < cos_pair:
             continue
         y = (P[j] - P[i]) / np.linalg.norm(P[j] - P[i])          # contact 1 -> contact 2
         cos1, cos2 = float(-Nrm[i] @ y), float(Nrm[j] @ y)
-        if min(cos1, cos2) < cos_fc:
+        if min(cos1, cos2) < cos_pair:
             continue
         mid = 0.5 * (P[i] + P[j])
         if any(np.linalg.norm(mid - m) < 0.004 and abs(y @ yy) > 0.98 for m, yy in seen_pairs):
@@ -242,6 +304,10 @@ def synthesize_grasps(cloud: FusedCloud, config: GraspConfig = GraspConfig()) ->
         seen_pairs.append((mid, y))
 
         u, w = _perpendicular_basis(y)
+        if approach_hint is not None:
+            if abs(y @ hint) > sin_tilt:
+                continue
+            angles = np.arctan2(hint @ w, hint @ u) + offsets
         q = P - mid                                              # (N, 3) centred on the pair
         qy, qu, qw = q @ y, q @ u, q @ w                         # (N,) each
         ny = Nrm @ y                                             # (N,) normals along y
@@ -249,13 +315,19 @@ def synthesize_grasps(cloud: FusedCloud, config: GraspConfig = GraspConfig()) ->
             z_axis = np.cos(theta) * u + np.sin(theta) * w       # approach
             pz = np.cos(theta) * qu + np.sin(theta) * qw         # (N,) along the approach
             px = qu * (-np.sin(theta)) + qw * np.cos(theta)      # (N,) along x = y x z
-            for depth in depths:
+            for depth in depths:  # shallow to deep
                 cand = _evaluate_frame(qy, px, pz, ny, mid, y, z_axis, float(depth),
                                        centroid, radius, depths, cfg)
+                if cand is _COLLIDES:
+                    break  # a deeper gripper sweeps and covers more: it (almost always) collides too
                 if cand is not None:
                     found.append(replace(cand, contacts_obj=np.stack([P[i], P[j]])))
     found.sort(key=lambda g: -g.score)
     return found[:cfg.max_candidates]
+
+
+#: Returned by :func:`_evaluate_frame` when the gripper collides with the cloud.
+_COLLIDES = object()
 
 
 def _evaluate_frame(qy: np.ndarray, px: np.ndarray, pz: np.ndarray, ny: np.ndarray,
@@ -265,7 +337,8 @@ def _evaluate_frame(qy: np.ndarray, px: np.ndarray, pz: np.ndarray, ny: np.ndarr
     """Check and score one gripper frame. ``qy, px, pz`` (N,) are the cloud's coordinates
     along the closing axis ``y``, the gripper x and the approach ``z_axis``, relative to
     ``center``; ``ny`` (N,) the normals' component along ``y``; the gripper origin sits
-    ``depth`` beyond ``center`` along the approach."""
+    ``depth`` beyond ``center`` along the approach. Returns the candidate, None when it is
+    unfit, or ``_COLLIDES`` when the palm, wrist or swept fingers touch the cloud."""
     f_z_lo, f_z_hi = FINGER_Z_RANGE
     max_width = cfg.max_opening_m - 2 * cfg.clearance_m
     z = pz - depth                                               # (N,) in the gripper frame
@@ -279,7 +352,7 @@ def _evaluate_frame(qy: np.ndarray, px: np.ndarray, pz: np.ndarray, ny: np.ndarr
     yc = 0.5 * (y_lo + y_hi)                                     # re-centre between the pads
     preshape = min(cfg.max_opening_m, width + 2 * cfg.preshape_margin_m)
     if _hits_gripper(px, qy - yc, z, preshape / 2.0):
-        return None
+        return _COLLIDES
     patch = float(np.clip(0.1 * width, 0.001, 0.003))            # contact patch depth
     near_lo = pads & (qy < y_lo + patch)                         # contact patch, one side
     near_hi = pads & (qy > y_hi - patch)                         # and the other
@@ -290,10 +363,16 @@ def _evaluate_frame(qy: np.ndarray, px: np.ndarray, pz: np.ndarray, ny: np.ndarr
     if offset > cfg.max_patch_offset_m:
         return None
     aligned = 1.0 - offset / cfg.max_patch_offset_m
-    # Antipodal where the pads actually touch: each patch's median normal inside the cone
-    # (the median ignores the few points of an adjoining face along the patch's edge).
+    # Antipodal where the pads actually touch: the normals at the few most extreme points on
+    # each side. On a convex surface touched inside the pad they are along the closing axis;
+    # when the pad only reaches a slope (a ball above its equator, the edge at the fingertip)
+    # they are not, and the squeeze would push the object out.
     cos_fc = np.cos(np.deg2rad(cfg.friction_cone_deg))
-    facing = min(float(np.median(-ny[near_lo])), float(np.median(ny[near_hi])))
+    idx = np.flatnonzero(pads)
+    order = np.argsort(qy[idx])
+    k = min(cfg.contact_points, len(idx))
+    lo_pts, hi_pts = idx[order[:k]], idx[order[-k:]]
+    facing = min(_median(-ny[lo_pts]), _median(ny[hi_pts]))
     if facing < cos_fc:
         return None
     antipodal = (facing - cos_fc) / (1.0 - cos_fc)
@@ -313,13 +392,15 @@ def _evaluate_frame(qy: np.ndarray, px: np.ndarray, pz: np.ndarray, ny: np.ndarr
 
 
 def evaluate_grasp(cloud: FusedCloud, candidate: GraspCandidate, z_axis: np.ndarray,
-                   config: GraspConfig = GraspConfig(),
-                   depth_m: float | None = None) -> GraspCandidate | None:
-    """Re-check a candidate turned about its closing axis to a new approach ``z_axis`` (3,)
-    (object frame, perpendicular to the closing axis) and optionally moved to a new depth
-    ``depth_m``: the width, the pads and the gripper's clearance are recomputed on the cloud.
+                   config: GraspConfig = GraspConfig(), depth_m: float | None = None,
+                   y_axis: np.ndarray | None = None) -> GraspCandidate | None:
+    """Re-check a candidate re-oriented to a new approach ``z_axis`` (3,) (object frame; made
+    perpendicular to the closing axis), optionally with a new closing axis ``y_axis`` (3,) and
+    moved to a new depth ``depth_m``, about its pad centre: the width, the pads' contacts
+    (friction cone) and the gripper's clearance are recomputed on the cloud.
     Returns the new candidate, or None if invalid."""
-    y = candidate.T_obj_grip[:3, 1]
+    y = candidate.T_obj_grip[:3, 1] if y_axis is None else np.asarray(y_axis, dtype=np.float64)
+    y = y.reshape(3) / np.linalg.norm(y)
     z_axis = np.asarray(z_axis, dtype=np.float64).reshape(3)
     z_axis = z_axis - (z_axis @ y) * y
     if np.linalg.norm(z_axis) < 1e-6:
@@ -333,7 +414,16 @@ def evaluate_grasp(cloud: FusedCloud, candidate: GraspCandidate, z_axis: np.ndar
                            candidate.depth_m if depth_m is None else float(depth_m),
                            cloud.centroid,
                            0.5 * float(np.linalg.norm(cloud.extent)), depths, config)
-    return None if cand is None else replace(cand, contacts_obj=candidate.contacts_obj)
+    if cand is None or cand is _COLLIDES:
+        return None
+    return replace(cand, contacts_obj=candidate.contacts_obj)
+
+
+def _median(values: np.ndarray) -> float:
+    """Median of a few values (faster than ``np.median`` for tiny arrays)."""
+    v = np.sort(values)
+    n = len(v)
+    return float(v[n // 2]) if n % 2 else float(0.5 * (v[n // 2 - 1] + v[n // 2]))
 
 
 def turned_toward(candidate: GraspCandidate, direction_obj: np.ndarray,
@@ -353,8 +443,10 @@ def _hits_gripper(px: np.ndarray, py: np.ndarray, pz: np.ndarray, open_half: flo
         if np.any((px > lo[0]) & (px < hi[0]) & (py > lo[1]) & (py < hi[1])
                   & (pz > lo[2]) & (pz < hi[2])):
             return True
-    in_x = np.abs(px) < FINGER_HALF_WIDTH_M
-    in_z = pz < FINGER_Z_RANGE[1]  # anything in front of the palm the fingers pass by
     ay = np.abs(py)
-    in_y = (ay > open_half) & (ay < open_half + FINGER_THICKNESS_M)
-    return bool(np.any(in_x & in_y & in_z))
+    for hx, thick, _, z_hi in FINGER_PARTS:
+        # anything in front of the palm that a finger part passes on its way in
+        if np.any((np.abs(px) < hx) & (ay > open_half) & (ay < open_half + thick)
+                  & (pz < z_hi)):
+            return True
+    return False

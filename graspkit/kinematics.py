@@ -186,6 +186,31 @@ class PandaKinematics:
         return pin.getFrameJacobian(self.model, self.data, fid, frames[reference]).copy()
 
     # --------------------------------------------------------------------------------------- IK
+    def pose_error(self, q: np.ndarray, T_base_target: np.ndarray,
+                   frame: str = GRIPPER_FRAME) -> np.ndarray:
+        """The IK's task error (6,): ``log6(T_base_frame(q)^-1 T_base_target)`` as ``[v; w]``
+        in the frame's LOCAL axes (metres, radians); zero at the target."""
+        q = self.check_q(q)
+        T_base_target = check_transform(T_base_target, "T_base_target")
+        fid = self.frame_id(frame)
+        pin.framesForwardKinematics(self.model, self.data, q)
+        oMdes = pin.SE3(T_base_target[:3, :3], T_base_target[:3, 3])
+        return pin.log6(self.data.oMf[fid].actInv(oMdes)).vector.copy()
+
+    def pose_error_jacobian(self, q: np.ndarray, T_base_target: np.ndarray,
+                            frame: str = GRIPPER_FRAME) -> np.ndarray:
+        """``d pose_error / dq`` (6, 7): ``-Jlog6(err^-1) @ J_LOCAL`` (the DLS step solves
+        ``-J dq = err``)."""
+        q = self.check_q(q)
+        T_base_target = check_transform(T_base_target, "T_base_target")
+        fid = self.frame_id(frame)
+        pin.framesForwardKinematics(self.model, self.data, q)
+        oMdes = pin.SE3(T_base_target[:3, :3], T_base_target[:3, 3])
+        fMdes = self.data.oMf[fid].actInv(oMdes)
+        pin.computeJointJacobians(self.model, self.data, q)
+        J = pin.getFrameJacobian(self.model, self.data, fid, pin.ReferenceFrame.LOCAL)
+        return -pin.Jlog6(fMdes.inverse()) @ J
+
     def inverse(
         self, T_base_target: np.ndarray, q_init: np.ndarray | None = None,
         frame: str = GRIPPER_FRAME, config: IKConfig | None = None,
@@ -241,7 +266,7 @@ class PandaKinematics:
                 return IKResult(q, True, pos_err, rot_err, it - 1)
             pin.computeJointJacobians(self.model, self.data, q)
             J = pin.getFrameJacobian(self.model, self.data, fid, pin.ReferenceFrame.LOCAL)
-            J = pin.Jlog6(fMdes.inverse()) @ J                  # (6, 7) d err / dq (up to sign)
+            J = pin.Jlog6(fMdes.inverse()) @ J                  # (6, 7) = -pose_error_jacobian
             JJt = J @ J.T + cfg.damping * eye6                   # (6, 6)
             dq = J.T @ np.linalg.solve(JJt, err)                 # (7,)
             J_pinv = J.T @ np.linalg.solve(JJt, eye6)            # (7, 6)

@@ -4,7 +4,7 @@ Build a :class:`GraspPipeline` once from the reference views of an object (this 
 synthesises the grasp candidates in the object frame); then call :meth:`GraspPipeline.plan` per
 camera frame with the query RGB-D, the target mask, the intrinsics and the camera extrinsics.
 The pose estimator is anything with ``estimate(query, references) -> PoseEstimate`` (or a plain
-callable with that signature), e.g. ``coordar.PoseEstimator``.
+callable with that signature), e.g. ``coordar.estimator.PoseEstimator``.
 
 The result, :class:`GraspPlan`, carries the pose estimate, the chosen gripper pose
 ``T_world_grip`` (frame ``panda_grasptarget``, see :mod:`graspkit.kinematics`), the opening width,
@@ -13,7 +13,8 @@ the arm configurations of the pre-grasp and the grasp, or the reason it declines
 - ``no_pose``: the estimator raised a (``ValueError``-derived) estimation error;
 - ``low_confidence``: the estimate's confidence is below ``min_confidence``;
 - ``no_grasp_candidates``: no antipodal grasp fits the gripper (e.g. the object is too wide);
-- ``no_reachable_grasp``: every candidate is out of reach, collides, or approaches from below.
+- ``no_reachable_grasp``: every candidate tried is out of reach, collides with the world or
+  the table, or approaches more than ``max_tilt_deg`` from straight down.
 
 Nothing here needs PyBullet; pass a ``collision_checker`` (e.g.
 :class:`graspkit.collision.PyBulletCollisionChecker`) to test the arm against the world.
@@ -28,8 +29,9 @@ Example:
 
 from __future__ import annotations
 
+import copy
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Callable, Protocol, Sequence, Union, runtime_checkable
 
 import numpy as np
@@ -78,12 +80,15 @@ class PipelineConfig:
         align_max_deg: candidates are turned about their closing axis toward a vertical
             approach by up to this much (the synthesis samples approaches every 30 degrees).
         top_down_weight: weight of approach verticality vs the candidate's own score.
-        max_tries: candidates tried with IK (best first) before declining.
+        max_tries: candidates tried with IK (best first, near-duplicates skipped, see
+            :func:`diverse`) before declining.
+        runtime_seeds: seeds of the per-frame synthesis with gravity as the approach hint
+            (0 = only the build-time candidates).
         pregrasp_distance_m: stand-off of the pre-grasp along the approach (must match the
             executor's).
         approach_checks: intermediate poses between pre-grasp and grasp collision-checked.
-        closing_checks: finger openings from the object's width up to fully open checked at
-            the grasp (a distractor between the fingers and the object is a collision).
+        closing_checks: finger openings from the object's width up to the pre-shape opening
+            checked at the grasp (a distractor between the fingers and the object collides).
         support_clearance_m: the gripper must stay this far above the support plane.
         max_backoff_m: a grasp that would dip under the plane is moved back along its approach
             by up to this much (a shallower grasp) before it is given up.
@@ -93,8 +98,10 @@ class PipelineConfig:
     min_confidence: float = 0.1
     max_tilt_deg: float = 60.0
     align_max_deg: float = 20.0
+    level_max_deg: float = 10.0
     top_down_weight: float = 0.4
     max_tries: int = 120
+    runtime_seeds: int = 120
     pregrasp_distance_m: float = 0.10
     approach_checks: int = 2
     closing_checks: int = 3
@@ -158,6 +165,35 @@ class GraspPlan:
         return self.T_world_obj[:3, :3] @ self.object_center_obj + self.T_world_obj[:3, 3]
 
 
+def diverse(ranked: list[tuple[float, np.ndarray, GraspCandidate]], n: int,
+            min_distance_m: float = 0.006, min_angle_deg: float = 15.0,
+            ) -> list[tuple[float, np.ndarray, GraspCandidate]]:
+    """The best ``n`` of ``ranked`` (best first) that differ from every better one kept: by
+    ``min_distance_m`` in position or ``min_angle_deg`` in the approach or the closing axis
+    (the closing axis up to sign). Near-duplicates fail for the same reason, so trying them
+    wastes the budget."""
+    kept: list[tuple[float, np.ndarray, GraspCandidate]] = []
+    cos_min = np.cos(np.deg2rad(min_angle_deg))
+    positions = np.zeros((0, 3))
+    approaches = np.zeros((0, 3))
+    closings = np.zeros((0, 3))
+    for item in ranked:
+        T = item[1]
+        if len(kept):
+            close = ((np.linalg.norm(positions - T[:3, 3], axis=1) < min_distance_m)
+                     & (approaches @ T[:3, 2] > cos_min)
+                     & (np.abs(closings @ T[:3, 1]) > cos_min))
+            if close.any():
+                continue
+        kept.append(item)
+        positions = np.vstack([positions, T[:3, 3]])
+        approaches = np.vstack([approaches, T[:3, 2]])
+        closings = np.vstack([closings, T[:3, 1]])
+        if len(kept) == n:
+            break
+    return kept
+
+
 @dataclass(frozen=True)
 class _World:
     T_world_base: np.ndarray
@@ -201,6 +237,16 @@ class GraspPipeline:
         self.T_world_base = check_transform(T_world_base, "T_world_base")
         self.collision_checker = collision_checker
         self.support_height_m = support_height_m
+
+    def with_estimator(self, estimator: EstimatorArg) -> "GraspPipeline":
+        """The same pipeline (references, cloud, candidates, settings shared) with another pose
+        estimator; builds nothing."""
+        if not (isinstance(estimator, PoseEstimatorLike) or callable(estimator)):
+            raise InputError("estimator: needs an estimate(query, references) method or must be "
+                             "callable as estimator(query, references)")
+        other = copy.copy(self)
+        other.estimator = estimator
+        return other
 
     def _world(self, T_world_base, collision_checker, support_height_m) -> "_World":
         """The robot's surroundings for one call: the constructor's unless overridden."""
@@ -273,18 +319,32 @@ class GraspPipeline:
         return plan
 
     # ----------------------------------------------------------------------------- selection
-    def _aligned(self, T_world_obj: np.ndarray) -> np.ndarray:
+    def _aligned(self, T_world_obj: np.ndarray, candidates: list[GraspCandidate]) -> np.ndarray:
         """(M, 3) candidate approaches (object frame) turned about their closing axes toward
         straight down by at most ``align_max_deg``."""
         down_obj = T_world_obj[:3, :3].T @ np.array([0.0, 0.0, -1.0])          # (3,)
-        R = np.stack([c.T_obj_grip[:3, :3] for c in self.candidates])          # (M, 3, 3)
+        R = np.stack([c.T_obj_grip[:3, :3] for c in candidates])               # (M, 3, 3)
         x, z = R[:, :, 0], R[:, :, 2]                                           # (M, 3) each
         limit = np.deg2rad(self.config.align_max_deg)
         phi = np.clip(np.arctan2(x @ down_obj, z @ down_obj), -limit, limit)    # (M,)
         return np.cos(phi)[:, None] * z + np.sin(phi)[:, None] * x              # (M, 3)
 
+    def candidates_for(self, T_world_obj: np.ndarray) -> list[GraspCandidate]:
+        """The build-time candidates plus, when ``runtime_seeds`` > 0, candidates synthesised
+        for this pose with gravity as the approach hint (so top-down grasps are always
+        sampled densely, whatever side the object rests on)."""
+        if self.config.runtime_seeds <= 0 or not self.candidates:
+            return list(self.candidates)
+        down_obj = check_transform(T_world_obj, "T_world_obj")[:3, :3].T @ np.array(
+            [0.0, 0.0, -1.0])
+        extra = synthesize_grasps(
+            self.cloud, replace(self.config.grasp, seeds=self.config.runtime_seeds),
+            approach_hint=down_obj, max_tilt_deg=self.config.max_tilt_deg)
+        return list(self.candidates) + extra
+
     def ranked_world_grasps(self, T_world_obj: np.ndarray, T_world_base: np.ndarray | None = None,
                             support_height_m: float | None = None,
+                            candidates: list[GraspCandidate] | None = None,
                             ) -> tuple[list[tuple[float, np.ndarray, GraspCandidate]], dict]:
         """Candidates mapped into the world and ranked, best first.
 
@@ -302,12 +362,20 @@ class GraspPipeline:
         T_world_obj = check_transform(T_world_obj, "T_world_obj")
         world = self._world(T_world_base, None, support_height_m)
         cfg = self.config
-        if not self.candidates:
+        cands = self.candidates if candidates is None else candidates
+        if not cands:
             return [], {}
-        z = self._aligned(T_world_obj)                                          # (M, 3)
-        y = np.stack([c.T_obj_grip[:3, 1] for c in self.candidates])           # (M, 3)
-        center = np.stack([c.center_obj for c in self.candidates])              # (M, 3)
-        depth = np.array([c.depth_m for c in self.candidates])                  # (M,)
+        z = self._aligned(T_world_obj, cands)                                   # (M, 3)
+        y = np.stack([c.T_obj_grip[:3, 1] for c in cands])                      # (M, 3)
+        # Level the closing axis (turn about the gripper x axis) by up to ``level_max_deg``
+        # so that both fingertips are equally high above the table.
+        down_obj = T_world_obj[:3, :3].T @ np.array([0.0, 0.0, -1.0])
+        limit = np.deg2rad(cfg.level_max_deg)
+        psi = np.clip(np.arctan2(-(y @ down_obj), z @ down_obj), -limit, limit)  # (M,)
+        c_, s_ = np.cos(psi)[:, None], np.sin(psi)[:, None]
+        y, z = c_ * y + s_ * z, c_ * z - s_ * y
+        center = np.stack([c.center_obj for c in cands])                        # (M, 3)
+        depth = np.array([c.depth_m for c in cands])                            # (M,)
         T_obj = np.zeros((len(z), 4, 4))
         T_obj[:, :3, 0], T_obj[:, :3, 1], T_obj[:, :3, 2] = np.cross(y, z), y, z
         T_obj[:, :3, 3] = center + depth[:, None] * z
@@ -322,7 +390,7 @@ class GraspPipeline:
         if world.plane is not None:
             # A grasp dipping under the table is backed off along its approach (shallower)
             # by up to ``max_backoff_m`` until it clears; the pads are re-checked when tried.
-            preshape = np.array([c.preshape_m for c in self.candidates])
+            preshape = np.array([c.preshape_m for c in cands])
             lowest = gripper_min_heights(T, preshape)
             deficit = world.plane.height_m + world.plane.clearance_m - lowest      # (M,)
             backoff = np.where(deficit > 0, deficit / np.maximum(down, 1e-6), 0.0) + np.where(
@@ -332,10 +400,10 @@ class GraspPipeline:
             keep &= clear
             T[:, :3, 3] -= backoff[:, None] * T[:, :3, 2]
         vertical = (down - cos_tilt) / (1.0 - cos_tilt)
-        own = np.array([c.score for c in self.candidates])
+        own = np.array([c.score for c in cands])
         score = (1 - cfg.top_down_weight) * own + cfg.top_down_weight * vertical
         order = [int(i) for i in np.argsort(-score, kind="stable") if keep[i]]
-        return [(float(score[i]), T[i], self.candidates[i]) for i in order], counts
+        return [(float(score[i]), T[i], cands[i]) for i in order], counts
 
     def select(self, plan: GraspPlan, T_world_obj: np.ndarray,
                q_current: np.ndarray | None = None, *, T_world_base: np.ndarray | None = None,
@@ -356,17 +424,22 @@ class GraspPipeline:
                            f"{cfg.grasp.max_opening_m * 100:.0f} cm opening")
             return plan
         q_seed = self.kin.home_q if q_current is None else self.kin.check_q(q_current)
+        t0 = time.perf_counter()
+        candidates = self.candidates_for(T_world_obj)
+        plan.timing_ms["runtime_synthesis"] = 1000 * (time.perf_counter() - t0)
         ranked, reasons = self.ranked_world_grasps(T_world_obj, world.T_world_base,
-                                                   support_height_m)
+                                                   support_height_m, candidates)
         reasons = {k: v for k, v in reasons.items() if v}
         T_obj_world = invert(T_world_obj)
-        for score, T_world_grip, cand in ranked[:cfg.max_tries]:
+        for score, T_world_grip, cand in diverse(ranked, cfg.max_tries):
             plan.tried += 1
-            # The turned grasp must still fit the cloud; otherwise fall back to the original.
+            # The re-oriented (turned, levelled, backed-off) grasp must still hold on the cloud.
             z_obj = T_obj_world[:3, :3] @ T_world_grip[:3, 2]
+            y_obj = T_obj_world[:3, :3] @ T_world_grip[:3, 1]
             origin_obj = T_obj_world[:3, :3] @ T_world_grip[:3, 3] + T_obj_world[:3, 3]
             depth = float((origin_obj - cand.center_obj) @ z_obj)
-            turned = evaluate_grasp(self.cloud, cand, z_obj, cfg.grasp, depth_m=depth)
+            turned = evaluate_grasp(self.cloud, cand, z_obj, cfg.grasp, depth_m=depth,
+                                    y_axis=y_obj)
             if turned is None:
                 reasons["turned_invalid"] = reasons.get("turned_invalid", 0) + 1
                 continue
@@ -386,7 +459,7 @@ class GraspPipeline:
             plan.q_pregrasp, plan.q_grasp = why
             return plan
         plan.decline_reason = NO_REACHABLE_GRASP
-        plan.detail = (f"{len(ranked)} of {len(self.candidates)} candidates approach from above "
+        plan.detail = (f"{len(ranked)} of {len(candidates)} candidates approach from above "
                        f"clear of the table; tried {plan.tried}; rejected: {reasons or 'none'}")
         return plan
 

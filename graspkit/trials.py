@@ -6,8 +6,10 @@ One trial (:func:`run_trial`), for a given object, seed and pose source:
 1. a :class:`sim_scenes.scene.TabletopScene` is built with the target among distractors (the
    table surface is z = 0); the Panda stands on the table 0.5 m behind the target; a target
    spot is chosen on free table within reach and marked;
-2. the robot's camera renders a full-frame RGB-D view with the target mask (depth noise on);
-3. :class:`graspkit.pipeline.GraspPipeline` (built once per object from its reference views)
+2. the robot's camera renders a full-frame RGB-D view with the target mask (depth noise on),
+   moving to another viewpoint (up to ``camera_tries``) when the target is hidden;
+3. :class:`graspkit.pipeline.GraspPipeline` (built once per object from its reference views,
+   taken at sim_scenes' registration station in two sessions with different resting poses)
    estimates the pose with the pose source and picks a reachable, collision-free grasp;
 4. :class:`graspkit.execution.Executor` runs it and judges pick and place.
 
@@ -27,6 +29,7 @@ import numpy as np
 import pybullet as p
 
 from coordar.errors import InputError
+from coordar.geometry.camera import intrinsics_from_fov
 from coordar.geometry.transforms import (
     look_at, make_transform, rotation_angle, translation_distance,
 )
@@ -69,7 +72,7 @@ class TrialConfig:
 
     refs: int = 8
     ref_size_px: tuple[int, int] = (320, 240)
-    ref_sessions: int = 2
+    ref_sessions: int = 4
     camera_size_px: tuple[int, int] = (320, 240)
     camera_fov_deg: float = 50.0
     camera_distance_m: tuple[float, float] = (0.45, 0.65)
@@ -112,7 +115,7 @@ class TrialRecord:
 
 # ------------------------------------------------------------------------------ references
 def render_references(record, k: int, size_px: tuple[int, int], seed: int,
-                      sessions: int = 2) -> list[RGBDView]:
+                      sessions: int = 4) -> list[RGBDView]:
     """``k`` reference views of ``record`` from sim_scenes' registration station (object alone
     on a plain surface, cameras over the upper hemisphere), ``size_px`` = (W, H).
 
@@ -143,11 +146,6 @@ class TrialWorld:
     T_world_cam: np.ndarray
     K: np.ndarray
     spot_body: int
-
-
-def camera_intrinsics(width: int, height: int, fov_y_deg: float) -> np.ndarray:
-    f = height / (2.0 * np.tan(np.deg2rad(fov_y_deg) / 2.0))
-    return np.array([[f, 0.0, (width - 1) / 2.0], [0.0, f, (height - 1) / 2.0], [0.0, 0.0, 1.0]])
 
 
 def build_world(record, pool: Sequence, rng: np.random.Generator, config: TrialConfig) -> TrialWorld:
@@ -190,7 +188,7 @@ def build_world(record, pool: Sequence, rng: np.random.Generator, config: TrialC
     spot_body = p.createMultiBody(0, -1, vis, basePosition=[spot[0], spot[1], 0.0005],
                                   physicsClientId=scene.client)
     width, height = config.camera_size_px
-    K = camera_intrinsics(width, height, config.camera_fov_deg)
+    K = intrinsics_from_fov(width, height, config.camera_fov_deg)  # exact for the renderer
     return TrialWorld(scene, robot, spot, np.eye(4), K, spot_body)
 
 
@@ -254,11 +252,11 @@ class ObjectPlanner:
         refs, pipelines = self._cache[record.name]
         if source not in pipelines:
             first = next(iter(pipelines.values()), None)
-            pipe = GraspPipeline(refs, self.estimators[source], self.kin,
-                                 config=self.config.pipeline)
-            if first is not None:  # same references, same candidates
-                pipe.cloud, pipe.candidates = first.cloud, first.candidates
-            pipelines[source] = pipe
+            if first is None:
+                pipelines[source] = GraspPipeline(refs, self.estimators[source], self.kin,
+                                                  config=self.config.pipeline)
+            else:  # same references, same candidates
+                pipelines[source] = first.with_estimator(self.estimators[source])
         return pipelines[source]
 
 

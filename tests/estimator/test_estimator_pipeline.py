@@ -50,3 +50,13 @@ def test_bad_arguments(views):
         est.estimate(query, [])
     with pytest.raises(InputError, match="query"):
         est.estimate("query.npz", refs)
+
+
+def test_gated_icp_keeps_an_exact_pose_exact(views):
+    refs, query, T_gt = views
+    net = GroundTruthRocNet(resolution=64)
+    net.set_ground_truth(T_gt, [refs[0].T_cam_obj])
+    est = PoseEstimator(net).with_config(refine_icp=True).estimate(query, refs[0])
+    assert np.linalg.norm(est.T_cam_obj[:3, 3] - T_gt[:3, 3]) < 2e-3
+    assert np.rad2deg(rotation_angle(est.T_cam_obj, T_gt)) < 1.0
+    assert est.confidence > 0.3  # a correct pose explains the query

@@ -102,3 +102,36 @@ def test_inputs_are_validated():
         fuse_reference_points([replace(view, T_cam_obj=None)])
     with pytest.raises(InputError, match="cloud"):
         synthesize_grasps(FusedCloud(np.zeros((3, 3)), np.ones((3, 3))))
+
+
+def test_evaluate_grasp_round_trip_and_turning(box_cloud):
+    """Re-evaluating a candidate at its own approach reproduces it; turning it about the
+    closing axis keeps the closing axis and the width on a box."""
+    from graspkit.grasps import evaluate_grasp, turned_toward
+
+    g = synthesize_grasps(box_cloud, GraspConfig(seeds=60))[0]
+    same = evaluate_grasp(box_cloud, g, g.T_obj_grip[:3, 2])
+    np.testing.assert_allclose(same.T_obj_grip, g.T_obj_grip, atol=1e-9)
+    assert same.width_m == pytest.approx(g.width_m)
+    z_new = turned_toward(g, g.T_obj_grip[:3, 0], np.deg2rad(10.0))
+    assert np.degrees(np.arccos(np.clip(z_new @ g.T_obj_grip[:3, 2], -1, 1))) == \
+        pytest.approx(10.0, abs=1e-6)
+    turned = evaluate_grasp(box_cloud, g, z_new)
+    assert turned is not None
+    np.testing.assert_allclose(turned.T_obj_grip[:3, 1], g.T_obj_grip[:3, 1], atol=1e-9)
+    assert abs(turned.width_m - g.width_m) < 0.004
+
+
+def test_normal_space_sampling_favours_small_faces():
+    """A flat 6 x 4 x 1 cm box: its rim is a small share of the points but gets a fair share
+    of the seeds, so top-down grasps (closing across the rim) are found."""
+    from graspkit.grasps import normal_space_sample
+
+    cloud = fuse_reference_points(reference_views((0.03, 0.02, 0.005)))
+    rim = np.abs(cloud.normals[:, 2]) < 0.5
+    picked = normal_space_sample(cloud.normals, 60, np.random.default_rng(0))
+    assert len(set(picked.tolist())) == 60
+    assert rim[picked].mean() > 1.5 * rim.mean()
+    grasps = synthesize_grasps(cloud)
+    top_down = [g for g in grasps if abs(g.T_obj_grip[2, 2]) > 0.9]
+    assert top_down and all(abs(g.T_obj_grip[2, 1]) < 0.3 for g in top_down)

@@ -79,6 +79,21 @@ def test_frame_jacobian_matches_finite_differences(kin, reference):
         np.testing.assert_allclose(J, J_fd, atol=1e-5)
 
 
+def test_ik_task_jacobian_matches_finite_differences(kin):
+    """The Jacobian the DLS step uses is the derivative of the IK's SE(3) log error."""
+    rng = np.random.default_rng(5)
+    eps = 1e-7
+    for _ in range(5):
+        q = kin.random_q(rng)
+        T_target = kin.forward(kin.random_q(rng))
+        J = kin.pose_error_jacobian(q, T_target)
+        e0 = kin.pose_error(q, T_target)
+        J_fd = np.stack([(kin.pose_error(q + eps * np.eye(7)[k], T_target) - e0) / eps
+                         for k in range(7)], axis=1)
+        np.testing.assert_allclose(J, J_fd, atol=2e-5)
+    assert np.allclose(kin.pose_error(q, kin.forward(q)), 0.0, atol=1e-12)
+
+
 def test_ik_reaches_sampled_reachable_targets_within_1mm(kin):
     rng = np.random.default_rng(3)
     failures, worst = 0, 0.0

@@ -120,3 +120,40 @@ def test_pipeline_validates_inputs(box_refs, kin):
     from dataclasses import replace
     with pytest.raises(InputError, match="T_world_cam"):
         pipeline.plan(replace(box_refs[0], T_world_cam=None))
+
+
+def test_wrong_pose_closes_on_air_and_is_counted_as_missed_grasp(box_world, box_refs, kin):
+    """A pose 8 cm off: the plan is made for where the box is believed to be, the fingers close
+    on nothing, and the executor reports ``missed_grasp`` instead of crashing."""
+    from graspkit.execution import MISSED_GRASP
+
+    T_shift = make_transform(np.eye(3), [0.0, 0.08, 0.0])
+
+    def off_by_8cm(q, refs):
+        T_cam_obj = np.linalg.inv(q.T_world_cam) @ T_shift @ q.T_world_cam @ q.T_cam_obj
+        return PoseEstimate(T_cam_obj=T_cam_obj, reference_index=0, confidence=0.9,
+                            inlier_ratio=0.9)
+
+    pipeline = GraspPipeline(box_refs, off_by_8cm, kin, T_world_base=ROBOT_BASE,
+                             support_height_m=0.0)
+    plan = pipeline.plan(box_world.query(), q_current=box_world.robot.arm_q())
+    assert plan.ok, plan.detail
+    result = Executor(box_world.robot, kin).execute(
+        plan.T_world_grip, plan.opening_m, box_world.box, np.array([0.05, -0.25]),
+        object_center_world=plan.object_center_world, q_pregrasp=plan.q_pregrasp,
+        preshape_m=plan.preshape_m)
+    assert result.failure == MISSED_GRASP and not result.picked
+
+
+def test_diverse_skips_near_duplicates():
+    from graspkit.pipeline import diverse
+
+    T = make_transform(np.diag([1.0, -1.0, -1.0]), [0.4, 0.0, 0.05])
+    near = T.copy()
+    near[0, 3] += 0.002
+    far = T.copy()
+    far[0, 3] += 0.05
+    ranked = [(0.9, T, None), (0.8, near, None), (0.7, far, None)]
+    kept = diverse(ranked, 10)
+    assert [k[0] for k in kept] == [0.9, 0.7]
+    assert len(diverse(ranked, 1)) == 1

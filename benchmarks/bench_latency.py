@@ -1,0 +1,64 @@
+"""Latency of the estimator on this machine: batch 1, one query-reference pair, no file I/O.
+
+Prints the median over repeats of: the network at 1 and 16 generation steps, the pose solve
+(RANSAC-Umeyama on the predicted ROC map), and a whole single-reference ``estimate`` call.
+
+    python benchmarks/bench_latency.py [--checkpoint PATH] [--threads 2] [--repeats 20]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+import torch
+
+
+def median_ms(fn, repeats: int) -> float:
+    fn()  # warm-up
+    times = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        fn()
+        times.append((time.perf_counter() - t) * 1e3)
+    return float(np.median(times))
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--checkpoint", default=None, help="default: the shipped checkpoint")
+    parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument("--repeats", type=int, default=20)
+    args = parser.parse_args()
+    torch.set_num_threads(args.threads)
+
+    from coordar.checkpoint import checkpoint_paths
+    from coordar.estimator import SHIPPED_CHECKPOINT, PoseEstimator
+    from sim_scenes import build_scene, camera_intrinsics, library, orbit_pose
+    from sim_scenes.station import capture_references
+
+    record = next(r for r in library("test").objects if r.name == "duck")
+    ref = capture_references(record, k=1, seed=0)[0]
+    scene = build_scene(record, seed=1)
+    K = camera_intrinsics(640, 480, 45.0)
+    query = scene.view(orbit_pose(scene.target_center(), 0.45, 0.7, 0.8), K, 640, 480)
+    scene.close()
+
+    est = PoseEstimator.from_pretrained(args.checkpoint)
+    weights = checkpoint_paths(args.checkpoint or SHIPPED_CHECKPOINT)[0]
+    print(f"checkpoint {weights} ({weights.stat().st_size / 1e6:.1f} MB), "
+          f"{args.threads} threads, median of {args.repeats}")
+    q, r = est.crop(query), est.crop(ref)
+    for steps in (1, 4, 16):
+        ms = median_ms(lambda: est.net.predict_views([r], [q], steps=steps), args.repeats)
+        print(f"network, {steps:2d} step(s): {ms:7.1f} ms")
+    pred = est.predict(query, [ref])[0]
+    print(f"pose solve (RANSAC):   {median_ms(lambda: est.solve(pred, ref, query), args.repeats):7.1f} ms")
+    print(f"estimate(), 1 step:    {median_ms(lambda: est.estimate(query, ref), args.repeats):7.1f} ms")
+    est4 = est.with_config(steps=16)
+    print(f"estimate(), 16 steps:  {median_ms(lambda: est4.estimate(query, ref), args.repeats):7.1f} ms")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,123 @@
+"""``coordar demo`` and ``coordar track`` end to end in their reduced modes, with a tiny
+untrained checkpoint: they run, write every picture and the report keys (accuracy is not
+checked; the ground-truth run checks the grasp path)."""
+
+from __future__ import annotations
+
+import json
+
+import cv2
+import numpy as np
+import pytest
+import torch
+
+from coordar.cli import main
+from coordar.commands import demo, track
+from coordar.nn.model import CoordARConfig, CoordARNet
+
+
+@pytest.fixture(scope="module")
+def tiny_checkpoint(tmp_path_factory) -> str:
+    torch.manual_seed(0)
+    path = tmp_path_factory.mktemp("ckpt") / "tiny"
+    CoordARNet(CoordARConfig.tiny()).save(path)
+    return str(path)
+
+
+def _check_pictures(out, names):
+    for name in names:
+        img = cv2.imread(str(out / name))
+        assert img is not None and img.shape[0] > 50 and img.shape[1] > 50, name
+
+
+def test_demo_quick_writes_pictures_and_report(tiny_checkpoint, tmp_path, capsys):
+    out = tmp_path / "demo"
+    assert main(["demo", "--quick", "--checkpoint", tiny_checkpoint, "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    for words in ("[1/6]", "[6/6]", "Result", "pose:", "grasp:", "timings:"):
+        assert words in printed
+    _check_pictures(out, demo.PICTURES)
+    report = json.loads((out / "report.json").read_text())
+    assert set(demo.REPORT_KEYS) <= set(report)
+    assert report["refs"] == 4 and report["object"]["name"] == "duck"
+    assert set(report["pictures"]) == {p[:-4] for p in demo.PICTURES}
+    pose, grasp = report["pose"], report["grasp"]
+    assert {"rot_err_deg", "trans_err_mm", "add_m", "add_over_diameter",
+            "T_cam_obj_gt"} <= set(pose)
+    assert {"planned", "decline_reason", "picked", "placed", "success"} <= set(grasp)
+    if pose["T_cam_obj_est"] is not None:
+        hyps = report["selection"]["hypotheses"]
+        assert len(hyps) >= 1 and all(np.isfinite(h["score"]) for h in hyps)
+
+
+def test_demo_with_the_true_pose_picks_and_places(tiny_checkpoint, tmp_path, monkeypatch):
+    """The grasp half of the demo on its own: the network's answer replaced by the truth."""
+    import graspkit.trials
+    from coordar.estimator import PoseEstimator
+
+    truth = {}
+    capture = graspkit.trials.capture_query
+
+    def capture_and_remember(*args, **kwargs):
+        view = capture(*args, **kwargs)
+        truth["T"] = view.T_cam_obj
+        return view
+
+    estimate = PoseEstimator.estimate
+
+    def true_estimate(self, query, references, selector="miou", ground_truth=None):
+        assert query.T_cam_obj is None  # the demo never lets the estimator see the truth
+        result = estimate(self, query, references, selector)
+        result.T_cam_obj, result.confidence = truth["T"], 1.0
+        return result
+
+    monkeypatch.setattr(graspkit.trials, "capture_query", capture_and_remember)
+    monkeypatch.setattr(PoseEstimator, "estimate", true_estimate)
+    out = tmp_path / "demo_gt"
+    assert main(["demo", "--quick", "--checkpoint", tiny_checkpoint, "--out", str(out)]) == 0
+    report = json.loads((out / "report.json").read_text())
+    assert report["pose"]["rot_err_deg"] < 1e-3 and report["pose"]["correct_at_0.1d"]
+    assert report["grasp"]["planned"] and report["grasp"]["success"], report["grasp"]
+    grasp_png = cv2.imread(str(out / "grasp.png"))
+    assert grasp_png.shape[1] > 2 * 600  # planned grasp and the scene after, side by side
+
+
+def test_demo_without_a_checkpoint_says_what_to_do(tmp_path, capsys):
+    missing = str(tmp_path / "nothing_here")
+    assert main(["demo", "--quick", "--checkpoint", missing, "--out", str(tmp_path)]) == 2
+    assert "--checkpoint" in capsys.readouterr().err
+
+
+def test_track_quick_writes_plot_and_json(tiny_checkpoint, tmp_path, capsys):
+    out = tmp_path / "track"
+    assert main(["track", "--quick", "--checkpoint", tiny_checkpoint, "--out", str(out)]) == 0
+    assert "ADD AUC" in capsys.readouterr().out
+    _check_pictures(out, ["errors.png", "frames.png"])
+    report = json.loads((out / "track.json").read_text())
+    assert set(track.REPORT_KEYS) <= set(report)
+    assert len(report["per_frame"]) == report["frames"] - 1 == 3
+    assert {"auc_add", "auc_adds", "add_recall", "adds_recall"} <= set(report["summary"])
+    angles = [f["angle_from_reference_deg"] for f in report["per_frame"]]
+    assert angles == sorted(angles)  # the camera moves steadily away from the reference
+
+
+def test_demo_reports_a_failed_estimate_and_still_draws(tiny_checkpoint, tmp_path, monkeypatch):
+    from coordar.errors import EstimationError
+    from coordar.estimator import PoseEstimator
+
+    def refuse(self, query, references, selector="miou", ground_truth=None):
+        raise EstimationError("no reference gave a pose hypothesis")
+
+    monkeypatch.setattr(PoseEstimator, "estimate", refuse)
+    out = tmp_path / "demo_fail"
+    assert main(["demo", "--quick", "--checkpoint", tiny_checkpoint, "--out", str(out)]) == 0
+    report = json.loads((out / "report.json").read_text())
+    assert report["pose"]["T_cam_obj_est"] is None
+    assert "no reference" in report["selection"]["error"]
+    assert report["grasp"]["decline_reason"] == "no_pose" and not report["grasp"]["success"]
+    _check_pictures(out, demo.PICTURES)
+
+
+def test_demo_unknown_object(tmp_path, capsys):
+    assert main(["demo", "--object", "no-such-thing", "--out", str(tmp_path)]) == 2
+    assert "duck" in capsys.readouterr().err
