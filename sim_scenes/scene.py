@@ -72,7 +72,9 @@ def _visual_data(record: ObjectRecord, texture_px: int) -> _VisualData:
     ``createVisualShape(vertices=...)`` keeps a reference to every list it is given (memory
     grows with each body); a file is parsed in C++ and nothing leaks.
     """
-    key = f"{record.name}|{record.texture}|{texture_px}"
+    # keyed by what defines the visual (two folders may both hold a "box.obj")
+    key = repr((record.mesh_path, tuple(record.mesh_scale), record.texture, record.texture_seed,
+                texture_px))
     data = _VISUAL_CACHE.get(key)
     if data is not None:
         return data
