@@ -44,6 +44,7 @@ class EstimatorConfig:
             (``coordar.selection.consistency_score``; NOTES.md: raw ICP helps small rotations and
             hurts large ones, so it needs a gate).
         min_mask_prob: pixels whose decoded mask probability is below this are not used.
+        selector: default selector among references (``coordar.selection.SELECTORS``).
     """
 
     padding: float = 1.4
@@ -55,6 +56,7 @@ class EstimatorConfig:
     ransac: RansacConfig = field(default_factory=RansacConfig)
     refine_icp: bool = False
     min_mask_prob: float = 0.5
+    selector: str = "miou"
 
 
 @dataclass
@@ -151,7 +153,7 @@ class PoseEstimator:
 
     # --- step 5: several references -------------------------------------------------------
     def estimate(self, query: RGBDView, references: RGBDView | list[RGBDView],
-                 selector: str = "miou",
+                 selector: str | None = None,
                  ground_truth: tuple[np.ndarray, np.ndarray] | None = None) -> PoseEstimate:
         """Estimate ``T_cam_obj`` of the object in ``query`` from posed references.
 
@@ -159,7 +161,7 @@ class PoseEstimator:
             query: the query view (its ``T_cam_obj`` is ignored).
             references: one view or a list; each needs ``T_cam_obj``.
             selector: ``miou`` (the paper's) | ``fused`` | ``confidence`` | ``miou+confidence``
-                | ``oracle``.
+                | ``oracle``; None takes ``config.selector``.
             ground_truth: ``(T_cam_obj_gt, model_points)`` for the ``oracle`` selector only.
 
         Returns:
@@ -173,6 +175,7 @@ class PoseEstimator:
         refs = [references] if isinstance(references, RGBDView) else list(references)
         if not refs:
             raise InputError("references: need at least one reference view")
+        selector = self.config.selector if selector is None else selector
         skipped: dict[int, str] = {}
         usable = []
         for i, r in enumerate(refs):

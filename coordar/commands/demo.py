@@ -8,7 +8,7 @@ What it does, in order (everything seeded by ``--seed``):
 2. places it on a cluttered table in front of a Panda and takes the robot camera's RGB-D frame
    and the target mask (depth-sensor noise on);
 3. estimates the pose from every reference with the checkpoint and keeps the best by the
-   ``miou`` selector;
+   estimator's default selector (``EstimatorConfig.selector``);
 4. plans a grasp from the estimate (graspkit) and executes the pick-and-place in PyBullet;
 5. prints a report (pose error against the simulator's ground truth, selected reference and all
    scores, grasp outcome, timings) and writes pictures and ``report.json`` under ``--out``.
@@ -181,10 +181,10 @@ def run(args: argparse.Namespace) -> int:
                   f"pixels in a {query.shape[1]}x{query.shape[0]} frame")
 
         prog.start("estimate", f"estimating the pose from each of the {len(references)} "
-                   "references, selecting with miou")
+                   f"references, selecting with {est.config.selector}")
         estimate, est_error = None, None
         try:
-            estimate = est.estimate(query_est, references, selector="miou")
+            estimate = est.estimate(query_est, references)
         except ValueError as exc:  # EstimationError, or an InputError about the views
             est_error = exc
         prog.done("no pose: " + str(est_error) if estimate is None else
@@ -221,7 +221,8 @@ def run(args: argparse.Namespace) -> int:
         prog.start("pictures", "writing the report and pictures")
         points = load_model_points(record, 2048)
         pose = _pose_report(estimate, T_gt, points, record)
-        selection = _selection_report(estimate, est_error, T_gt, points, record)
+        selection = _selection_report(estimate, est_error, T_gt, points, record,
+                                      est.config.selector)
         pictures = _write_pictures(args.out, est, query, references, estimate, T_gt, points,
                                    plan, grasp, grasp_img, after_img, trace_steps)
         prog.done(f"{len(pictures)} pictures")
@@ -237,7 +238,7 @@ def run(args: argparse.Namespace) -> int:
         "checkpoint": args.checkpoint or "shipped (coordar/checkpoints/coordar_small)",
         "estimator": {"steps": est.config.steps, "schedule": est.config.schedule,
                       "order": est.config.order, "temperature": est.config.temperature,
-                      "selector": "miou", "timing_ms": None if estimate is None else
+                      "selector": est.config.selector, "timing_ms": None if estimate is None else
                       {k: round(v, 1) for k, v in estimate.timing_ms.items()},
                       "trace_steps": trace_steps},
         "pose": pose,
@@ -282,15 +283,15 @@ def _pose_report(estimate, T_gt, points, record) -> dict:
     return out
 
 
-def _selection_report(estimate, error, T_gt, points, record) -> dict:
-    """Every hypothesis with its miou score and its true error (what an oracle would pick)."""
+def _selection_report(estimate, error, T_gt, points, record, selector: str) -> dict:
+    """Every hypothesis with its selection score and its true error (what an oracle would pick)."""
     import numpy as np
 
     from coordar.geometry.transforms import rotation_angle
     from coordar.metrics import add
 
     if estimate is None:
-        return {"selector": "miou", "reference_index": None, "confidence": None,
+        return {"selector": selector, "reference_index": None, "confidence": None,
                 "hypotheses": [], "skipped": {}, "error": str(error)}
     hyps = []
     for h in estimate.hypotheses:
@@ -301,7 +302,7 @@ def _selection_report(estimate, error, T_gt, points, record) -> dict:
                      "rot_err_deg": round(float(np.rad2deg(rotation_angle(h.T_cam_obj, T_gt))), 2),
                      "add_over_diameter": round(float(a / record.diameter_m), 4)})
     best = min(hyps, key=lambda h: h["add_over_diameter"])["reference_index"] if hyps else None
-    return {"selector": "miou", "reference_index": estimate.reference_index,
+    return {"selector": selector, "reference_index": estimate.reference_index,
             "confidence": round(float(estimate.confidence), 4),
             "oracle_reference_index": best, "hypotheses": hyps,
             "skipped": {str(k): v for k, v in estimate.skipped.items()}, "error": None}
@@ -343,7 +344,7 @@ def _print_report(r: dict) -> None:
               f"{pose['trans_err_mm']:.1f} mm, ADD {pose['add_over_diameter']:.3f} d "
               f"({1e3 * pose['add_m']:.1f} mm) -> {verdict} at 0.1 d")
         scores = ", ".join(f"{h['reference_index']}: {h['score']:.3f}" for h in sel["hypotheses"])
-        print(f"  selection: reference {sel['reference_index']} of {r['refs']} (miou scores "
+        print(f"  selection: reference {sel['reference_index']} of {r['refs']} ({sel['selector']} scores "
               f"{scores}); confidence {sel['confidence']:.2f}; the best in hindsight was "
               f"reference {sel['oracle_reference_index']}")
     print(f"  grasp:     {_grasp_line(g)}")
@@ -418,7 +419,7 @@ def _write_pictures(out_dir, est, query, references, estimate, T_gt, points, pla
             t = t.copy()
             t[:4], t[-4:], t[:, :4], t[:, -4:] = viz.PRED_COLOR, viz.PRED_COLOR, viz.PRED_COLOR, \
                 viz.PRED_COLOR
-        label = f"ref {i}: " + (f"miou {scores[i]:.3f}" if i in scores else "no hypothesis")
+        label = f"ref {i}: " + (f"score {scores[i]:.3f}" if i in scores else "no hypothesis")
         thumbs.append(viz.caption(t, [label, "selected" if i == chosen else ""]))
     paths["references"] = viz.save_png(os.path.join(out_dir, "references.png"),
                                        viz.grid(thumbs, cols=min(4, len(thumbs))))
