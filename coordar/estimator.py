@@ -56,7 +56,7 @@ class EstimatorConfig:
     ransac: RansacConfig = field(default_factory=RansacConfig)
     refine_icp: bool = False
     min_mask_prob: float = 0.5
-    selector: str = "miou"
+    selector: str = "fused"
 
 
 @dataclass

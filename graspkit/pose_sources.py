@@ -56,7 +56,7 @@ def _coordar_factory():
             f"coordar: coordar.estimator.PoseEstimator is not available ({exc}); or register "
             "a factory with graspkit.pose_sources.register_pose_source")
     try:
-        return PoseEstimator.from_pretrained()  # the shipped checkpoint, mIoU selector
+        return PoseEstimator.from_pretrained()  # the shipped checkpoint, its default selector
     except Exception as exc:  # a missing or broken checkpoint is reported, not raised raw
         raise PoseSourceUnavailable(f"coordar: could not load the shipped checkpoint: {exc}")
 

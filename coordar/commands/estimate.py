@@ -16,9 +16,9 @@ import argparse
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--query", required=True, help="query view .npz")
     parser.add_argument("--refs", required=True, nargs="+", help="reference view .npz files")
-    parser.add_argument("--selector", default="miou",
+    parser.add_argument("--selector", default="fused",
                         choices=["miou", "fused", "confidence", "miou+confidence"],
-                        help="how to choose among references (default miou)")
+                        help="how to choose among references (default fused)")
     parser.add_argument("--steps", type=int, default=1, help="generation steps (default 1)")
     parser.add_argument("--icp", action="store_true", help="gated ICP refinement")
     parser.add_argument("--checkpoint", default=None,
