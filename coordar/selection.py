@@ -62,17 +62,24 @@ def reference_points_in_object(reference: RGBDView, max_points: int = 4000,
     return transform_points(invert(reference.T_cam_obj), points)
 
 
-def reprojection_iou(points_obj: np.ndarray, T_cam_obj: np.ndarray, query: RGBDView,
-                     splat_px: int, occlusion_tol_m: float) -> float:
-    """IoU between the query mask and object points rendered through ``T_cam_obj``."""
+def _render_overlap(points_obj: np.ndarray, T_cam_obj: np.ndarray, query: RGBDView,
+                    splat_px: int, occlusion_tol_m: float):
+    """Rendered depth of the points in the query, and the intersection and union with its mask.
+
+    Query pixels whose observed depth lies clearly in front of the rendering are hidden by
+    something else in the query: they can neither support nor contradict the hypothesis.
+    """
     rendered = render_point_depth(transform_points(T_cam_obj, points_obj), query.K,
                                   query.shape, splat_px)
     drawn = rendered > 0
-    # query pixels whose observed depth lies clearly in front of the rendering are hidden by
-    # something else in the query: they can neither support nor contradict the hypothesis
     occluded = drawn & ~query.mask & (query.depth > 0) & (query.depth < rendered - occlusion_tol_m)
-    union = (drawn | query.mask) & ~occluded
-    inter = drawn & query.mask
+    return rendered, drawn & query.mask, (drawn | query.mask) & ~occluded
+
+
+def reprojection_iou(points_obj: np.ndarray, T_cam_obj: np.ndarray, query: RGBDView,
+                     splat_px: int, occlusion_tol_m: float) -> float:
+    """IoU between the query mask and object points rendered through ``T_cam_obj``."""
+    _, inter, union = _render_overlap(points_obj, T_cam_obj, query, splat_px, occlusion_tol_m)
     return float(inter.sum() / max(union.sum(), 1))
 
 
@@ -108,12 +115,8 @@ def consistency_score(points_obj: np.ndarray, T_cam_obj: np.ndarray, query: RGBD
                       splat_px: int, depth_tol_m: float, occlusion_tol_m: float = 0.01
                       ) -> float:
     """Silhouette IoU x depth agreement of object points rendered through ``T_cam_obj``."""
-    rendered = render_point_depth(transform_points(T_cam_obj, points_obj), query.K,
-                                  query.shape, splat_px)
-    drawn = rendered > 0
-    occluded = drawn & ~query.mask & (query.depth > 0) & (query.depth < rendered - occlusion_tol_m)
-    union = (drawn | query.mask) & ~occluded
-    inter = drawn & query.mask
+    rendered, inter, union = _render_overlap(points_obj, T_cam_obj, query, splat_px,
+                                             occlusion_tol_m)
     iou = inter.sum() / max(union.sum(), 1)
     both = inter & (query.depth > 0)
     agree = (np.abs(rendered[both] - query.depth[both]) < depth_tol_m).mean() if both.any() else 0.0
