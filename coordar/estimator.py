@@ -54,7 +54,7 @@ class EstimatorConfig:
     temperature: float = 0.0
     seed: int = 0
     ransac: RansacConfig = field(default_factory=RansacConfig)
-    refine_icp: bool = False
+    refine_icp: bool = True
     min_mask_prob: float = 0.5
     selector: str = "fused"
 

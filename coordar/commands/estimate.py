@@ -20,7 +20,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         choices=["miou", "fused", "confidence", "miou+confidence"],
                         help="how to choose among references (default fused)")
     parser.add_argument("--steps", type=int, default=1, help="generation steps (default 1)")
-    parser.add_argument("--icp", action="store_true", help="gated ICP refinement")
+    parser.add_argument("--no-icp", action="store_true",
+                        help="skip the gated ICP refinement (on by default)")
     parser.add_argument("--checkpoint", default=None,
                         help="checkpoint name (default: the shipped one)")
     parser.add_argument("--out", default=None, help="write the result as JSON here")
@@ -36,7 +37,7 @@ def run(args: argparse.Namespace) -> int:
 
     query = RGBDView.load(args.query)
     refs = [RGBDView.load(p) for p in args.refs]
-    est = PoseEstimator.from_pretrained(args.checkpoint, steps=args.steps, refine_icp=args.icp)
+    est = PoseEstimator.from_pretrained(args.checkpoint, steps=args.steps, refine_icp=not args.no_icp)
     result = est.estimate(query, refs, selector=args.selector)
     report = {
         "T_cam_obj": np.round(result.T_cam_obj, 6).tolist(),
