@@ -149,7 +149,7 @@ class PoseEstimator:
         before, after = fused_scores(
             [Hypothesis(sol.T_query_obj, 0, 0, 0), Hypothesis(refined.T_query_obj, 0, 0, 0)],
             query, [reference])
-        return refined if after >= before else sol
+        return refined if after > before else sol
 
     # --- step 5: several references -------------------------------------------------------
     def estimate(self, query: RGBDView, references: RGBDView | list[RGBDView],

@@ -23,7 +23,8 @@ def test_gt_roc_network_recovers_pose_through_crops(views):
     refs, query, T_gt = views
     net = GroundTruthRocNet(resolution=64)
     net.set_ground_truth(T_gt, [r.T_cam_obj for r in refs])
-    est = PoseEstimator(net).estimate(query, refs, selector="miou")
+    # the plumbing alone (no ICP): an exact ROC map must give the exact pose
+    est = PoseEstimator(net).with_config(refine_icp=False).estimate(query, refs, selector="miou")
     assert np.linalg.norm(est.T_cam_obj[:3, 3] - T_gt[:3, 3]) < 1e-3
     assert np.rad2deg(rotation_angle(est.T_cam_obj, T_gt)) < 0.5
     assert len(est.hypotheses) == 3 and all(np.isfinite(h.score) for h in est.hypotheses)
