@@ -303,7 +303,8 @@ def build_methods(args: argparse.Namespace):
         {n for n in ablation_names if ablation_names.count(n) > 1})
     if clash:
         raise InputError(f"--ablation: name(s) {sorted(clash)} are taken")
-    base_cfg = EstimatorConfig(seed=args.seed)
+    # ceilings and ablations are solved by RANSAC alone, like the plain ``coordar`` rows
+    base_cfg = EstimatorConfig(seed=args.seed, refine_icp=False)
     needs_net = any(m in args.methods for m in ("coordar", "coordar+icp", "tokenizer-oracle"))
     main = (PoseEstimator.from_pretrained(args.checkpoint, device=args.device, seed=args.seed)
             if needs_net else None)
@@ -330,7 +331,7 @@ def build_methods(args: argparse.Namespace):
     for name, path in args.ablation:
         est = PoseEstimator.from_pretrained(path, device=args.device, seed=args.seed)
         for s in args.steps:
-            runners.append(MethodRunner(name, est.with_config(steps=s), steps=s))
+            runners.append(MethodRunner(name, est.with_config(steps=s, refine_icp=False), steps=s))
     return runners
 
 

@@ -71,7 +71,8 @@ def test_case_refuses_a_query_that_carries_its_answer(case):
 
 def test_gt_roc_runner_fills_every_variant_with_exact_poses(case):
     net = GroundTruthRocNet(resolution=64)
-    runner = MethodRunner("gt-roc", PoseEstimator(net), ground_truth_net=net)
+    runner = MethodRunner("gt-roc", PoseEstimator(net).with_config(refine_icp=False),
+                          ground_truth_net=net)
     assert [v.selector for v in runner.variants(2)] == [
         "single", "miou", "fused", "confidence", "miou+confidence", "oracle"]
     assert [v.refs for v in runner.variants(1)] == [1]
