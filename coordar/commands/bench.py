@@ -34,6 +34,8 @@ Outputs: ``OUT/results.json``, ``OUT/results.md``, ``OUT/recall_vs_threshold.png
 from __future__ import annotations
 
 import argparse
+
+from coordar.commands._shared import load_library, positive_int
 import sys
 
 METHODS = ("coordar", "coordar+icp", "o3d", "tokenizer-oracle", "gt-roc")
@@ -63,14 +65,6 @@ def _on_off(text: str) -> bool:
     return text == "on"
 
 
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {value}")
-    return value
 
 
 def _fraction(text: str) -> float:
@@ -91,9 +85,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--objects", required=True,
                         help="'test' (held-out pybullet_data objects) or a folder of OBJ/STL/URDF")
     parser.add_argument("--mm", action="store_true", help="external meshes are in millimetres")
-    parser.add_argument("--pairs", type=_positive_int, required=True,
+    parser.add_argument("--pairs", type=positive_int, required=True,
                         help="number of query cases")
-    parser.add_argument("--refs", type=_positive_int, default=1,
+    parser.add_argument("--refs", type=positive_int, default=1,
                         help="references per case, K (K > 1 adds the K-reference rows with each "
                              "selector)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the cases and estimators")
@@ -115,8 +109,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="probability that a query gets an occluder in front of the object")
     parser.add_argument("--min-visib", type=_fraction, default=0.3,
                         help="fewest visible fraction of the query object")
-    parser.add_argument("--width", type=_positive_int, default=640, help="image width (px)")
-    parser.add_argument("--height", type=_positive_int, default=480, help="image height (px)")
+    parser.add_argument("--width", type=positive_int, default=640, help="image width (px)")
+    parser.add_argument("--height", type=positive_int, default=480, help="image height (px)")
     parser.add_argument("--fov", type=float, default=45.0, help="vertical field of view (deg)")
     parser.add_argument("--device", default="cpu", help="torch device of the networks")
     parser.add_argument("--gallery", type=int, default=5,
@@ -379,15 +373,8 @@ def run(args: argparse.Namespace) -> int:
               file=sys.stderr)
         return 2
     args.methods = list(dict.fromkeys(args.methods))
-    try:
-        lib = library(args.objects, millimetres=args.mm)
-    except CoordARError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    for path, reason in lib.skipped.items():
-        print(f"skipped {path}: {reason}", file=sys.stderr)
-    if len(lib) == 0:
-        print(f"error: no loadable objects in {args.objects}", file=sys.stderr)
+    lib = load_library(args.objects, millimetres=args.mm)
+    if lib is None:
         return 2
     try:
         methods = build_methods(args)

@@ -28,6 +28,8 @@ Example::
 from __future__ import annotations
 
 import argparse
+
+from coordar.commands._shared import positive_int
 import sys
 import time
 
@@ -38,20 +40,12 @@ REPORT_KEYS = ("object", "seed", "refs", "checkpoint", "estimator", "pose", "sel
 PICTURES = ("query_poses.png", "references.png", "roc_maps.png", "token_steps.png", "grasp.png")
 
 
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {value}")
-    return value
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", default="out/demo", help="output folder (default out/demo)")
     parser.add_argument("--seed", type=int, default=0, help="scene and reference seed (default 0)")
-    parser.add_argument("--refs", type=_positive_int, default=8,
+    parser.add_argument("--refs", type=positive_int, default=8,
                         help="reference views captured at the registration station (default 8)")
     parser.add_argument("--object", default="duck",
                         help="held-out object to pick, a name from the test split such as duck, "
@@ -59,9 +53,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--checkpoint", default=None,
                         help="estimator checkpoint name (default: the shipped one), e.g. "
                              "runs/estimator/model")
-    parser.add_argument("--steps", type=_positive_int, default=None,
+    parser.add_argument("--steps", type=positive_int, default=None,
                         help="generation steps of the estimate (default: the estimator's, 1)")
-    parser.add_argument("--trace-steps", type=_positive_int, default=8,
+    parser.add_argument("--trace-steps", type=positive_int, default=8,
                         help="passes shown in token_steps.png (default 8)")
     parser.add_argument("--no-depth-noise", action="store_true",
                         help="perfect depth for the robot camera (default: sensor noise on)")

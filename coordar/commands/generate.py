@@ -52,15 +52,10 @@ def run(args: argparse.Namespace) -> int:
     if args.pairs <= 0:
         print("error: --pairs must be positive", file=sys.stderr)
         return 2
-    try:
-        lib = library(args.objects, millimetres=args.mm, scale=args.scale)
-    except InputError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    for path, reason in lib.skipped.items():
-        print(f"skipped {path}: {reason}", file=sys.stderr)
-    if len(lib) == 0:
-        print(f"error: no loadable objects in {args.objects}", file=sys.stderr)
+    from coordar.commands._shared import load_library
+
+    lib = load_library(args.objects, millimetres=args.mm, scale=args.scale)
+    if lib is None:
         return 2
     objects = lib.objects
     distractors = objects if len(objects) >= 5 else objects + library("test").objects[:100]
