@@ -244,9 +244,9 @@ def trace_generation(net, reference_crops: Sequence, query_crop, steps: int = 8,
                      seed: int = 0) -> list[list[GenerationStep]]:
     """Re-run the network's token generation pass by pass and decode every intermediate grid.
 
-    The loop is :meth:`coordar.nn.mar.MaskedARDecoder.generate` line for line (same schedule,
-    order, generator use and sampling), so with the same arguments the last step's ids equal
-    what :meth:`coordar.nn.model.CoordARNet.predict_views` returns for the same batch
+    It runs :meth:`coordar.nn.mar.MaskedARDecoder.generate` itself with an ``on_step`` hook, so
+    with the same arguments the last step's ids equal what
+    :meth:`coordar.nn.model.CoordARNet.predict_views` returns for the same batch
     (``tests/demo/test_viz_and_tracking.py`` checks it).
 
     Args:
@@ -264,7 +264,7 @@ def trace_generation(net, reference_crops: Sequence, query_crop, steps: int = 8,
     import torch
 
     from coordar.nn.inputs import make_inputs, stack_views
-    from coordar.nn.mar import ORDERS, generation_order, reveal_counts
+    from coordar.nn.mar import ORDERS, reveal_counts
 
     if getattr(getattr(net, "config", None), "head", None) != "tokens":
         raise InputError("net: the generation trace needs a CoordARNet with the token head")
@@ -285,47 +285,27 @@ def trace_generation(net, reference_crops: Sequence, query_crop, steps: int = 8,
                                  qrys["rgb"], qrys["depth"], qrys["mask"], qrys["K"])
             cond = net.encode(inputs.ref_rgb, inputs.ref_roc, inputs.qry_rgb,
                               inputs.qry_geo)  # (B, T, C)
-            codebook = tok.codebook
-            B, T = cond.shape[0], dec.num_tokens
+            B = cond.shape[0]
             gen = torch.Generator(device=cond.device).manual_seed(int(seed))
-            counts = reveal_counts(T, steps, schedule)
-            ids = torch.zeros(B, T, dtype=torch.long, device=dev)
-            probs = torch.zeros(B, T, dtype=torch.float32, device=dev)
-            known = torch.zeros(B, T, dtype=torch.bool, device=dev)
-            fixed = None if order == "confidence" else generation_order(B, T, order, dev, gen)
-            start = 0
+            n_steps = len(reveal_counts(dec.num_tokens, steps, schedule))
             trace: list[list[GenerationStep]] = [[] for _ in range(B)]
-            for s, k in enumerate(counts):
-                logits = dec.forward(ids, ~known, cond, codebook).float()  # (B, T, K)
-                p = logits.softmax(dim=-1)  # (B, T, K)
-                if temperature > 0:
-                    q = (logits / temperature).softmax(dim=-1).view(B * T, -1)  # (B*T, K)
-                    pick = torch.multinomial(q, 1, generator=gen).view(B, T)  # (B, T)
-                else:
-                    pick = logits.argmax(dim=-1)  # (B, T)
-                p_pick = p.gather(-1, pick[..., None]).squeeze(-1)  # (B, T)
-                if fixed is None:
-                    score = torch.where(known, torch.full_like(p_pick, -1.0), p_pick)  # (B, T)
-                    pos = score.topk(k, dim=1).indices  # (B, k)
-                else:
-                    pos = fixed[:, start:start + k]  # (B, k)
-                before = known.clone()
-                ids.scatter_(1, pos, pick.gather(1, pos))
-                probs.scatter_(1, pos, p_pick.gather(1, pos))
-                known.scatter_(1, pos, True)
-                start += k
+
+            def record(s, ids, probs, known, new, pick):
                 preview_ids = torch.where(known, ids, pick)  # (B, T)
                 roc, mask_logit = tok.decode_ids(preview_ids)  # (B, 3, R, R), (B, 1, R, R)
                 mask = torch.sigmoid(mask_logit.float())[:, 0] > 0.5  # (B, R, R)
                 roc = roc.float().permute(0, 2, 3, 1) * mask[..., None]  # (B, R, R, 3)
                 for b in range(B):
                     trace[b].append(GenerationStep(  # copies: the loop keeps writing in place
-                        step=s + 1, steps=len(counts),
+                        step=s + 1, steps=n_steps,
                         known=known[b].view(g, g).cpu().numpy().copy(),
-                        new=(known[b] & ~before[b]).view(g, g).cpu().numpy(),
+                        new=new[b].view(g, g).cpu().numpy(),
                         ids=torch.where(known[b], ids[b], -1).view(g, g).cpu().numpy(),
                         probability=torch.where(known[b], probs[b], 0.0).view(g, g).cpu().numpy(),
                         preview_roc=roc[b].cpu().numpy(), preview_mask=mask[b].cpu().numpy()))
+
+            dec.generate(cond, tok.codebook, steps=steps, schedule=schedule, order=order,
+                         temperature=temperature, generator=gen, on_step=record)
     finally:
         net.train(was_training)
     return trace

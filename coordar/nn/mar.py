@@ -139,7 +139,8 @@ class MaskedARDecoder(nn.Module):
     @torch.no_grad()
     def generate(self, cond: torch.Tensor, codebook: torch.Tensor, steps: int = 1,
                  schedule: str = "cosine", order: str = "random", temperature: float = 0.0,
-                 generator: torch.Generator | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+                 generator: torch.Generator | None = None, on_step=None
+                 ) -> tuple[torch.Tensor, torch.Tensor]:
         """Generate every token of the grid in ``steps`` passes.
 
         Args:
@@ -149,6 +150,10 @@ class MaskedARDecoder(nn.Module):
                 ``confidence`` (the most probable masked tokens first, MaskGIT-style).
             temperature: 0 = argmax; > 0 samples from ``softmax(logits / temperature)``.
             generator: a ``torch.Generator`` on ``cond``'s device, for random order and sampling.
+            on_step: optional callback ``on_step(step, ids, probs, known, new, pick)`` after each
+                pass (``step`` from 0; ``new``: (B, T) bool committed by this pass; ``pick``:
+                (B, T) this pass's choice for every position); for visualising the passes. The
+                tensors are the loop's own: copy what you keep.
 
         Returns:
             ids: (B, T) int64 token ids. probs: (B, T) float32 confidence of each token.
@@ -163,7 +168,7 @@ class MaskedARDecoder(nn.Module):
         probs = torch.zeros(B, T, dtype=torch.float32, device=dev)
         known = torch.zeros(B, T, dtype=torch.bool, device=dev)
         fixed = None if order == "confidence" else generation_order(B, T, order, dev, generator)
-        start = 0
+        start, step_index = 0, 0
         for k in counts:
             logits = self.forward(ids, ~known, cond, codebook).float()  # (B, T, K)
             p = logits.softmax(dim=-1)  # (B, T, K)
@@ -178,8 +183,12 @@ class MaskedARDecoder(nn.Module):
                 pos = score.topk(k, dim=1).indices  # (B, k)
             else:
                 pos = fixed[:, start:start + k]  # (B, k)
+            before = known.clone() if on_step is not None else None
             ids.scatter_(1, pos, pick.gather(1, pos))
             probs.scatter_(1, pos, p_pick.gather(1, pos))
             known.scatter_(1, pos, True)
             start += k
+            if on_step is not None:
+                on_step(step_index, ids, probs, known, known & ~before, pick)
+            step_index += 1
         return ids, probs
