@@ -1,30 +1,50 @@
 #!/usr/bin/env bash
-# Reproduces the shipped checkpoint from scratch: render the training pairs, train the ROC
-# tokenizer, train the estimator, export coordar/checkpoints/coordar_small. Every stage resumes
-# (re-run the script after a crash or with a bigger budget). Budgets in minutes via env vars.
-#   TOK_MIN=20 EST_MIN=100 PAIRS=12000 bash scripts/train_all.sh
-# To fine-tune the shipped model when the scratch state is gone: INIT=coordar/checkpoints/coordar_small
+# Reproduces the shipped checkpoint from scratch. Every stage resumes (re-run the script after a
+# crash or with a bigger budget). Budgets in minutes via env vars.
+#   Stage 1: render 0-90 degree training pairs, train the ROC tokenizer, train the estimator.
+#   Stage 2: render 0-180 degree pairs with the depth-sensor noise model, fine-tune the tokenizer
+#            and then the estimator (initialised from stage 1, tokenizer swapped) on both sets.
+#   TOK_MIN=20 EST_MIN=100 TOK2_MIN=20 EST2_MIN=100 PAIRS=12000 bash scripts/train_all.sh
+# To fine-tune the shipped model when the scratch state is gone (fresh machine), run stage 2
+# alone from it: INIT=coordar/checkpoints/coordar_small STAGES=2 bash scripts/train_all.sh
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PAIRS=${PAIRS:-12000}
 TOK_MIN=${TOK_MIN:-20}
 EST_MIN=${EST_MIN:-100}
+TOK2_MIN=${TOK2_MIN:-20}
+EST2_MIN=${EST2_MIN:-100}
+STAGES=${STAGES:-"1 2"}
 DATA=${DATA:-data/train}
+DATA2=${DATA2:-data/train180}
 RUNS=${RUNS:-runs}
 C=.venv/bin/coordar
 resume_flag() { [ -f "$1/state.json" ] && echo --resume || true; }
+generate() {  # out seed extra-flags...
+  local out=$1 seed=$2; shift 2
+  if [ -f "$out/manifest.json" ]; then
+    $C generate --objects train --pairs "$PAIRS" --seed "$seed" --out "$out" --workers 2 --resume "$@"
+  else
+    $C generate --objects train --pairs "$PAIRS" --seed "$seed" --out "$out" --workers 2 "$@"
+  fi
+}
 
-if [ -f "$DATA/manifest.json" ]; then
-  $C generate --objects train --pairs "$PAIRS" --seed 1 --out "$DATA" --workers 2 --resume
-else
-  $C generate --objects train --pairs "$PAIRS" --seed 1 --out "$DATA" --workers 2
-fi
-if [ -z "${INIT:-}" ]; then
+if [[ " $STAGES " == *" 1 "* ]]; then
+  generate "$DATA" 1
   $C train tokenizer --data "$DATA" --out "$RUNS/tokenizer" --minutes "$TOK_MIN" $(resume_flag "$RUNS/tokenizer")
   $C train estimator --data "$DATA" --tokenizer "$RUNS/tokenizer/model" --out "$RUNS/estimator" \
      --minutes "$EST_MIN" $(resume_flag "$RUNS/estimator")
-else
-  $C train estimator --data "$DATA" --init "$INIT" --out "$RUNS/estimator" --minutes "$EST_MIN" \
-     $(resume_flag "$RUNS/estimator")
+  INIT=${INIT:-$RUNS/estimator/model}
 fi
-echo "trained: $RUNS/estimator/model (copy to coordar/checkpoints/coordar_small.* once the benchmark says it is better)"
+if [[ " $STAGES " == *" 2 "* ]]; then
+  INIT=${INIT:-$RUNS/estimator/model}
+  generate "$DATA" 1
+  generate "$DATA2" 2 --rot-max 180 --noise on
+  $C train tokenizer --data "$DATA" "$DATA2" --init "$INIT" --out "$RUNS/tokenizer2" \
+     --minutes "$TOK2_MIN" --lr 2e-4 --warmup-steps 50 $(resume_flag "$RUNS/tokenizer2")
+  $C train estimator --data "$DATA" "$DATA2" --init "$INIT" --tokenizer "$RUNS/tokenizer2/model" \
+     --out "$RUNS/estimator2" --minutes "$EST2_MIN" --lr 3e-4 --warmup-steps 100 \
+     $(resume_flag "$RUNS/estimator2")
+  echo "trained: $RUNS/estimator2/model"
+fi
+echo "copy the last trained model to coordar/checkpoints/coordar_small.* once the benchmark says it is better"

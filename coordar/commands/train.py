@@ -63,9 +63,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     sub = parser.add_subparsers(dest="what", required=True)
     tok = sub.add_parser("tokenizer", help="train the VQ-VAE ROC tokenizer")
     est = sub.add_parser("estimator", help="train the CoordAR estimator (tokenizer frozen)")
+    tok.add_argument("--init", default="",
+                     help="start from this tokenizer checkpoint's weights, e.g. RUN/model or a "
+                          "shipped CoordAR checkpoint (fine-tuning)")
     for p, cfg in ((tok, TokenizerTrainConfig()), (est, EstimatorTrainConfig())):
-        p.add_argument("--data", required=True,
-                       help="pair dataset folder (coordar generate) or an .npz of stacked pairs")
+        p.add_argument("--data", required=True, nargs="+",
+                       help="pair dataset folder(s) (coordar generate) or .npz files of stacked "
+                            "pairs; several are concatenated")
         p.add_argument("--out", required=True, help="run folder")
         p.add_argument("--resume", action="store_true", help="continue from OUT/state.*")
         p.add_argument("--model", default=cfg.model, choices=["tiny", "small"],
@@ -77,7 +81,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         _add_dataclass_flags(p, cfg.loop, _LOOP_HELP)
     d = EstimatorTrainConfig()
     est.add_argument("--tokenizer", default="",
-                     help="trained tokenizer checkpoint, e.g. RUN/model (not needed with --init)")
+                     help="trained tokenizer checkpoint, e.g. RUN/model (optional with --init: "
+                          "replaces the initial checkpoint's tokenizer)")
     est.add_argument("--init", default="",
                      help="start from this estimator checkpoint's weights (fine-tuning)")
     est.add_argument("--query-geometry", action=argparse.BooleanOptionalAction,
@@ -95,14 +100,14 @@ def run(args: argparse.Namespace) -> int:
     from coordar.train.data import load_pair_arrays
 
     augment = AugmentConfig() if args.augment == "default" else AugmentConfig.none()
-    arrays = load_pair_arrays(args.data)
+    arrays = load_pair_arrays(args.data if len(args.data) > 1 else args.data[0])
     if args.what == "tokenizer":
         from coordar.train.tokenizer import train_tokenizer
 
         base = TokenizerTrainConfig()
         cfg = replace(base, loop=_loop_from(args, base.loop), augment=augment, model=args.model)
         metrics = train_tokenizer(arrays, args.out, cfg, resume=args.resume,
-                                  val_count=args.val_count)
+                                  val_count=args.val_count, init=args.init or None)
     else:
         from coordar.train.estimator import train_estimator
 

@@ -20,12 +20,17 @@ REQUIRED_KEYS = ("ref_rgb", "qry_rgb", "ref_depth", "qry_depth", "ref_mask", "qr
                  "ref_K", "qry_K", "ref_T_cam_obj", "qry_T_cam_obj")
 
 
-def load_pair_arrays(path: str | os.PathLike) -> dict[str, np.ndarray]:
+def load_pair_arrays(path: str | os.PathLike | list) -> dict[str, np.ndarray]:
     """All pairs of a dataset as stacked numpy arrays (see the module docstring for keys).
+
+    ``path`` may also be a list of sources: their pairs are concatenated in order (their depth
+    units must agree), e.g. a 0-90 degree set and a 0-180 degree set trained on together.
 
     From a dataset folder the depths stay in the shards' uint16 units, with their unit in metres
     under ``depth_unit_m``; :class:`PairTensors` converts batches to float32 metres.
     """
+    if isinstance(path, (list, tuple)):
+        return _concat_pair_arrays([load_pair_arrays(p) for p in path], [str(p) for p in path])
     path = Path(path)
     if path.is_file() and path.suffix == ".npz":
         with np.load(path, allow_pickle=False) as data:
@@ -48,6 +53,24 @@ def load_pair_arrays(path: str | os.PathLike) -> dict[str, np.ndarray]:
     if n == 0:
         raise InputError(f"data: {path} holds no pairs")
     return arrays
+
+
+def _concat_pair_arrays(parts: list[dict[str, np.ndarray]], names: list[str]
+                        ) -> dict[str, np.ndarray]:
+    if not parts:
+        raise InputError("data: no sources given")
+    units = {float(p["depth_unit_m"]) if "depth_unit_m" in p else None for p in parts}
+    if len(units) > 1:
+        raise InputError(f"data: {names} store depth in different units ({sorted(map(str, units))})")
+    shapes = {p["ref_rgb"].shape[1:] for p in parts}
+    if len(shapes) > 1:
+        raise InputError(f"data: {names} have different crop sizes {sorted(shapes)}")
+    out = {}
+    for k in REQUIRED_KEYS:
+        out[k] = np.concatenate([p.pop(k) for p in parts])  # pop: free each part as we go
+    if "depth_unit_m" in parts[0]:
+        out["depth_unit_m"] = parts[0]["depth_unit_m"]
+    return out
 
 
 class PairTensors:

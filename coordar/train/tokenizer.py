@@ -8,12 +8,14 @@ and as a fraction of the diameter; on held-out pairs at each checkpoint the same
 
 from __future__ import annotations
 
+import json
 from dataclasses import replace
 from pathlib import Path
 
 import torch
 import torch.nn as nn
 
+from coordar.errors import CheckpointError
 from coordar.nn.tokenizer import (
     TOKENIZER_KIND, TokenizerConfig, VQTokenizer, reconstruction_error, tokenizer_checkpoint,
 )
@@ -59,9 +61,21 @@ def evaluate_tokenizer(tok: VQTokenizer, pairs: PairTensors, indices: torch.Tens
     return {k: v / max(n, 1) for k, v in totals.items()}
 
 
+def initial_tokenizer(path: str | Path) -> VQTokenizer:
+    """The trained tokenizer in ``path``: a tokenizer checkpoint, or the one inside a CoordAR
+    estimator checkpoint (so a fresh machine can fine-tune from the shipped model alone)."""
+    from coordar.checkpoint import load_checkpoint_config
+    from coordar.nn.model import MODEL_KIND, CoordARNet
+    from coordar.nn.tokenizer import load_tokenizer
+
+    if load_checkpoint_config(path)["kind"] == MODEL_KIND:
+        return CoordARNet.from_checkpoint(path).tokenizer
+    return load_tokenizer(path)
+
+
 def train_tokenizer(arrays: dict, run_dir: str | Path, cfg: TokenizerTrainConfig = TokenizerTrainConfig(),
                     resume: bool = False, model_config: TokenizerConfig | None = None,
-                    val_count: int = 256) -> dict:
+                    val_count: int = 256, init: str | Path | None = None) -> dict:
     """Train (or resume) a tokenizer on stacked pair ``arrays``; returns the last metrics.
 
     Args:
@@ -70,6 +84,8 @@ def train_tokenizer(arrays: dict, run_dir: str | Path, cfg: TokenizerTrainConfig
         cfg: training configuration. resume: continue from ``run_dir/state.*``.
         model_config: overrides the preset named by ``cfg.model``.
         val_count: held-out pairs for validation (at most a tenth of the data).
+        init: start from this trained tokenizer (see :func:`initial_tokenizer`); its config
+            replaces the preset.
     """
     loop = cfg.loop
     torch.set_num_threads(loop.threads)
@@ -78,10 +94,23 @@ def train_tokenizer(arrays: dict, run_dir: str | Path, cfg: TokenizerTrainConfig
     dist_info = init_distributed(device)
     device = resolve_device(loop.device, dist_info.local_rank)
     torch.manual_seed(loop.seed)  # same initial weights on every process
-    mcfg = model_config or TOKENIZER_PRESETS[cfg.model]()
+    start = initial_tokenizer(init) if init and not resume else None
+    saved = run_dir / "config.json"
+    if resume and saved.exists():  # the run's own architecture (it may have come from --init)
+        mcfg = TokenizerConfig.from_dict(json.loads(saved.read_text())["tokenizer"])
+    elif start is not None:
+        mcfg = start.config
+    else:
+        mcfg = model_config or TOKENIZER_PRESETS[cfg.model]()
     if mcfg.resolution != int(arrays["ref_rgb"].shape[1]):
+        if start is not None:
+            raise CheckpointError(f"{init}: tokenizer resolution {mcfg.resolution} differs from "
+                                  f"the data's {int(arrays['ref_rgb'].shape[1])}")
         mcfg = replace(mcfg, resolution=int(arrays["ref_rgb"].shape[1]))
     tok = VQTokenizer(mcfg).to(device)
+    if start is not None:
+        tok.load_state_dict(start.state_dict())
+        tok.train()
     pairs = PairTensors(arrays)
     train_idx, val_idx = split_indices(len(pairs), val_count, seed=loop.seed)
     gen = torch.Generator().manual_seed(loop.seed * 1000 + dist_info.rank + 1)
@@ -117,7 +146,6 @@ def train_tokenizer(arrays: dict, run_dir: str | Path, cfg: TokenizerTrainConfig
         trainer.load_state()
     if dist_info.is_main:
         run_dir.mkdir(parents=True, exist_ok=True)
-        import json
         (run_dir / "config.json").write_text(json.dumps(
             {"train": config_to_dict(cfg), "tokenizer": mcfg.to_dict()}, indent=2))
     return trainer.fit()

@@ -102,9 +102,60 @@ def test_cli_tokenizer_then_estimator_then_init_and_regression(tmp_path):
     # fine-tune from the shipped-style checkpoint, no tokenizer needed
     assert cli_main(["train", "estimator", "--data", str(data), "--init",
                      str(tmp_path / "e" / "model"), "--out", str(tmp_path / "f"), *common]) == 0
+    # ... and with a replacement tokenizer (fine-tuned on new data): its weights are the ones used
+    assert cli_main(["train", "tokenizer", "--data", str(data), str(data), "--init",
+                     str(tmp_path / "e" / "model"), "--out", str(tmp_path / "t2"), *common,
+                     "--lr", "0.05"]) == 0
+    assert cli_main(["train", "estimator", "--data", str(data), "--init",
+                     str(tmp_path / "e" / "model"), "--tokenizer", str(tmp_path / "t2" / "model"),
+                     "--out", str(tmp_path / "f2"), *common, "--lr", "0"]) == 0
+    swapped = CoordARNet.from_checkpoint(tmp_path / "f2" / "model").tokenizer.state_dict()
+    new_tok = load_tokenizer(tmp_path / "t2" / "model").state_dict()
+    old_tok = CoordARNet.from_checkpoint(tmp_path / "e" / "model").tokenizer.state_dict()
+    key = [k for k in new_tok if k.startswith("decoder") and k.endswith("weight")][0]
+    assert torch.equal(swapped[key], new_tok[key].to(swapped[key].dtype))
+    assert not torch.equal(new_tok[key], old_tok[key].to(new_tok[key].dtype))
     assert cli_main(["train", "estimator", "--data", str(data), "--tokenizer",
                      str(tmp_path / "t" / "model"), "--out", str(tmp_path / "g"),
                      "--head", "regression", "--no-bf16", *common]) == 0
     assert CoordARNet.from_checkpoint(tmp_path / "g" / "model").config.head == "regression"
     log = [json.loads(l) for l in (tmp_path / "e" / "log.jsonl").read_text().splitlines()]
     assert any("val_add_proxy" in h for h in log)
+
+
+def test_several_data_sources_are_concatenated_in_order(tmp_path):
+    from coordar.errors import InputError
+    from coordar.train.data import load_pair_arrays
+
+    other = make_pairs(5, seed=8)
+    save_pairs(tmp_path / "a.npz", ARRAYS)
+    save_pairs(tmp_path / "b.npz", other)
+    both = load_pair_arrays([tmp_path / "a.npz", tmp_path / "b.npz"])
+    assert len(both["ref_rgb"]) == 17
+    assert (both["qry_rgb"][12:] == other["qry_rgb"]).all()
+    assert (both["ref_T_cam_obj"][:12] == ARRAYS["ref_T_cam_obj"]).all()
+    with pytest.raises(InputError, match="no sources"):
+        load_pair_arrays([])
+
+
+def test_tokenizer_fine_tunes_from_a_tokenizer_or_an_estimator_checkpoint(tokenizer_run, tmp_path):
+    from coordar.train.tokenizer import initial_tokenizer
+
+    run, _ = tokenizer_run
+    start = load_tokenizer(run / "model")
+    cfg = TokenizerTrainConfig(loop=replace(FAST, max_steps=1, lr=0.0, warmup_steps=1),
+                               model="small")  # the preset must not override the init's config
+    train_tokenizer(ARRAYS, tmp_path / "ft", cfg, val_count=0, init=run / "model")
+    tuned = load_tokenizer(tmp_path / "ft" / "model")
+    assert tuned.config == start.config
+    # lr 0: weights unchanged (up to the fp16 export), EMA codebook aside
+    w0, w1 = start.state_dict(), tuned.state_dict()
+    conv = [k for k in w0 if k.startswith("encoder") and k.endswith("weight")][0]
+    assert torch.allclose(w0[conv].float(), w1[conv].float(), atol=1e-3)
+
+    net = CoordARNet(CoordARConfig.tiny(tokenizer=start.config, width=32, heads=2))
+    net.set_tokenizer(start)
+    net.save(tmp_path / "est")
+    inner = initial_tokenizer(tmp_path / "est")
+    assert inner.config == start.config
+    assert torch.allclose(inner.state_dict()[conv].float(), w0[conv].float(), atol=1e-3)
