@@ -2,8 +2,8 @@
 
 The pipeline of DESIGN.md in order: zoom-in crops of the query and every reference, one batched
 network pass predicting the query's ROC map from each reference, a robust rigid fit per
-reference (optionally ICP-refined, kept only when it improves the reprojection IoU), then a
-selector among the hypotheses.
+reference (optionally ICP-refined onto the fused surface of all references, kept only when it
+improves the geometric consistency score), then a selector among the hypotheses.
 """
 
 from __future__ import annotations
@@ -15,12 +15,12 @@ from pathlib import Path
 import numpy as np
 
 from coordar.errors import EstimationError, InputError
-from coordar.geometry.camera import backproject
 from coordar.geometry.roc import RocFrame
+from coordar.geometry.transforms import transform_points
 from coordar.pose.ransac import RansacConfig
 from coordar.pose.roc_solver import RocSolution, solve_pose_from_roc
 from coordar.preprocess import CroppedView, zoom_in
-from coordar.selection import fused_scores, select
+from coordar.selection import fused_reference_cloud, fused_scores, select
 from coordar.types import Hypothesis, PoseEstimate, RGBDView
 
 #: The checkpoint shipped in the repository (``.safetensors`` weights + ``.json`` config).
@@ -39,10 +39,10 @@ class EstimatorConfig:
         temperature: 0 = argmax (the paper's default), > 0 samples.
         seed: seeds generation order/sampling and RANSAC.
         ransac: the robust fit; its threshold is a fraction of the estimated diameter.
-        refine_icp: point-to-plane ICP of the query points onto the reference points after
-            RANSAC, accepted only when it does not lower the geometric consistency score
-            (``coordar.selection.consistency_score``; NOTES.md: raw ICP helps small rotations and
-            hurts large ones, so it needs a gate).
+        refine_icp: point-to-plane ICP of the query points onto the fused points of all
+            references after RANSAC, accepted only when it raises the geometric consistency
+            score (``coordar.selection.consistency_score``; NOTES.md: raw ICP helps small
+            rotations and hurts large ones, so it needs a gate).
         min_mask_prob: pixels whose decoded mask probability is below this are not used.
         selector: default selector among references (``coordar.selection.SELECTORS``).
     """
@@ -132,23 +132,33 @@ class PoseEstimator:
         return out
 
     # --- step 4: pose -------------------------------------------------------------------
-    def solve(self, pred: PairPrediction, reference: RGBDView, query: RGBDView) -> RocSolution:
-        """Pose from one prediction; ICP-refined when configured and when it helps."""
+    def solve(self, pred: PairPrediction, reference: RGBDView, query: RGBDView,
+              references: list[RGBDView] | None = None, cloud_obj: np.ndarray | None = None
+              ) -> RocSolution:
+        """Pose from one prediction; ICP-refined when configured and when it helps.
+
+        ICP aligns the query points with the fused surface of all posed ``references`` (default:
+        just ``reference``; ``cloud_obj`` is their :func:`~coordar.selection.fused_reference_cloud`
+        when the caller has it): with several views the object is seen from more sides than any
+        one reference shows, so ICP has more of the query's surface to lock onto.
+        """
         sol = solve_pose_from_roc(
             pred.roc, pred.valid, pred.query_crop.depth, pred.query_crop.K, pred.frame,
             reference.T_cam_obj, weights=pred.pixel_confidence,
             ransac=replace(self.config.ransac, seed=self.config.seed))
         if not self.config.refine_icp:
             return sol
-        points_ref, _ = backproject(reference.depth, reference.K, reference.mask)
+        posed = [reference] if references is None else references
+        cloud_obj = fused_reference_cloud(posed) if cloud_obj is None else cloud_obj
         refined = solve_pose_from_roc(
             pred.roc, pred.valid, pred.query_crop.depth, pred.query_crop.K, pred.frame,
             reference.T_cam_obj, weights=pred.pixel_confidence,
-            ransac=replace(self.config.ransac, seed=self.config.seed), icp_points_ref=points_ref)
-        # the gate: keep ICP only if the pose explains the query at least as well as before
+            ransac=replace(self.config.ransac, seed=self.config.seed),
+            icp_points_ref=transform_points(reference.T_cam_obj, cloud_obj))
+        # the gate: keep ICP only if the pose explains the query better than before
         before, after = fused_scores(
             [Hypothesis(sol.T_query_obj, 0, 0, 0), Hypothesis(refined.T_query_obj, 0, 0, 0)],
-            query, [reference])
+            query, posed, cloud=cloud_obj)
         return refined if after > before else sol
 
     # --- step 5: several references -------------------------------------------------------
@@ -194,9 +204,11 @@ class PoseEstimator:
         timing["network"] = (time.perf_counter() - t0) * 1e3
         t1 = time.perf_counter()
         hypotheses, by_hypothesis = [], []
+        posed = [refs[i] for i in usable]
+        cloud_obj = fused_reference_cloud(posed)
         for i, pred in zip(usable, preds):
             try:
-                sol = self.solve(pred, refs[i], query)
+                sol = self.solve(pred, refs[i], query, posed, cloud_obj)
             except EstimationError as exc:
                 skipped[i] = str(exc)
                 continue
@@ -218,9 +230,8 @@ class PoseEstimator:
         h = hypotheses[best]
         # confidence: how well the pose explains the query, geometrically (the fused reference
         # cloud rendered through it: silhouette IoU x depth agreement, in [0, 1])
-        posed = [refs[i] for i in usable]
         confidence = (h.score if selector == "fused"
-                      else float(fused_scores([h], query, posed)[0]))
+                      else float(fused_scores([h], query, posed, cloud=cloud_obj)[0]))
         return PoseEstimate(
             T_cam_obj=h.T_cam_obj, reference_index=h.reference_index,
             confidence=float(np.clip(confidence, 0.0, 1.0)),

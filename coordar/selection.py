@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import math
 
-import cv2
 import numpy as np
 
 from coordar.errors import InputError
@@ -123,12 +122,15 @@ def consistency_score(points_obj: np.ndarray, T_cam_obj: np.ndarray, query: RGBD
     return float(iou * agree)
 
 
-def fused_scores(hypotheses: list[Hypothesis], query: RGBDView, references: list[RGBDView]
-                 ) -> np.ndarray:
-    """(H,) :func:`consistency_score` of the fused reference cloud for each hypothesis."""
+def fused_scores(hypotheses: list[Hypothesis], query: RGBDView, references: list[RGBDView],
+                 cloud: np.ndarray | None = None) -> np.ndarray:
+    """(H,) :func:`consistency_score` of the fused reference cloud for each hypothesis.
+
+    ``cloud``: the :func:`fused_reference_cloud` of ``references`` when the caller has it.
+    """
     from coordar.geometry.roc import estimate_diameter
 
-    cloud = fused_reference_cloud(references)
+    cloud = fused_reference_cloud(references) if cloud is None else cloud
     splat = max(splat_radius(r, query) for r in references)
     tol = 0.05 * estimate_diameter(query.depth, query.mask, query.K)
     return np.array([consistency_score(cloud, h.T_cam_obj, query, splat, tol)

@@ -4,17 +4,39 @@ from __future__ import annotations
 
 import argparse
 import sys
+from typing import Callable
 
 
-def positive_int(text: str) -> int:
-    """argparse type: an integer >= 1."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {value}")
-    return value
+def int_at_least(minimum: int) -> Callable[[str], int]:
+    """argparse type: an integer >= ``minimum``."""
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+        if value < minimum:
+            raise argparse.ArgumentTypeError(f"expected an integer >= {minimum}, got {value}")
+        return value
+    return parse
+
+
+#: argparse type: an integer >= 1.
+positive_int = int_at_least(1)
+
+
+def add_estimator_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--checkpoint`` and ``--steps``, as every command that runs the estimator takes them;
+    :func:`estimator_overrides` turns them into ``PoseEstimator.from_pretrained`` arguments."""
+    parser.add_argument("--checkpoint", default=None,
+                        help="estimator checkpoint name (default: the shipped one), e.g. "
+                             "runs/estimator/model")
+    parser.add_argument("--steps", type=positive_int, default=None,
+                        help="generation steps (default: the estimator's, 1)")
+
+
+def estimator_overrides(args: argparse.Namespace) -> dict:
+    """The ``EstimatorConfig`` overrides named on the command line (none for defaults)."""
+    return {} if args.steps is None else {"steps": args.steps}
 
 
 def load_library(objects: str, millimetres: bool = False, scale: float | None = None):

@@ -28,18 +28,16 @@ Example::
 from __future__ import annotations
 
 import argparse
-
-from coordar.commands._shared import positive_int
 import sys
 import time
+
+from coordar.commands._shared import add_estimator_arguments, estimator_overrides, positive_int
 
 #: The keys of ``report.json`` (tests check them).
 REPORT_KEYS = ("object", "seed", "refs", "checkpoint", "estimator", "pose", "selection", "grasp",
                "timings_s", "pictures", "wall_s")
 #: The pictures written under ``--out``.
 PICTURES = ("query_poses.png", "references.png", "roc_maps.png", "token_steps.png", "grasp.png")
-
-
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -50,11 +48,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--object", default="duck",
                         help="held-out object to pick, a name from the test split such as duck, "
                              "mug, teddy, lego or random_urdfs/120 (default duck)")
-    parser.add_argument("--checkpoint", default=None,
-                        help="estimator checkpoint name (default: the shipped one), e.g. "
-                             "runs/estimator/model")
-    parser.add_argument("--steps", type=positive_int, default=None,
-                        help="generation steps of the estimate (default: the estimator's, 1)")
+    add_estimator_arguments(parser)
     parser.add_argument("--trace-steps", type=positive_int, default=8,
                         help="passes shown in token_steps.png (default 8)")
     parser.add_argument("--no-depth-noise", action="store_true",
@@ -139,7 +133,7 @@ def run(args: argparse.Namespace) -> int:
     prog = _Progress(6)
 
     prog.start("load", "loading the estimator")
-    overrides = {} if args.steps is None else {"steps": args.steps}
+    overrides = estimator_overrides(args)
     try:
         est = PoseEstimator.from_pretrained(args.checkpoint, **overrides)
     except CheckpointError as exc:

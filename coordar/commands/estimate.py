@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import argparse
 
+from coordar.commands._shared import add_estimator_arguments, estimator_overrides
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--query", required=True, help="query view .npz")
@@ -19,11 +21,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--selector", default="fused",
                         choices=["miou", "fused", "confidence", "miou+confidence"],
                         help="how to choose among references (default fused)")
-    parser.add_argument("--steps", type=int, default=1, help="generation steps (default 1)")
+    add_estimator_arguments(parser)
     parser.add_argument("--no-icp", action="store_true",
                         help="skip the gated ICP refinement (on by default)")
-    parser.add_argument("--checkpoint", default=None,
-                        help="checkpoint name (default: the shipped one)")
     parser.add_argument("--out", default=None, help="write the result as JSON here")
 
 
@@ -37,7 +37,8 @@ def run(args: argparse.Namespace) -> int:
 
     query = RGBDView.load(args.query)
     refs = [RGBDView.load(p) for p in args.refs]
-    est = PoseEstimator.from_pretrained(args.checkpoint, steps=args.steps, refine_icp=not args.no_icp)
+    est = PoseEstimator.from_pretrained(args.checkpoint, refine_icp=not args.no_icp,
+                                        **estimator_overrides(args))
     result = est.estimate(query, refs, selector=args.selector)
     report = {
         "T_cam_obj": np.round(result.T_cam_obj, 6).tolist(),

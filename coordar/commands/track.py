@@ -22,34 +22,21 @@ import argparse
 import sys
 import time
 
+from coordar.commands._shared import add_estimator_arguments, estimator_overrides, int_at_least
+
 #: The keys of ``track.json``.
 REPORT_KEYS = ("object", "seed", "frames", "checkpoint", "camera", "summary", "per_frame",
                "pictures", "wall_s")
 
 
-def _at_least(minimum: int):
-    def parse(text: str) -> int:
-        try:
-            value = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-        if value < minimum:
-            raise argparse.ArgumentTypeError(f"expected an integer >= {minimum}, got {value}")
-        return value
-    return parse
-
-
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", default="out/track", help="output folder (default out/track)")
-    parser.add_argument("--frames", type=_at_least(2), default=30,
+    parser.add_argument("--frames", type=int_at_least(2), default=30,
                         help="frames in the sequence, the reference included (default 30)")
     parser.add_argument("--seed", type=int, default=0, help="scene and camera seed (default 0)")
     parser.add_argument("--object", default="duck",
                         help="held-out object of the test split (default duck)")
-    parser.add_argument("--checkpoint", default=None,
-                        help="estimator checkpoint name (default: the shipped one)")
-    parser.add_argument("--steps", type=_at_least(1), default=None,
-                        help="generation steps (default: the estimator's, 1)")
+    add_estimator_arguments(parser)
     parser.add_argument("--sweep-deg", type=float, default=90.0,
                         help="camera azimuth travelled over the sequence, degrees (default 90)")
     parser.add_argument("--no-depth-noise", action="store_true",
@@ -97,7 +84,7 @@ def run(args: argparse.Namespace) -> int:
     if record is None:
         print(f"coordar track: no object {args.object!r} in the test split", file=sys.stderr)
         return 2
-    overrides = {} if args.steps is None else {"steps": args.steps}
+    overrides = estimator_overrides(args)
     try:
         est = PoseEstimator.from_pretrained(args.checkpoint, **overrides)
     except CheckpointError as exc:

@@ -25,7 +25,6 @@ from dataclasses import asdict, dataclass, field, replace
 import numpy as np
 import torch
 import torch.nn as nn
-import torch.nn.functional as F
 
 from coordar.errors import CheckpointError, InputError
 from coordar.nn.encoders import Block, ViTEncoder

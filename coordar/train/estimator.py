@@ -14,7 +14,6 @@ the query's own points; no RANSAC, so the real estimator does at least as well).
 from __future__ import annotations
 
 import json
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -30,7 +29,7 @@ from coordar.nn.tokenizer import load_tokenizer
 from coordar.train.augment import prepare_batch
 from coordar.train.config import AugmentConfig, EstimatorTrainConfig, config_to_dict
 from coordar.train.data import PairTensors, split_indices
-from coordar.train.loop import Trainer, init_distributed, resolve_device
+from coordar.train.loop import Trainer, batch_generator, start_process
 
 
 def regression_loss(out: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
@@ -149,12 +148,8 @@ def train_estimator(arrays: dict, run_dir: str | Path, tokenizer_path: str | Non
             ``tokenizer_path``).
     """
     loop = cfg.loop
-    torch.set_num_threads(loop.threads)
     run_dir = Path(run_dir)
-    device = resolve_device(loop.device)
-    dist_info = init_distributed(device)
-    device = resolve_device(loop.device, dist_info.local_rank)
-    torch.manual_seed(loop.seed)  # same initial weights on every process
+    device, dist_info = start_process(loop)
     R = int(arrays["ref_rgb"].shape[1])
     if resume and (run_dir / "config.json").exists():
         saved = json.loads((run_dir / "config.json").read_text())
@@ -169,7 +164,7 @@ def train_estimator(arrays: dict, run_dir: str | Path, tokenizer_path: str | Non
     head = net.config.head
     pairs = PairTensors(arrays)
     train_idx, val_idx = split_indices(len(pairs), val_count, seed=loop.seed)
-    gen = torch.Generator().manual_seed(loop.seed * 1000 + dist_info.rank + 1)
+    gen, gen_hooks = batch_generator(loop, dist_info)
 
     def step_fn(module: nn.Module, step: int):
         pick = train_idx[torch.randint(0, len(train_idx), (loop.batch_size,), generator=gen)]
@@ -185,27 +180,15 @@ def train_estimator(arrays: dict, run_dir: str | Path, tokenizer_path: str | Non
         loss, acc = MaskedARDecoder.loss(logits, ids, masked, cfg.label_smoothing)
         return loss, {"token_acc": acc.item(), "mask_ratio": masked.float().mean().item()}
 
-    def get_extra():
-        return {"gen": gen.get_state()}
-
-    def set_extra(t):
-        if "gen" in t and dist_info.rank == 0:
-            gen.set_state(t["gen"])
-        elif "gen" in t:  # other ranks must not replay rank 0's batches
-            gen.manual_seed(int(t["gen"].sum()) * 7919 + dist_info.rank)
-
     run_config = {"train": config_to_dict(cfg), "model": net.config.to_dict(),
                   "tokenizer_checkpoint": str(tokenizer_path or ""), "init": str(init or "")}
     evaluate = ((lambda: evaluate_estimator(net, pairs, val_idx, device))
                 if len(val_idx) else None)
     trainer = Trainer(net, step_fn, loop, run_dir, kind=MODEL_KIND, export=net.checkpoint,
-                      device=device, dist_info=dist_info, extra_state=(get_extra, set_extra),
+                      device=device, dist_info=dist_info, extra_state=gen_hooks,
                       run_config=run_config, evaluate=evaluate)
-    if resume:
-        trainer.load_state()
+    trainer.prepare(resume)
     if dist_info.is_main:
-        run_dir.mkdir(parents=True, exist_ok=True)
-        (run_dir / "config.json").write_text(json.dumps(run_config, indent=2))
         print(f"estimator: {net.trainable_parameters() / 1e6:.2f} M trainable parameters, "
               f"{len(train_idx)} training pairs, {len(val_idx)} held out, device {device}, "
               f"{dist_info.world_size} process(es)", flush=True)

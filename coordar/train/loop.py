@@ -66,6 +66,40 @@ def init_distributed(device: torch.device) -> DistInfo:
                     local_rank=int(os.environ.get("LOCAL_RANK", "0")))
 
 
+def start_process(loop: LoopConfig) -> tuple[torch.device, DistInfo]:
+    """Threads, device and (under ``torchrun``) the process group of one training process.
+
+    Also seeds torch with ``loop.seed``, so every process builds the same initial weights.
+    """
+    torch.set_num_threads(loop.threads)
+    dist_info = init_distributed(resolve_device(loop.device))
+    device = resolve_device(loop.device, dist_info.local_rank)
+    torch.manual_seed(loop.seed)
+    return device, dist_info
+
+
+def batch_generator(loop: LoopConfig, dist_info: DistInfo
+                    ) -> tuple[torch.Generator, tuple[Callable[[], dict], Callable[[dict], None]]]:
+    """The generator that draws a process's batches and augmentations, and the
+    ``(get, set)`` hooks that keep it in the train state (``Trainer(extra_state=...)``).
+
+    Each rank gets its own stream; on resume rank 0 continues exactly, the other ranks reseed
+    from it (they must not replay rank 0's batches).
+    """
+    gen = torch.Generator().manual_seed(loop.seed * 1000 + dist_info.rank + 1)
+
+    def get_state() -> dict:
+        return {"gen": gen.get_state()}
+
+    def set_state(t: dict) -> None:
+        if "gen" in t and dist_info.rank == 0:
+            gen.set_state(t["gen"])
+        elif "gen" in t:
+            gen.manual_seed(int(t["gen"].sum()) * 7919 + dist_info.rank)
+
+    return gen, (get_state, set_state)
+
+
 def resolve_device(name: str, local_rank: int = 0) -> torch.device:
     if name == "auto":
         name = "cuda" if torch.cuda.is_available() else "cpu"
@@ -233,6 +267,14 @@ class Trainer:
         self.step = int(header["meta"]["step"])
         self.elapsed_s = float(header["meta"]["elapsed_s"])
         self.history = list(header["meta"]["history"])
+
+    def prepare(self, resume: bool) -> None:
+        """Before :meth:`fit`: load ``state.*`` when resuming, write ``config.json``."""
+        if resume:
+            self.load_state()
+        if self.dist.is_main:
+            self.run_dir.mkdir(parents=True, exist_ok=True)
+            (self.run_dir / "config.json").write_text(json.dumps(self.run_config, indent=2))
 
     # --- schedule ----------------------------------------------------------------------
     def lr_at(self, step: int, progress: float) -> float:

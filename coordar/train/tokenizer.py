@@ -22,7 +22,7 @@ from coordar.nn.tokenizer import (
 from coordar.train.augment import prepare_batch
 from coordar.train.config import AugmentConfig, TokenizerTrainConfig, config_to_dict
 from coordar.train.data import PairTensors, split_indices
-from coordar.train.loop import Trainer, init_distributed, resolve_device
+from coordar.train.loop import Trainer, batch_generator, start_process
 
 TOKENIZER_PRESETS = {"tiny": TokenizerConfig.tiny, "small": TokenizerConfig.small}
 
@@ -88,12 +88,8 @@ def train_tokenizer(arrays: dict, run_dir: str | Path, cfg: TokenizerTrainConfig
             replaces the preset.
     """
     loop = cfg.loop
-    torch.set_num_threads(loop.threads)
     run_dir = Path(run_dir)
-    device = resolve_device(loop.device)
-    dist_info = init_distributed(device)
-    device = resolve_device(loop.device, dist_info.local_rank)
-    torch.manual_seed(loop.seed)  # same initial weights on every process
+    device, dist_info = start_process(loop)
     start = initial_tokenizer(init) if init and not resume else None
     saved = run_dir / "config.json"
     if resume and saved.exists():  # the run's own architecture (it may have come from --init)
@@ -113,7 +109,7 @@ def train_tokenizer(arrays: dict, run_dir: str | Path, cfg: TokenizerTrainConfig
         tok.train()
     pairs = PairTensors(arrays)
     train_idx, val_idx = split_indices(len(pairs), val_count, seed=loop.seed)
-    gen = torch.Generator().manual_seed(loop.seed * 1000 + dist_info.rank + 1)
+    gen, gen_hooks = batch_generator(loop, dist_info)
 
     def step_fn(module: nn.Module, step: int):
         pick = train_idx[torch.randint(0, len(train_idx), (loop.batch_size,), generator=gen)]
@@ -127,25 +123,10 @@ def train_tokenizer(arrays: dict, run_dir: str | Path, cfg: TokenizerTrainConfig
     def export():
         return tokenizer_checkpoint(tok)
 
-    def get_extra():
-        return {"gen": gen.get_state()}
-
-    def set_extra(t):
-        if "gen" in t and dist_info.rank == 0:
-            gen.set_state(t["gen"])
-        elif "gen" in t:  # other ranks must not replay rank 0's batches
-            gen.manual_seed(int(t["gen"].sum()) * 7919 + dist_info.rank)
-
     evaluate = (lambda: evaluate_tokenizer(tok, pairs, val_idx, device)) if len(val_idx) else None
     trainer = Trainer(_TokenizerStep(tok), step_fn, loop, run_dir, kind=TOKENIZER_KIND,
-                      export=export, device=device, dist_info=dist_info,
-                      extra_state=(get_extra, set_extra),
+                      export=export, device=device, dist_info=dist_info, extra_state=gen_hooks,
                       run_config={"train": config_to_dict(cfg), "tokenizer": mcfg.to_dict()},
                       evaluate=evaluate)
-    if resume:
-        trainer.load_state()
-    if dist_info.is_main:
-        run_dir.mkdir(parents=True, exist_ok=True)
-        (run_dir / "config.json").write_text(json.dumps(
-            {"train": config_to_dict(cfg), "tokenizer": mcfg.to_dict()}, indent=2))
+    trainer.prepare(resume)
     return trainer.fit()

@@ -121,3 +121,15 @@ def test_demo_reports_a_failed_estimate_and_still_draws(tiny_checkpoint, tmp_pat
 def test_demo_unknown_object(tmp_path, capsys):
     assert main(["demo", "--object", "no-such-thing", "--out", str(tmp_path)]) == 2
     assert "duck" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["track", "--frames", "1"], "integer >= 2, got 1"),
+    (["demo", "--steps", "0"], "integer >= 1, got 0"),
+    (["estimate", "--query", "q.npz", "--refs", "r.npz", "--steps", "two"], "expected an integer"),
+])
+def test_commands_refuse_bad_counts(argv, message, capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(argv)
+    assert exc.value.code == 2
+    assert message in capsys.readouterr().err

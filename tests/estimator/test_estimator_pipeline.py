@@ -61,3 +61,24 @@ def test_gated_icp_keeps_an_exact_pose_exact(views):
     assert np.linalg.norm(est.T_cam_obj[:3, 3] - T_gt[:3, 3]) < 2e-3
     assert np.rad2deg(rotation_angle(est.T_cam_obj, T_gt)) < 1.0
     assert est.confidence > 0.3  # a correct pose explains the query
+
+
+def test_icp_onto_the_fused_references_corrects_a_rotated_roc_map(views):
+    from coordar.geometry.transforms import axis_angle_to_matrix
+
+    refs, query, T_gt = views
+    net = GroundTruthRocNet(resolution=64)
+    net.set_ground_truth(T_gt, [r.T_cam_obj for r in refs])
+    est = PoseEstimator(net).with_config(refine_icp=True)
+    pred = est.predict(query, refs)[0]
+    # a prediction 6 degrees off: the exact ROC map rotated about the frame centre
+    R = axis_angle_to_matrix(np.array([0.3, 1.0, 0.2]), np.deg2rad(6.0))
+    pred.roc = (pred.roc - 0.5) @ R.T + 0.5
+    raw = est.with_config(refine_icp=False).solve(pred, refs[0], query)
+    refined = est.solve(pred, refs[0], query, references=refs)
+    raw_err = np.rad2deg(rotation_angle(raw.T_query_obj, T_gt))
+    err = np.rad2deg(rotation_angle(refined.T_query_obj, T_gt))
+    assert raw_err > 4.0  # the perturbation is really there
+    # onto refs[0] alone ICP leaves about 0.3 deg; the three views together pin the pose down
+    assert err < 0.2, (raw_err, err)
+    assert np.linalg.norm(refined.T_query_obj[:3, 3] - T_gt[:3, 3]) < 1e-3
