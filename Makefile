@@ -15,7 +15,7 @@ test: install
 	$(PY) -m pytest -n 2 tests
 
 bench: install
-	$(VENV)/bin/coordar bench --objects test --pairs 100 --out out/bench
+	bash scripts/measure_all.sh
 
 clean:
 	rm -rf out .pytest_cache

@@ -1,7 +1,8 @@
 """Latency of the estimator on this machine: batch 1, one query-reference pair, no file I/O.
 
-Prints the median over repeats of: the network at 1 and 16 generation steps, the pose solve
-(RANSAC-Umeyama on the predicted ROC map), and a whole single-reference ``estimate`` call.
+Prints the median over repeats of: the network at 1, 4 and 16 generation steps, the pose solve
+(RANSAC-Umeyama on the predicted ROC map, alone and with the gated ICP), and whole
+single-reference ``estimate`` calls with and without ICP.
 
     python benchmarks/bench_latency.py [--checkpoint PATH] [--threads 2] [--repeats 20]
 """
@@ -54,10 +55,16 @@ def main() -> None:
         ms = median_ms(lambda: est.net.predict_views([r], [q], steps=steps), args.repeats)
         print(f"network, {steps:2d} step(s): {ms:7.1f} ms")
     pred = est.predict(query, [ref])[0]
-    print(f"pose solve (RANSAC):   {median_ms(lambda: est.solve(pred, ref, query), args.repeats):7.1f} ms")
-    print(f"estimate(), 1 step:    {median_ms(lambda: est.estimate(query, ref), args.repeats):7.1f} ms")
-    est4 = est.with_config(steps=16)
-    print(f"estimate(), 16 steps:  {median_ms(lambda: est4.estimate(query, ref), args.repeats):7.1f} ms")
+    no_icp = est.with_config(refine_icp=False)
+    rows = [
+        ("pose solve, RANSAC alone", lambda: no_icp.solve(pred, ref, query)),
+        ("pose solve + gated ICP", lambda: est.solve(pred, ref, query)),
+        ("estimate(), 1 step, no ICP", lambda: no_icp.estimate(query, ref)),
+        ("estimate(), 1 step (default)", lambda: est.estimate(query, ref)),
+        ("estimate(), 16 steps, no ICP", lambda: no_icp.with_config(steps=16).estimate(query, ref)),
+    ]
+    for name, fn in rows:
+        print(f"{name + ':':30s} {median_ms(fn, args.repeats):7.1f} ms")
 
 
 if __name__ == "__main__":

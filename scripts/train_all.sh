@@ -2,9 +2,9 @@
 # Reproduces the shipped checkpoint from scratch. Every stage resumes (re-run the script after a
 # crash or with a bigger budget). Budgets in minutes via env vars.
 #   Stage 1: render 0-90 degree training pairs, train the ROC tokenizer, train the estimator.
-#   Stage 2: render 0-180 degree pairs with the depth-sensor noise model, fine-tune the tokenizer
-#            and then the estimator (initialised from stage 1, tokenizer swapped) on both sets.
-#   TOK_MIN=20 EST_MIN=100 TOK2_MIN=20 EST2_MIN=100 PAIRS=12000 bash scripts/train_all.sh
+#   Stage 2: render 0-180 degree pairs with the depth-sensor noise model and fine-tune the
+#            estimator from stage 1 on both sets (TOK2=1 fine-tunes the tokenizer first).
+#   TOK_MIN=20 EST_MIN=100 EST2_MIN=85 PAIRS=12000 bash scripts/train_all.sh
 # To fine-tune the shipped model when the scratch state is gone (fresh machine), run stage 2
 # alone from it: INIT=coordar/checkpoints/coordar_small STAGES=2 bash scripts/train_all.sh
 set -euo pipefail
@@ -13,7 +13,7 @@ PAIRS=${PAIRS:-12000}
 TOK_MIN=${TOK_MIN:-20}
 EST_MIN=${EST_MIN:-100}
 TOK2_MIN=${TOK2_MIN:-20}
-EST2_MIN=${EST2_MIN:-100}
+EST2_MIN=${EST2_MIN:-85}
 STAGES=${STAGES:-"1 2"}
 DATA=${DATA:-data/train}
 DATA2=${DATA2:-data/train180}
@@ -40,11 +40,18 @@ if [[ " $STAGES " == *" 2 "* ]]; then
   INIT=${INIT:-$RUNS/estimator/model}
   generate "$DATA" 1
   generate "$DATA2" 2 --rot-max 180 --noise on
-  $C train tokenizer --data "$DATA" "$DATA2" --init "$INIT" --out "$RUNS/tokenizer2" \
-     --minutes "$TOK2_MIN" --lr 2e-4 --warmup-steps 50 $(resume_flag "$RUNS/tokenizer2")
-  $C train estimator --data "$DATA" "$DATA2" --init "$INIT" --tokenizer "$RUNS/tokenizer2/model" \
-     --out "$RUNS/estimator2" --minutes "$EST2_MIN" --lr 3e-4 --warmup-steps 100 \
-     $(resume_flag "$RUNS/estimator2")
-  echo "trained: $RUNS/estimator2/model"
+  tok_flag=""
+  if [ -n "${TOK2:-}" ]; then
+    # Optional: fine-tune the tokenizer on both sets too (measured: 4.6 -> 3.3 mm on the mixed
+    # held-out pairs), but the estimator then has to relearn its token targets; without a long
+    # estimator budget that costs more than the better reconstruction gains.
+    $C train tokenizer --data "$DATA" "$DATA2" --init "$INIT" --out "$RUNS/tokenizer2" \
+       --minutes "$TOK2_MIN" --lr 2e-4 --warmup-steps 50 $(resume_flag "$RUNS/tokenizer2")
+    tok_flag="--tokenizer $RUNS/tokenizer2/model"
+  fi
+  $C train estimator --data "$DATA" "$DATA2" --init "$INIT" $tok_flag \
+     --out "$RUNS/estimator3" --minutes "$EST2_MIN" --lr 2.5e-4 --warmup-steps 100 \
+     $(resume_flag "$RUNS/estimator3")
+  echo "trained: $RUNS/estimator3/model"
 fi
 echo "copy the last trained model to coordar/checkpoints/coordar_small.* once the benchmark says it is better"
