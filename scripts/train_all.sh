@@ -1,10 +1,12 @@
 #!/usr/bin/env bash
-# Reproduces the shipped checkpoint from scratch. Every stage resumes (re-run the script after a
-# crash or with a bigger budget). Budgets in minutes via env vars.
+# Reproduces the shipped checkpoint from scratch (stage 1, the default), or continues it (stage 2,
+# measured and not shipped: see docs/model_card.md). Every stage resumes (re-run the script after
+# a crash or with a bigger budget). Budgets in minutes via env vars.
 #   Stage 1: render 0-90 degree training pairs, train the ROC tokenizer, train the estimator.
 #   Stage 2: render 0-180 degree pairs with the depth-sensor noise model and fine-tune the
 #            estimator from stage 1 on both sets (TOK2=1 fine-tunes the tokenizer first).
-#   TOK_MIN=20 EST_MIN=100 EST2_MIN=85 PAIRS=12000 bash scripts/train_all.sh
+#   TOK_MIN=20 EST_MIN=100 PAIRS=12000 bash scripts/train_all.sh        # stage 1
+#   STAGES="1 2" EST2_MIN=85 bash scripts/train_all.sh                    # both
 # To fine-tune the shipped model when the scratch state is gone (fresh machine), run stage 2
 # alone from it: INIT=coordar/checkpoints/coordar_small STAGES=2 bash scripts/train_all.sh
 set -euo pipefail
@@ -14,7 +16,7 @@ TOK_MIN=${TOK_MIN:-20}
 EST_MIN=${EST_MIN:-100}
 TOK2_MIN=${TOK2_MIN:-20}
 EST2_MIN=${EST2_MIN:-85}
-STAGES=${STAGES:-"1 2"}
+STAGES=${STAGES:-1}
 DATA=${DATA:-data/train}
 DATA2=${DATA2:-data/train180}
 RUNS=${RUNS:-runs}
