@@ -9,19 +9,9 @@ import json
 import cv2
 import numpy as np
 import pytest
-import torch
 
 from coordar.cli import main
 from coordar.commands import demo, track
-from coordar.nn.model import CoordARConfig, CoordARNet
-
-
-@pytest.fixture(scope="module")
-def tiny_checkpoint(tmp_path_factory) -> str:
-    torch.manual_seed(0)
-    path = tmp_path_factory.mktemp("ckpt") / "tiny"
-    CoordARNet(CoordARConfig.tiny()).save(path)
-    return str(path)
 
 
 def _check_pictures(out, names):

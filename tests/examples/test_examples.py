@@ -10,9 +10,7 @@ import sys
 from pathlib import Path
 
 import pytest
-import torch
 
-from coordar.nn.model import CoordARConfig, CoordARNet
 
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
 
@@ -25,14 +23,6 @@ CASES = {
     "04_pick_and_place.py": ([], ["after.png"]),
     "05_tracking.py": ([], ["errors.png"]),
 }
-
-
-@pytest.fixture(scope="module")
-def tiny_checkpoint(tmp_path_factory) -> str:
-    torch.manual_seed(0)
-    path = tmp_path_factory.mktemp("ckpt") / "tiny"
-    CoordARNet(CoordARConfig.tiny()).save(path)
-    return str(path)
 
 
 def test_every_example_is_covered():
