@@ -2,7 +2,7 @@
 
 Prints the median over repeats of: the network at 1, 4 and 16 generation steps, the pose solve
 (RANSAC-Umeyama on the predicted ROC map, alone and with the gated ICP), and whole
-single-reference ``estimate`` calls with and without ICP.
+single-reference ``estimate`` calls without ICP, with it, and with the virtual views (the default).
 
     python benchmarks/bench_latency.py [--checkpoint PATH] [--threads 2] [--repeats 20]
 """
@@ -55,16 +55,19 @@ def main() -> None:
         ms = median_ms(lambda: est.net.predict_views([r], [q], steps=steps), args.repeats)
         print(f"network, {steps:2d} step(s): {ms:7.1f} ms")
     pred = est.predict(query, [ref])[0]
-    no_icp = est.with_config(refine_icp=False)
+    no_icp = est.with_config(refine_icp=False, virtual_views=0)
+    icp_only = est.with_config(virtual_views=0)
     rows = [
         ("pose solve, RANSAC alone", lambda: no_icp.solve(pred, ref, query)),
         ("pose solve + gated ICP", lambda: est.solve(pred, ref, query)),
         ("estimate(), 1 step, no ICP", lambda: no_icp.estimate(query, ref)),
-        ("estimate(), 1 step (default)", lambda: est.estimate(query, ref)),
+        ("estimate(), + gated ICP", lambda: icp_only.estimate(query, ref)),
+        (f"estimate(), + {est.config.virtual_views} virtual views (default)",
+         lambda: est.estimate(query, ref)),
         ("estimate(), 16 steps, no ICP", lambda: no_icp.with_config(steps=16).estimate(query, ref)),
     ]
     for name, fn in rows:
-        print(f"{name + ':':30s} {median_ms(fn, args.repeats):7.1f} ms")
+        print(f"{name + ':':42s} {median_ms(fn, args.repeats):7.1f} ms")
 
 
 if __name__ == "__main__":

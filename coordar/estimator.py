@@ -45,6 +45,11 @@ class EstimatorConfig:
             rotations and hurts large ones, so it needs a gate).
         min_mask_prob: pixels whose decoded mask probability is below this are not used.
         selector: default selector among references (``coordar.selection.SELECTORS``).
+        virtual_views: with a single usable reference, this many virtual views of it turned
+            by ``virtual_angle_deg`` (``coordar.virtual_views``) also go through the network,
+            each adding a hypothesis for the selector; 0 = off. Several references already
+            surround the object, so they get none.
+        virtual_angle_deg: how far the virtual views are turned from their reference.
     """
 
     padding: float = 1.4
@@ -56,7 +61,9 @@ class EstimatorConfig:
     ransac: RansacConfig = field(default_factory=RansacConfig)
     refine_icp: bool = True
     min_mask_prob: float = 0.5
-    selector: str = "fused"
+    selector: str = "fused+color"
+    virtual_views: int = 4
+    virtual_angle_deg: float = 75.0
 
 
 @dataclass
@@ -161,6 +168,21 @@ class PoseEstimator:
             query, posed, cloud=cloud_obj)
         return refined if after > before else sol
 
+    def _sources(self, refs: list[RGBDView], usable: list[int]
+                 ) -> list[tuple[int, int, RGBDView]]:
+        """What goes through the network: ``(reference index, view, posed view)`` with view 0
+        the reference itself and k >= 1 its virtual views (``config.virtual_views``, for a
+        single usable reference only)."""
+        from coordar.virtual_views import virtual_references
+
+        sources = [(i, 0, refs[i]) for i in usable]
+        if self.config.virtual_views and len(usable) == 1:
+            i = usable[0]
+            turned = virtual_references(refs[i], self.config.virtual_views,
+                                        self.config.virtual_angle_deg)
+            sources += [(i, k + 1, v) for k, v in enumerate(turned)]
+        return sources
+
     # --- step 5: several references -------------------------------------------------------
     def estimate(self, query: RGBDView, references: RGBDView | list[RGBDView],
                  selector: str | None = None,
@@ -200,22 +222,24 @@ class PoseEstimator:
 
         timing = {}
         t0 = time.perf_counter()
-        preds = self.predict(query, [refs[i] for i in usable])
+        sources = self._sources(refs, usable)  # (reference index, view, posed view)
+        preds = self.predict(query, [view for _, _, view in sources])
         timing["network"] = (time.perf_counter() - t0) * 1e3
         t1 = time.perf_counter()
-        hypotheses, by_hypothesis = [], []
+        hypotheses, failures = [], {}
         posed = [refs[i] for i in usable]
         cloud_obj = fused_reference_cloud(posed)
-        for i, pred in zip(usable, preds):
+        for (i, k, view), pred in zip(sources, preds):
             try:
-                sol = self.solve(pred, refs[i], query, posed, cloud_obj)
+                sol = self.solve(pred, view, query, posed, cloud_obj)
             except EstimationError as exc:
-                skipped[i] = str(exc)
+                failures.setdefault(i, str(exc))
                 continue
             hypotheses.append(Hypothesis(
                 T_cam_obj=sol.T_query_obj, reference_index=i, inlier_ratio=sol.inlier_ratio,
-                token_confidence=float(pred.token_confidence.mean()), roc_map=pred.roc))
-            by_hypothesis.append(pred)
+                token_confidence=float(pred.token_confidence.mean()), roc_map=pred.roc, view=k))
+        made = {h.reference_index for h in hypotheses}
+        skipped.update({i: why for i, why in failures.items() if i not in made})
         timing["pose"] = (time.perf_counter() - t1) * 1e3
         if not hypotheses:
             raise EstimationError(f"no reference gave a pose hypothesis: {skipped}")
@@ -224,7 +248,7 @@ class PoseEstimator:
             best = 0
             hypotheses[0].score = hypotheses[0].token_confidence * hypotheses[0].inlier_ratio
         else:
-            best = select(hypotheses, query, refs, selector, ground_truth)
+            best = select(hypotheses, query, posed, selector, ground_truth)
         timing["select"] = (time.perf_counter() - t2) * 1e3
         timing["total"] = (time.perf_counter() - t0) * 1e3
         h = hypotheses[best]

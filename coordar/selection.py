@@ -6,6 +6,10 @@ rendered through each hypothesis with a z-buffer, and the score is the silhouett
 query mask times the fraction of overlapping pixels whose rendered depth agrees with the query
 depth (within 5 % of the diameter). It is also the estimator's confidence.
 
+``fused+color`` also renders the references' colours and multiplies in how well they correlate
+with the query's colours where the depths agree: on an object that looks alike in shape from
+two sides, a hypothesis turned the wrong way round still puts the texture in the wrong place.
+
 ``miou`` is the paper's selector: every reference's object points are re-projected into the
 query through a hypothesis, z-buffered, and compared with the query mask by IoU; the score of a
 hypothesis is the mean IoU over all references. Query pixels where the observed depth is clearly
@@ -24,7 +28,7 @@ from coordar.geometry.camera import backproject
 from coordar.geometry.transforms import invert, transform_points
 from coordar.types import Hypothesis, RGBDView
 
-SELECTORS = ("miou", "fused", "confidence", "miou+confidence", "oracle")
+SELECTORS = ("miou", "fused", "fused+color", "confidence", "miou+confidence", "oracle")
 
 
 def render_point_depth(points_cam: np.ndarray, K: np.ndarray, shape: tuple[int, int],
@@ -34,6 +38,23 @@ def render_point_depth(points_cam: np.ndarray, K: np.ndarray, shape: tuple[int, 
     Each point covers a square of ``2 * splat_px + 1`` pixels so that a surface sampled at a
     coarser resolution than the target image renders without holes.
     """
+    return render_points(points_cam, K, shape, splat_px)[0]
+
+
+def render_points(points_cam: np.ndarray, K: np.ndarray, shape: tuple[int, int],
+                  splat_px: int = 1, colors: np.ndarray | None = None
+                  ) -> tuple[np.ndarray, np.ndarray | None]:
+    """Z-buffer of camera-frame points (N, 3), and optionally their colours.
+
+    Args:
+        points_cam: (N, 3) metres in the camera frame. K: 3x3 intrinsics. shape: (H, W).
+        splat_px: each point covers ``2 * splat_px + 1`` pixels square.
+        colors: (N, 3) float colours of the points, or None.
+
+    Returns:
+        depth: HxW float32 nearest depth in metres, 0 where empty.
+        image: HxWx3 float32 colour of the nearest point (0 where empty), None without colors.
+    """
     H, W = shape
     zbuf = np.full(H * W, np.inf, np.float64)
     z = points_cam[:, 2]
@@ -41,44 +62,68 @@ def render_point_depth(points_cam: np.ndarray, K: np.ndarray, shape: tuple[int, 
     pts, z = points_cam[front], z[front]
     u = np.round(K[0, 0] * pts[:, 0] / z + K[0, 2]).astype(np.int64)
     v = np.round(K[1, 1] * pts[:, 1] / z + K[1, 2]).astype(np.int64)
-    for du in range(-splat_px, splat_px + 1):
-        for dv in range(-splat_px, splat_px + 1):
-            uu, vv = u + du, v + dv
-            ok = (uu >= 0) & (uu < W) & (vv >= 0) & (vv < H)
-            np.minimum.at(zbuf, vv[ok] * W + uu[ok], z[ok])
+    offsets = [(du, dv) for du in range(-splat_px, splat_px + 1)
+               for dv in range(-splat_px, splat_px + 1)]
+    footprints = []
+    for du, dv in offsets:
+        uu, vv = u + du, v + dv
+        ok = (uu >= 0) & (uu < W) & (vv >= 0) & (vv < H)
+        pix = vv[ok] * W + uu[ok]
+        np.minimum.at(zbuf, pix, z[ok])
+        footprints.append((pix, ok))
+    image = None
+    if colors is not None:
+        col = np.asarray(colors, np.float32)[front]
+        flat = np.zeros((H * W, 3), np.float32)
+        for pix, ok in footprints:  # a pixel takes the colour of the point that won its z-test
+            won = z[ok] <= zbuf[pix]
+            flat[pix[won]] = col[ok][won]
+        image = flat.reshape(H, W, 3)
     zbuf[~np.isfinite(zbuf)] = 0.0
-    return zbuf.reshape(H, W).astype(np.float32)
+    return zbuf.reshape(H, W).astype(np.float32), image
+
+
+def reference_surface(reference: RGBDView, max_points: int = 4000, seed: int = 0
+                      ) -> tuple[np.ndarray, np.ndarray]:
+    """The reference's visible surface in the object frame, subsampled (seeded).
+
+    Returns:
+        points: (N, 3) metres in the object frame.
+        colors: (N, 3) float32 RGB in [0, 1] of those points in the reference image.
+    """
+    if reference.T_cam_obj is None:
+        raise InputError("reference.T_cam_obj: a reference view needs its known object pose")
+    points, pixels = backproject(reference.depth, reference.K, reference.mask)
+    colors = reference.rgb[pixels[:, 1], pixels[:, 0]].astype(np.float32) / 255.0
+    if len(points) > max_points:
+        keep = np.random.default_rng(seed).choice(len(points), max_points, False)
+        points, colors = points[keep], colors[keep]
+    return transform_points(invert(reference.T_cam_obj), points), colors
 
 
 def reference_points_in_object(reference: RGBDView, max_points: int = 4000,
                                seed: int = 0) -> np.ndarray:
     """The reference's visible surface in the object frame, (N, 3) metres (subsampled)."""
-    if reference.T_cam_obj is None:
-        raise InputError("reference.T_cam_obj: a reference view needs its known object pose")
-    points, _ = backproject(reference.depth, reference.K, reference.mask)
-    if len(points) > max_points:
-        points = points[np.random.default_rng(seed).choice(len(points), max_points, False)]
-    return transform_points(invert(reference.T_cam_obj), points)
+    return reference_surface(reference, max_points, seed)[0]
 
 
-def _render_overlap(points_obj: np.ndarray, T_cam_obj: np.ndarray, query: RGBDView,
-                    splat_px: int, occlusion_tol_m: float):
-    """Rendered depth of the points in the query, and the intersection and union with its mask.
+def _overlap(rendered: np.ndarray, query: RGBDView, occlusion_tol_m: float):
+    """Intersection and union (HxW bool) of a rendered depth's silhouette with the query mask.
 
     Query pixels whose observed depth lies clearly in front of the rendering are hidden by
     something else in the query: they can neither support nor contradict the hypothesis.
     """
-    rendered = render_point_depth(transform_points(T_cam_obj, points_obj), query.K,
-                                  query.shape, splat_px)
     drawn = rendered > 0
     occluded = drawn & ~query.mask & (query.depth > 0) & (query.depth < rendered - occlusion_tol_m)
-    return rendered, drawn & query.mask, (drawn | query.mask) & ~occluded
+    return drawn & query.mask, (drawn | query.mask) & ~occluded
 
 
 def reprojection_iou(points_obj: np.ndarray, T_cam_obj: np.ndarray, query: RGBDView,
                      splat_px: int, occlusion_tol_m: float) -> float:
     """IoU between the query mask and object points rendered through ``T_cam_obj``."""
-    _, inter, union = _render_overlap(points_obj, T_cam_obj, query, splat_px, occlusion_tol_m)
+    rendered = render_point_depth(transform_points(T_cam_obj, points_obj), query.K, query.shape,
+                                  splat_px)
+    inter, union = _overlap(rendered, query, occlusion_tol_m)
     return float(inter.sum() / max(union.sum(), 1))
 
 
@@ -102,38 +147,83 @@ def miou_scores(hypotheses: list[Hypothesis], query: RGBDView, references: list[
     return scores
 
 
+def fused_reference_surface(references: list[RGBDView], max_points: int = 8000
+                            ) -> tuple[np.ndarray, np.ndarray]:
+    """Object-frame points (N, 3) of every reference together and their colours (N, 3) in
+    [0, 1] (subsampled, seeded)."""
+    parts = [reference_surface(r, max_points) for r in references]
+    cloud = np.concatenate([p for p, _ in parts])
+    colors = np.concatenate([c for _, c in parts])
+    if len(cloud) > max_points:
+        keep = np.random.default_rng(0).choice(len(cloud), max_points, replace=False)
+        cloud, colors = cloud[keep], colors[keep]
+    return cloud, colors
+
+
 def fused_reference_cloud(references: list[RGBDView], max_points: int = 8000) -> np.ndarray:
     """(N, 3) object-frame points of every reference together (subsampled, seeded)."""
-    cloud = np.concatenate([reference_points_in_object(r, max_points) for r in references])
-    if len(cloud) > max_points:
-        cloud = cloud[np.random.default_rng(0).choice(len(cloud), max_points, replace=False)]
-    return cloud
+    return fused_reference_surface(references, max_points)[0]
+
+
+def color_agreement(rendered_rgb: np.ndarray, observed_rgb: np.ndarray, pixels: np.ndarray,
+                    min_pixels: int = 30) -> float:
+    """How well rendered colours match observed ones on ``pixels``: (1 + NCC) / 2 in [0, 1].
+
+    NCC is the normalised cross-correlation per channel (mean over R, G, B): it ignores a gain
+    and an offset per channel, so the different lighting of reference and query views matters
+    less than where the texture lands. Fewer than ``min_pixels`` pixels give the neutral 0.5.
+
+    Args:
+        rendered_rgb, observed_rgb: HxWx3 float colours in [0, 1].
+        pixels: HxW bool, the pixels to compare.
+    """
+    if int(pixels.sum()) < min_pixels:
+        return 0.5
+    a = rendered_rgb[pixels].astype(np.float64)  # (M, 3)
+    b = observed_rgb[pixels].astype(np.float64)
+    a -= a.mean(axis=0)
+    b -= b.mean(axis=0)
+    ncc = (a * b).sum(axis=0) / np.sqrt((a * a).sum(axis=0) * (b * b).sum(axis=0) + 1e-12)
+    return float((1.0 + ncc.mean()) / 2.0)
 
 
 def consistency_score(points_obj: np.ndarray, T_cam_obj: np.ndarray, query: RGBDView,
-                      splat_px: int, depth_tol_m: float, occlusion_tol_m: float = 0.01
-                      ) -> float:
-    """Silhouette IoU x depth agreement of object points rendered through ``T_cam_obj``."""
-    rendered, inter, union = _render_overlap(points_obj, T_cam_obj, query, splat_px,
-                                             occlusion_tol_m)
+                      splat_px: int, depth_tol_m: float, occlusion_tol_m: float = 0.01,
+                      colors: np.ndarray | None = None) -> float:
+    """Silhouette IoU x depth agreement of object points rendered through ``T_cam_obj``.
+
+    With ``colors`` ((N, 3) in [0, 1], the points' colours in their reference images) the score
+    is further multiplied by the :func:`color_agreement` of the rendered and the observed query
+    colours where the depths agree: a pose that puts the right surface in the right place but
+    turned the wrong way round shows the texture in the wrong place.
+    """
+    rendered, image = render_points(transform_points(T_cam_obj, points_obj), query.K,
+                                    query.shape, splat_px, colors)
+    inter, union = _overlap(rendered, query, occlusion_tol_m)
     iou = inter.sum() / max(union.sum(), 1)
     both = inter & (query.depth > 0)
-    agree = (np.abs(rendered[both] - query.depth[both]) < depth_tol_m).mean() if both.any() else 0.0
-    return float(iou * agree)
+    close = both & (np.abs(rendered - query.depth) < depth_tol_m)
+    agree = close.sum() / both.sum() if both.any() else 0.0
+    score = float(iou * agree)
+    if image is not None:
+        score *= color_agreement(image, query.rgb.astype(np.float32) / 255.0, close)
+    return score
 
 
 def fused_scores(hypotheses: list[Hypothesis], query: RGBDView, references: list[RGBDView],
-                 cloud: np.ndarray | None = None) -> np.ndarray:
+                 cloud: np.ndarray | None = None, colors: np.ndarray | None = None
+                 ) -> np.ndarray:
     """(H,) :func:`consistency_score` of the fused reference cloud for each hypothesis.
 
-    ``cloud``: the :func:`fused_reference_cloud` of ``references`` when the caller has it.
+    ``cloud``: the :func:`fused_reference_cloud` of ``references`` when the caller has it;
+    ``colors``: its colours (from :func:`fused_reference_surface`) to score texture too.
     """
     from coordar.geometry.roc import estimate_diameter
 
     cloud = fused_reference_cloud(references) if cloud is None else cloud
     splat = max(splat_radius(r, query) for r in references)
     tol = 0.05 * estimate_diameter(query.depth, query.mask, query.K)
-    return np.array([consistency_score(cloud, h.T_cam_obj, query, splat, tol)
+    return np.array([consistency_score(cloud, h.T_cam_obj, query, splat, tol, colors=colors)
                      for h in hypotheses])
 
 
@@ -160,8 +250,8 @@ def select(hypotheses: list[Hypothesis], query: RGBDView, references: list[RGBDV
         hypotheses: one per usable reference.
         query: the query view (full frame, its mask and depth).
         references: all reference views (posed).
-        selector: one of ``SELECTORS``: ``miou`` (the paper's), ``fused``, ``confidence``
-            (token confidence x inlier ratio), ``miou+confidence``, ``oracle``.
+        selector: one of ``SELECTORS``: ``miou`` (the paper's), ``fused``, ``fused+color``,
+            ``confidence`` (token confidence x inlier ratio), ``miou+confidence``, ``oracle``.
         ground_truth: ``(T_cam_obj_gt, model_points)``, required by ``oracle`` and refused by
             every other selector.
     """
@@ -179,6 +269,8 @@ def select(hypotheses: list[Hypothesis], query: RGBDView, references: list[RGBDV
         scores = miou_scores(hypotheses, query, references)
     elif selector == "fused":
         scores = fused_scores(hypotheses, query, references)
+    elif selector == "fused+color":
+        scores = fused_scores(hypotheses, query, references, *fused_reference_surface(references))
     elif selector == "confidence":
         scores = confidence_scores(hypotheses)
     else:

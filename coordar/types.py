@@ -93,6 +93,8 @@ class Hypothesis:
         token_confidence: mean max-probability of the generated tokens in [0, 1].
         score: the selector's score (higher is better); NaN before selection.
         roc_map: the predicted query ROC map (R x R x 3, crop resolution) or None.
+        view: 0 when made from the reference itself, k >= 1 from its k-th virtual view
+            (``coordar.virtual_views``).
     """
 
     T_cam_obj: np.ndarray
@@ -101,6 +103,7 @@ class Hypothesis:
     token_confidence: float
     score: float = float("nan")
     roc_map: np.ndarray | None = None
+    view: int = 0
 
 
 @dataclass

@@ -1,13 +1,15 @@
 #!/usr/bin/env bash
-# Reproduces the shipped checkpoint from scratch (stage 1, the default), or continues it (stage 2,
-# measured and not shipped: see docs/model_card.md). Every stage resumes (re-run the script after
+# Reproduces the shipped checkpoint from scratch (stages 1 and 3, the default), or tries stage 2
+# (measured and not shipped: see docs/model_card.md). Every stage resumes (re-run the script after
 # a crash or with a bigger budget). Budgets in minutes via env vars.
 #   Stage 1: render 0-90 degree training pairs, train the ROC tokenizer, train the estimator.
 #   Stage 2: render 0-180 degree pairs with the depth-sensor noise model and fine-tune the
 #            estimator from stage 1 on both sets (TOK2=1 fine-tunes the tokenizer first).
-#   TOK_MIN=20 EST_MIN=100 PAIRS=12000 bash scripts/train_all.sh        # stage 1
-#   STAGES="1 2" EST2_MIN=85 bash scripts/train_all.sh                    # both
-# To fine-tune the shipped model when the scratch state is gone (fresh machine), run stage 2
+#   Stage 3: fine-tune the tokenizer's decoder alone on both sets (encoder and codebook frozen,
+#            so the estimator's token ids stay valid); writes RUNS/tokenizer3/estimator, the
+#            shipped checkpoint.
+#   TOK_MIN=20 EST_MIN=100 DEC_MIN=25 PAIRS=12000 bash scripts/train_all.sh   # stages 1 and 3
+# To fine-tune the shipped model when the scratch state is gone (fresh machine), run a stage
 # alone from it: INIT=coordar/checkpoints/coordar_small STAGES=2 bash scripts/train_all.sh
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -16,7 +18,8 @@ TOK_MIN=${TOK_MIN:-20}
 EST_MIN=${EST_MIN:-100}
 TOK2_MIN=${TOK2_MIN:-20}
 EST2_MIN=${EST2_MIN:-85}
-STAGES=${STAGES:-1}
+DEC_MIN=${DEC_MIN:-25}
+STAGES=${STAGES:-1 3}
 DATA=${DATA:-data/train}
 DATA2=${DATA2:-data/train180}
 RUNS=${RUNS:-runs}
@@ -55,5 +58,14 @@ if [[ " $STAGES " == *" 2 "* ]]; then
      --out "$RUNS/estimator3" --minutes "$EST2_MIN" --lr 2.5e-4 --warmup-steps 100 \
      $(resume_flag "$RUNS/estimator3")
   echo "trained: $RUNS/estimator3/model"
+fi
+if [[ " $STAGES " == *" 3 "* ]]; then
+  INIT=${INIT:-$RUNS/estimator/model}
+  generate "$DATA" 1
+  generate "$DATA2" 2 --rot-max 180 --noise on
+  $C train tokenizer --data "$DATA" "$DATA2" --init "$INIT" --decoder-only \
+     --out "$RUNS/tokenizer3" --minutes "$DEC_MIN" --lr 2e-4 --warmup-steps 50 \
+     $(resume_flag "$RUNS/tokenizer3")
+  echo "trained: $RUNS/tokenizer3/estimator"
 fi
 echo "copy the last trained model to coordar/checkpoints/coordar_small.* once the benchmark says it is better"

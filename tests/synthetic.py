@@ -24,8 +24,9 @@ def asymmetric_object() -> o3d.geometry.TriangleMesh:
 
 def render_view(mesh: o3d.geometry.TriangleMesh, T_cam_obj: np.ndarray,
                 K: np.ndarray | None = None, shape: tuple[int, int] = (120, 160),
-                seed: int = 0) -> RGBDView:
-    """Render z-depth and mask of ``mesh`` at ``T_cam_obj``; RGB colours encode the normal."""
+                seed: int = 0, texture=None) -> RGBDView:
+    """Render z-depth and mask of ``mesh`` at ``T_cam_obj``; RGB colours encode the normal, or
+    come from ``texture``: (N, 3) object-frame points -> (N, 3) uint8 colours."""
     H, W = shape
     if K is None:
         K = np.array([[200.0, 0, (W - 1) / 2], [0, 200.0, (H - 1) / 2], [0, 0, 1]])
@@ -44,6 +45,9 @@ def render_view(mesh: o3d.geometry.TriangleMesh, T_cam_obj: np.ndarray,
     mask = np.isfinite(t)
     depth = np.where(mask, t, 0.0).astype(np.float32)  # ray parameter on unit-z rays = z-depth
     rgb = np.where(mask[..., None], (normals * 100 + 128).clip(0, 255), 40).astype(np.uint8)
+    if texture is not None:
+        points_obj = (origin + np.where(mask, t, 0.0)[..., None] * dirs_obj)[mask]  # (N, 3)
+        rgb[mask] = texture(points_obj)
     return RGBDView(rgb=rgb, depth=depth, mask=mask, K=K, T_cam_obj=T_cam_obj)
 
 

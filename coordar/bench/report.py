@@ -148,6 +148,9 @@ def markdown(config: dict, rows: list[dict]) -> str:
     shown = {k: config[k] for k in ("objects", "pairs", "refs", "seed", "noise",
                                     "occlusion_rate", "image_size") if k in config}
     lines.append(", ".join(f"{k}: {v}" for k, v in shown.items()))
+    if config.get("objects") == "train":
+        lines += ["", "**Development run on the training objects (`--dev`): these figures "
+                      "flatter the network and are not results.**"]
     lines += ["", "Recalls in percent at 0.1 x diameter; AUC over 0-10 cm; AR is the BOP19 "
               "mean of VSD, MSSD, MSPD. ADD(-S) uses ADD-S for objects flagged symmetric.", ""]
     metric_head = ("| ADD(-S) | ADD | ADD-S | AUC ADD | AUC ADD-S | AR | AR_VSD | AR_MSSD | "

@@ -36,8 +36,9 @@ from coordar.metrics import BOP19_VSD_TAUS, MeshDepthRenderer, PoseErrors, evalu
 from coordar.selection import select
 
 #: Selectors of the K-reference rows, in row order (``fitness`` only for o3d).
-COORDAR_SELECTORS = ("miou", "fused", "confidence", "miou+confidence", "oracle")
-O3D_SELECTORS = ("fitness", "miou", "fused", "confidence", "miou+confidence", "oracle")
+COORDAR_SELECTORS = ("miou", "fused", "fused+color", "confidence", "miou+confidence", "oracle")
+O3D_SELECTORS = ("fitness", "miou", "fused", "fused+color", "confidence", "miou+confidence",
+                 "oracle")
 SINGLE = "single"
 
 
@@ -77,21 +78,27 @@ class MethodRunner:
         cheap_selector: the selector passed to ``estimate`` for the K-reference call.
         ground_truth_net: a :class:`~coordar.oracles.GroundTruthRocNet` inside ``estimator``
             (the ceilings): it is given the case's ground truth before every call.
+        single_selector: the selector of the single-reference call, when one reference makes
+            several hypotheses (virtual views); None = ``cheap_selector``.
+        single_only: run the single-reference row only.
     """
 
     def __init__(self, name: str, estimator: Any, steps: int | None = None,
                  selectors: tuple[str, ...] = COORDAR_SELECTORS,
-                 cheap_selector: str = "confidence", ground_truth_net: Any = None):
+                 cheap_selector: str = "confidence", ground_truth_net: Any = None,
+                 single_selector: str | None = None, single_only: bool = False):
         if not name:
             raise InputError("name: a method needs a name")
         self.name, self.estimator, self.steps = name, estimator, steps
         self.selectors, self.cheap_selector = tuple(selectors), cheap_selector
         self.ground_truth_net = ground_truth_net
+        self.single_selector = single_selector or cheap_selector
+        self.single_only = single_only
 
     def variants(self, k: int) -> list[Variant]:
         """The rows this runner fills for cases with ``k`` references."""
         out = [Variant(self.name, self.steps, 1, SINGLE)]
-        if k > 1:
+        if k > 1 and not self.single_only:
             out += [Variant(self.name, self.steps, k, s) for s in self.selectors]
         return out
 
@@ -99,7 +106,7 @@ class MethodRunner:
         """Every variant's outcome on ``case`` (single reference first)."""
         out = [(Variant(self.name, self.steps, 1, SINGLE),
                 self._single(case))]
-        if case.k > 1:
+        if case.k > 1 and not self.single_only:
             out += self._multi(case)
         return out
 
@@ -112,7 +119,7 @@ class MethodRunner:
     def _single(self, case: BenchCase) -> Outcome:
         t0 = time.perf_counter()
         try:
-            est = self._estimate(case, [case.single_reference], self.cheap_selector)
+            est = self._estimate(case, [case.single_reference], self.single_selector)
         except ValueError as exc:  # EstimationError / InputError: a miss, with its reason
             return Outcome(None, (time.perf_counter() - t0) * 1e3, error=_reason(exc))
         return Outcome(est.T_cam_obj, (time.perf_counter() - t0) * 1e3,

@@ -25,18 +25,23 @@ positive_int = int_at_least(1)
 
 
 def add_estimator_arguments(parser: argparse.ArgumentParser) -> None:
-    """``--checkpoint`` and ``--steps``, as every command that runs the estimator takes them;
-    :func:`estimator_overrides` turns them into ``PoseEstimator.from_pretrained`` arguments."""
+    """``--checkpoint``, ``--steps`` and ``--virtual-views``, as every command that runs the
+    estimator takes them; :func:`estimator_overrides` turns them into
+    ``PoseEstimator.from_pretrained`` arguments."""
     parser.add_argument("--checkpoint", default=None,
                         help="estimator checkpoint name (default: the shipped one), e.g. "
                              "runs/estimator/model")
     parser.add_argument("--steps", type=positive_int, default=None,
                         help="generation steps (default: the estimator's, 1)")
+    parser.add_argument("--virtual-views", type=int_at_least(0), default=None,
+                        help="virtual views per reference when there is a single reference "
+                             "(default: the estimator's; 0 = off)")
 
 
 def estimator_overrides(args: argparse.Namespace) -> dict:
     """The ``EstimatorConfig`` overrides named on the command line (none for defaults)."""
-    return {} if args.steps is None else {"steps": args.steps}
+    names = {"steps": args.steps, "virtual_views": args.virtual_views}
+    return {k: v for k, v in names.items() if v is not None}
 
 
 def load_library(objects: str, millimetres: bool = False, scale: float | None = None):

@@ -38,7 +38,10 @@ import argparse
 from coordar.commands._shared import load_library, positive_int
 import sys
 
-METHODS = ("coordar", "coordar+icp", "o3d", "tokenizer-oracle", "gt-roc")
+METHODS = ("coordar", "coordar+icp", "coordar+views", "o3d", "tokenizer-oracle", "gt-roc")
+#: ``coordar`` and ``coordar+icp`` are the network alone (no virtual views); ``coordar+views`` is
+#: the estimator's default single-reference pipeline: coordar+icp plus virtual views of the
+#: reference (coordar.virtual_views), its hypotheses chosen by the default selector
 DEFAULT_METHODS = ",".join(METHODS)
 
 
@@ -83,7 +86,12 @@ def _ablation(text: str) -> tuple[str, str]:
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--objects", required=True,
-                        help="'test' (held-out pybullet_data objects) or a folder of OBJ/STL/URDF")
+                        help="'test' (held-out pybullet_data objects) or a folder of OBJ/STL/URDF; "
+                             "'train' only with --dev")
+    parser.add_argument("--dev", action="store_true",
+                        help="allow --objects train: a development set for choosing inference "
+                             "settings without looking at the test split (its figures flatter "
+                             "the network, which trained on these objects; never report them)")
     parser.add_argument("--mm", action="store_true", help="external meshes are in millimetres")
     parser.add_argument("--pairs", type=positive_int, required=True,
                         help="number of query cases")
@@ -298,16 +306,24 @@ def build_methods(args: argparse.Namespace):
     if clash:
         raise InputError(f"--ablation: name(s) {sorted(clash)} are taken")
     # ceilings and ablations are solved by RANSAC alone, like the plain ``coordar`` rows
-    base_cfg = EstimatorConfig(seed=args.seed, refine_icp=False)
-    needs_net = any(m in args.methods for m in ("coordar", "coordar+icp", "tokenizer-oracle"))
+    base_cfg = EstimatorConfig(seed=args.seed, refine_icp=False, virtual_views=0)
+    needs_net = any(m in args.methods
+                    for m in ("coordar", "coordar+icp", "coordar+views", "tokenizer-oracle"))
     main = (PoseEstimator.from_pretrained(args.checkpoint, device=args.device, seed=args.seed)
             if needs_net else None)
     runners = []
     for m in args.methods:
         if m in ("coordar", "coordar+icp"):
             for s in args.steps:
-                est = main.with_config(steps=s, refine_icp=(m == "coordar+icp"))
+                est = main.with_config(steps=s, refine_icp=(m == "coordar+icp"), virtual_views=0)
                 runners.append(MethodRunner(m, est, steps=s))
+        elif m == "coordar+views":
+            for s in args.steps:
+                est = main.with_config(steps=s, refine_icp=True)
+                if est.config.virtual_views < 1:
+                    raise InputError("coordar+views: the estimator's virtual_views is 0")
+                runners.append(MethodRunner(m, est, steps=s, single_selector=est.config.selector,
+                                            single_only=True))
         elif m == "o3d":
             from coordar.baselines.o3d_registration import (
                 O3DRegistration, O3DRegistrationConfig,
@@ -325,7 +341,8 @@ def build_methods(args: argparse.Namespace):
     for name, path in args.ablation:
         est = PoseEstimator.from_pretrained(path, device=args.device, seed=args.seed)
         for s in args.steps:
-            runners.append(MethodRunner(name, est.with_config(steps=s, refine_icp=False), steps=s))
+            runners.append(MethodRunner(name, est.with_config(steps=s, refine_icp=False,
+                                                              virtual_views=0), steps=s))
     return runners
 
 
@@ -368,9 +385,9 @@ def run(args: argparse.Namespace) -> int:
     from sim_scenes.objects import library
 
     t_start = time.perf_counter()
-    if args.objects == "train":
-        print("error: --objects train: benchmark the held-out objects ('test') or a folder",
-              file=sys.stderr)
+    if args.objects == "train" and not args.dev:
+        print("error: --objects train: benchmark the held-out objects ('test') or a folder "
+              "(--dev allows the training objects as a development set)", file=sys.stderr)
         return 2
     args.methods = list(dict.fromkeys(args.methods))
     lib = load_library(args.objects, millimetres=args.mm)
@@ -383,7 +400,7 @@ def run(args: argparse.Namespace) -> int:
                 "is missing? o3d and gt-roc need none)")
         print(f"error: {exc}{hint}", file=sys.stderr)
         return 2
-    source = args.objects if args.objects == "test" else lib.source
+    source = args.objects if args.objects in ("test", "train") else lib.source
     options = case_options(args, source)
     run_config = {
         **{k: options[k] for k in ("objects", "refs", "seed", "noise", "occlusion_rate",

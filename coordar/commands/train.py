@@ -66,6 +66,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     tok.add_argument("--init", default="",
                      help="start from this tokenizer checkpoint's weights, e.g. RUN/model or a "
                           "shipped CoordAR checkpoint (fine-tuning)")
+    tok.add_argument("--decoder-only", action="store_true",
+                     help="with --init: train the decoder alone (encoder and codebook frozen), so "
+                          "token ids, and an estimator trained on them, stay valid")
     for p, cfg in ((tok, TokenizerTrainConfig()), (est, EstimatorTrainConfig())):
         p.add_argument("--data", required=True, nargs="+",
                        help="pair dataset folder(s) (coordar generate) or .npz files of stacked "
@@ -105,7 +108,8 @@ def run(args: argparse.Namespace) -> int:
         from coordar.train.tokenizer import train_tokenizer
 
         base = TokenizerTrainConfig()
-        cfg = replace(base, loop=_loop_from(args, base.loop), augment=augment, model=args.model)
+        cfg = replace(base, loop=_loop_from(args, base.loop), augment=augment, model=args.model,
+                      decoder_only=args.decoder_only)
         metrics = train_tokenizer(arrays, args.out, cfg, resume=args.resume,
                                   val_count=args.val_count, init=args.init or None)
     else:

@@ -69,6 +69,9 @@ class TokenizerTrainConfig:
     loop: LoopConfig = field(default_factory=LoopConfig)
     augment: AugmentConfig = field(default_factory=AugmentConfig)
     model: str = "small"  # TokenizerConfig preset
+    # Fine-tune the decoder only: encoder and codebook frozen, so every ROC map keeps its token
+    # ids and an estimator trained on those ids stays valid (needs an initial tokenizer).
+    decoder_only: bool = False
 
 
 @dataclass(frozen=True)

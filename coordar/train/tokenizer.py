@@ -9,6 +9,7 @@ and as a fraction of the diameter; on held-out pairs at each checkpoint the same
 from __future__ import annotations
 
 import json
+import sys
 from dataclasses import replace
 from pathlib import Path
 
@@ -28,11 +29,26 @@ TOKENIZER_PRESETS = {"tiny": TokenizerConfig.tiny, "small": TokenizerConfig.smal
 
 
 class _TokenizerStep(nn.Module):
-    """What DDP wraps: ROC maps in, loss and reconstruction out."""
+    """What DDP wraps: ROC maps in, loss and reconstruction out.
 
-    def __init__(self, tok: VQTokenizer):
+    With ``decoder_only`` the encoder and quantiser stay frozen and in eval mode (no EMA codebook
+    updates, no dead-code restarts), so token ids never change.
+    """
+
+    def __init__(self, tok: VQTokenizer, decoder_only: bool = False):
         super().__init__()
         self.tok = tok
+        self.decoder_only = decoder_only
+        if decoder_only:
+            for p in list(tok.encoder.parameters()) + list(tok.quantizer.parameters()):
+                p.requires_grad_(False)
+
+    def train(self, mode: bool = True) -> "_TokenizerStep":
+        super().train(mode)
+        if self.decoder_only:
+            self.tok.encoder.eval()
+            self.tok.quantizer.eval()
+        return self
 
     def forward(self, roc4: torch.Tensor):
         out = self.tok(roc4)
@@ -85,10 +101,13 @@ def train_tokenizer(arrays: dict, run_dir: str | Path, cfg: TokenizerTrainConfig
         model_config: overrides the preset named by ``cfg.model``.
         val_count: held-out pairs for validation (at most a tenth of the data).
         init: start from this trained tokenizer (see :func:`initial_tokenizer`); its config
-            replaces the preset.
+            replaces the preset. Required with ``cfg.decoder_only``.
     """
     loop = cfg.loop
     run_dir = Path(run_dir)
+    if cfg.decoder_only and not init and not resume:
+        raise CheckpointError("decoder_only: fine-tuning the decoder alone needs an initial "
+                              "tokenizer (--init)")
     device, dist_info = start_process(loop)
     start = initial_tokenizer(init) if init and not resume else None
     saved = run_dir / "config.json"
@@ -124,9 +143,32 @@ def train_tokenizer(arrays: dict, run_dir: str | Path, cfg: TokenizerTrainConfig
         return tokenizer_checkpoint(tok)
 
     evaluate = (lambda: evaluate_tokenizer(tok, pairs, val_idx, device)) if len(val_idx) else None
-    trainer = Trainer(_TokenizerStep(tok), step_fn, loop, run_dir, kind=TOKENIZER_KIND,
+    trainer = Trainer(_TokenizerStep(tok, cfg.decoder_only), step_fn, loop, run_dir, kind=TOKENIZER_KIND,
                       export=export, device=device, dist_info=dist_info, extra_state=gen_hooks,
-                      run_config={"train": config_to_dict(cfg), "tokenizer": mcfg.to_dict()},
+                      run_config={"train": config_to_dict(cfg), "tokenizer": mcfg.to_dict(),
+                                  "init": str(init or "")},
                       evaluate=evaluate)
     trainer.prepare(resume)
-    return trainer.fit()
+    metrics = trainer.fit()
+    if cfg.decoder_only and dist_info.is_main:
+        _write_estimator(run_dir, tok, init or json.loads(saved.read_text()).get("init", ""))
+    return metrics
+
+
+def _write_estimator(run_dir: Path, tok: VQTokenizer, init: str | Path) -> None:
+    """After a decoder-only run from a CoordAR checkpoint: that estimator with the fine-tuned
+    tokenizer, ``run_dir/estimator.*``, ready to use (its token ids are unchanged)."""
+    from coordar.checkpoint import load_checkpoint_config
+    from coordar.nn.model import MODEL_KIND, CoordARNet
+
+    if not init or load_checkpoint_config(init)["kind"] != MODEL_KIND:
+        return
+    net = CoordARNet.from_checkpoint(init)
+    net.set_tokenizer(tok.cpu())
+    tok_meta = load_checkpoint_config(run_dir / "model").get("meta", {})
+    net.save(run_dir / "estimator", meta={
+        **load_checkpoint_config(init).get("meta", {}),
+        "decoder_fine_tune": {"from": str(init), "tokenizer": str(run_dir / "model"),
+                              **{k: tok_meta.get(k) for k in ("step", "elapsed_s", "last")}}})
+    print(f"estimator with this tokenizer: {run_dir / 'estimator'}.safetensors (+ .json)",
+          file=sys.stderr)

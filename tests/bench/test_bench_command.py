@@ -30,11 +30,9 @@ def test_results_json_is_well_formed_with_every_key(clean_run):
     assert data["config"]["pairs"] == 2 and data["config"]["refs"] == 2
     rows = data["rows"]
     got = {(r["method"], r["refs"], r["selector"]) for r in rows}
-    assert got == {("o3d", 1, "single"), ("o3d", 2, "fitness"), ("o3d", 2, "miou"),
-                   ("o3d", 2, "fused"), ("o3d", 2, "confidence"), ("o3d", 2, "miou+confidence"), ("o3d", 2, "oracle"),
-                   ("gt-roc", 1, "single"), ("gt-roc", 2, "miou"), ("gt-roc", 2, "fused"),
-                   ("gt-roc", 2, "confidence"),
-                   ("gt-roc", 2, "miou+confidence"), ("gt-roc", 2, "oracle")}
+    selectors = ("miou", "fused", "fused+color", "confidence", "miou+confidence", "oracle")
+    assert got == ({("o3d", 1, "single"), ("o3d", 2, "fitness"), ("gt-roc", 1, "single")}
+                   | {(m, 2, s) for m in ("o3d", "gt-roc") for s in selectors})
     for r in rows:
         assert ROW_KEYS <= set(r) and r["n"] == 2 and r["steps"] is None
         for k in SCORES:
@@ -62,8 +60,8 @@ def test_gt_roc_on_clean_depth_scores_100(clean_run):
 def test_cases_are_recorded_cached_and_resumable(clean_run):
     out, argv = clean_run
     lines = (out / "cases.jsonl").read_text().splitlines()
-    # per case: o3d single + 6 selectors, gt-roc single + 5 selectors
-    assert len(lines) == 2 * (7 + 6)
+    # per case: o3d single + 7 selectors, gt-roc single + 6 selectors
+    assert len(lines) == 2 * (8 + 7)
     recs = [json.loads(line) for line in lines]
     for r in recs:
         assert 0.0 <= r["rot_deg"] <= 180.0 and 0.3 <= r["visib_fract"] <= 1.0
@@ -107,7 +105,7 @@ def test_coordar_methods_with_a_tiny_untrained_checkpoint(tmp_path):
     CoordARNet(CoordARConfig.tiny()).save(ckpt)
     out = tmp_path / "b"
     argv = ["bench", "--objects", "test", "--pairs", "1", "--refs", "2", "--seed", "5",
-            "--methods", "coordar,coordar+icp,tokenizer-oracle", "--steps", "1,2",
+            "--methods", "coordar,coordar+icp,coordar+views,tokenizer-oracle", "--steps", "1,2",
             "--checkpoint", str(ckpt), "--ablation", f"coordar-rgb={ckpt}", "--out", str(out),
             "--gallery", "0"]
     assert main(argv) == 0
@@ -117,8 +115,12 @@ def test_coordar_methods_with_a_tiny_untrained_checkpoint(tmp_path):
         for s in (1, 2):
             assert (m, s, 1, "single") in keys and (m, s, 2, "oracle") in keys
     assert ("tokenizer-oracle", None, 1, "single") in keys
-    # 3 methods x 2 step counts x (single + 5 selectors) + tokenizer-oracle (single + 5)
-    assert len(rows) == 3 * 2 * 6 + 6
+    # coordar+views: the single-reference row only (its virtual views are for one reference)
+    assert {k for k in keys if k[0] == "coordar+views"} == {("coordar+views", s, 1, "single")
+                                                           for s in (1, 2)}
+    # 3 methods x 2 step counts x (single + 6 selectors) + tokenizer-oracle (single + 6)
+    # + coordar+views x 2 step counts
+    assert len(rows) == 3 * 2 * 7 + 7 + 2
     for r in rows:
         assert ROW_KEYS <= set(r) and r["n"] == 1  # an untrained net may miss: never a crash
 

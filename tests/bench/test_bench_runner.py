@@ -71,15 +71,16 @@ def test_case_refuses_a_query_that_carries_its_answer(case):
 
 def test_gt_roc_runner_fills_every_variant_with_exact_poses(case):
     net = GroundTruthRocNet(resolution=64)
-    runner = MethodRunner("gt-roc", PoseEstimator(net).with_config(refine_icp=False),
+    runner = MethodRunner("gt-roc", PoseEstimator(net).with_config(refine_icp=False,
+                                                                    virtual_views=0),
                           ground_truth_net=net)
     assert [v.selector for v in runner.variants(2)] == [
-        "single", "miou", "fused", "confidence", "miou+confidence", "oracle"]
+        "single", "miou", "fused", "fused+color", "confidence", "miou+confidence", "oracle"]
     assert [v.refs for v in runner.variants(1)] == [1]
     records = run_cases([case], [runner])
     assert [(r["refs"], r["selector"]) for r in records] == [
-        (1, "single"), (2, "miou"), (2, "fused"), (2, "confidence"), (2, "miou+confidence"),
-        (2, "oracle")]
+        (1, "single"), (2, "miou"), (2, "fused"), (2, "fused+color"), (2, "confidence"),
+        (2, "miou+confidence"), (2, "oracle")]
     for r in records:
         assert r["ok"] and r["add_m"] < 1e-3 and r["ms"] > 0
         assert max(r["vsd"]) < 0.05 and r["mspd_px"] < 1.0
@@ -94,7 +95,7 @@ class Failing:
 def test_a_failed_estimate_is_a_recorded_miss(case):
     got = []
     records = run_cases([case], [MethodRunner("broken", Failing())], on_record=got.append)
-    assert got == records and len(records) == 6
+    assert got == records and len(records) == 7
     for r in records:
         assert not r["ok"] and r["add_m"] is None and r["vsd"] == [1.0] * 10
         assert "EstimationError" in r["error"]

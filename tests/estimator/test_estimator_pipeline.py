@@ -38,7 +38,7 @@ def test_reference_without_pose_is_skipped_with_reason(views):
     unposed = RGBDView(rgb=refs[1].rgb, depth=refs[1].depth, mask=refs[1].mask, K=refs[1].K)
     net = GroundTruthRocNet(resolution=64)
     net.set_ground_truth(T_gt, [refs[0].T_cam_obj])
-    est = PoseEstimator(net).estimate(query, [refs[0], unposed])
+    est = PoseEstimator(net).with_config(virtual_views=0).estimate(query, [refs[0], unposed])
     assert est.reference_index == 0 and "T_cam_obj" in est.skipped[1]
     with pytest.raises(EstimationError, match="no usable reference"):
         PoseEstimator(net).estimate(query, [unposed])
@@ -57,7 +57,7 @@ def test_gated_icp_keeps_an_exact_pose_exact(views):
     refs, query, T_gt = views
     net = GroundTruthRocNet(resolution=64)
     net.set_ground_truth(T_gt, [refs[0].T_cam_obj])
-    est = PoseEstimator(net).with_config(refine_icp=True).estimate(query, refs[0])
+    est = PoseEstimator(net).with_config(refine_icp=True, virtual_views=0).estimate(query, refs[0])
     assert np.linalg.norm(est.T_cam_obj[:3, 3] - T_gt[:3, 3]) < 2e-3
     assert np.rad2deg(rotation_angle(est.T_cam_obj, T_gt)) < 1.0
     assert est.confidence > 0.3  # a correct pose explains the query
@@ -82,3 +82,23 @@ def test_icp_onto_the_fused_references_corrects_a_rotated_roc_map(views):
     # onto refs[0] alone ICP leaves about 0.3 deg; the three views together pin the pose down
     assert err < 0.2, (raw_err, err)
     assert np.linalg.norm(refined.T_query_obj[:3, 3] - T_gt[:3, 3]) < 1e-3
+
+
+def test_virtual_views_add_hypotheses_for_a_single_reference_only(views):
+    from coordar.virtual_views import virtual_references
+
+    refs, query, T_gt = views
+    turned = virtual_references(refs[0], 2, angle_deg=40)
+    net = GroundTruthRocNet(resolution=64)
+    net.set_ground_truth(T_gt, [refs[0].T_cam_obj] + [v.T_cam_obj for v in turned])
+    est = PoseEstimator(net).with_config(refine_icp=False, virtual_views=2, virtual_angle_deg=40)
+    out = est.estimate(query, refs[0], selector="fused+color")
+    assert sorted(h.view for h in out.hypotheses) == [0, 1, 2]
+    assert all(h.reference_index == 0 for h in out.hypotheses) and not out.skipped
+    # every view's exact ROC map gives the pose: the virtual views are posed consistently
+    for h in out.hypotheses:
+        assert np.rad2deg(rotation_angle(h.T_cam_obj, T_gt)) < 1.0
+        assert np.linalg.norm(h.T_cam_obj[:3, 3] - T_gt[:3, 3]) < 3e-3
+    # several references: no virtual views
+    net.set_ground_truth(T_gt, [r.T_cam_obj for r in refs[:2]])
+    assert [h.view for h in est.estimate(query, refs[:2]).hypotheses] == [0, 0]

@@ -3,7 +3,7 @@ import pytest
 
 from coordar.errors import InputError
 from coordar.geometry.transforms import axis_angle_to_matrix, make_transform
-from coordar.selection import render_point_depth, select
+from coordar.selection import color_agreement, render_point_depth, render_points, select
 from coordar.types import Hypothesis
 from tests.synthetic import asymmetric_object, camera_pose_on_sphere, render_view
 
@@ -64,3 +64,56 @@ def test_fused_selector_scores_true_pose_near_one_and_picks_it(scene):
     assert select(hyps, query, refs, "fused") == 1
     # the fused cloud covers the whole visible object: the true pose explains the query
     assert hyps[1].score > 0.85 and hyps[0].score < hyps[1].score - 0.2
+
+
+def test_render_points_colours_come_from_the_nearest_point():
+    K = np.array([[10.0, 0, 2], [0, 10.0, 2], [0, 0, 1]])
+    pts = np.array([[0, 0, 2.0], [0, 0, 1.0], [0.2, 0, 1.0]])
+    colors = np.array([[1.0, 0, 0], [0, 1.0, 0], [0, 0, 1.0]])
+    depth, image = render_points(pts, K, (5, 5), splat_px=0, colors=colors)
+    assert depth[2, 2] == pytest.approx(1.0) and depth[2, 4] == pytest.approx(1.0)
+    np.testing.assert_allclose(image[2, 2], [0, 1, 0])  # the far red point is hidden
+    np.testing.assert_allclose(image[2, 4], [0, 0, 1])
+    assert image[0, 0].sum() == 0 and render_points(pts, K, (5, 5), 0)[1] is None
+
+
+def test_color_agreement_is_one_for_a_match_and_ignores_gain_and_offset():
+    rng = np.random.default_rng(0)
+    img = rng.random((20, 20, 3)).astype(np.float32)
+    pixels = np.ones((20, 20), bool)
+    assert color_agreement(img, img, pixels) == pytest.approx(1.0)
+    assert color_agreement(0.5 * img + 0.2, img, pixels) == pytest.approx(1.0)
+    assert color_agreement(1.0 - img, img, pixels) == pytest.approx(0.0, abs=1e-9)
+    shuffled = img[::-1, ::-1]
+    assert 0.3 < color_agreement(shuffled, img, pixels) < 0.7  # unrelated: about 0.5
+    few = np.zeros((20, 20), bool)
+    few[0, :5] = True
+    assert color_agreement(1.0 - img, img, few) == 0.5  # too few pixels: neutral
+
+
+def _half_red_half_blue(points_obj: np.ndarray) -> np.ndarray:
+    """Texture of the box test: red where x > 0, blue where x < 0, green stripes along y."""
+    rgb = np.zeros((len(points_obj), 3), np.uint8)
+    rgb[points_obj[:, 0] > 0, 0] = 220
+    rgb[points_obj[:, 0] <= 0, 2] = 220
+    rgb[np.sin(points_obj[:, 1] * 200) > 0, 1] = 160
+    return rgb
+
+
+def test_fused_color_tells_apart_poses_that_only_the_texture_distinguishes():
+    import open3d as o3d
+
+    box = o3d.geometry.TriangleMesh.create_box(0.12, 0.07, 0.05)
+    box.translate([-0.06, -0.035, -0.025])  # centred: symmetric under 180 deg about z
+    box.compute_triangle_normals()
+    refs = [render_view(box, camera_pose_on_sphere(az, 35), texture=_half_red_half_blue)
+            for az in (10, 130, 250)]
+    T_gt = camera_pose_on_sphere(60, 45, 0.45)
+    query = render_view(box, T_gt, texture=_half_red_half_blue)
+    flipped = T_gt @ make_transform(axis_angle_to_matrix([0, 0, 1], np.pi), [0, 0, 0])
+    hyps = [Hypothesis(flipped, 0, 1.0, 1.0), Hypothesis(T_gt, 1, 1.0, 1.0)]
+    select(hyps, query, refs, "fused")
+    geometric = [h.score for h in hyps]
+    assert abs(geometric[0] - geometric[1]) < 0.05  # the shape alone cannot tell them apart
+    assert select(hyps, query, refs, "fused+color") == 1
+    assert hyps[1].score > 0.8 * geometric[1] and hyps[0].score < 0.6 * geometric[0]

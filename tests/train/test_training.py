@@ -159,3 +159,32 @@ def test_tokenizer_fine_tunes_from_a_tokenizer_or_an_estimator_checkpoint(tokeni
     inner = initial_tokenizer(tmp_path / "est")
     assert inner.config == start.config
     assert torch.allclose(inner.state_dict()[conv].float(), w0[conv].float(), atol=1e-3)
+
+
+def test_decoder_only_fine_tune_keeps_token_ids_and_writes_the_estimator(tokenizer_run, tmp_path):
+    run, _ = tokenizer_run
+    start = load_tokenizer(run / "model")
+    net = CoordARNet(CoordARConfig.tiny(tokenizer=start.config, width=32, heads=2))
+    net.set_tokenizer(start)
+    net.save(tmp_path / "est")
+    cfg = TokenizerTrainConfig(loop=replace(FAST, max_steps=4, lr=0.05, warmup_steps=1),
+                               model="tiny", decoder_only=True)
+    with pytest.raises(CheckpointError, match="needs an initial tokenizer"):
+        train_tokenizer(ARRAYS, tmp_path / "none", cfg, val_count=0)
+    train_tokenizer(ARRAYS, tmp_path / "dec", cfg, val_count=0, init=tmp_path / "est")
+    tuned = load_tokenizer(tmp_path / "dec" / "model")
+    w0, w1 = start.state_dict(), tuned.state_dict()
+    for k in w0:  # encoder and codebook exactly as they were (up to the fp16 export) ...
+        if k.startswith(("encoder", "quantizer")):
+            assert torch.allclose(w0[k].float(), w1[k].float(), atol=2e-3, rtol=1e-3), k
+    dec = [k for k in w0 if k.startswith("decoder") and k.endswith("weight")]
+    assert any(not torch.allclose(w0[k].float(), w1[k].float(), atol=1e-2) for k in dec)
+    yy, xx = torch.meshgrid(torch.linspace(0, 1, 128), torch.linspace(0, 1, 128), indexing="ij")
+    mask = (((yy - 0.5) ** 2 + (xx - 0.5) ** 2) < 0.1).float()  # a disc of smooth coordinates
+    roc4 = torch.stack([xx * mask, yy * mask, 0.5 * mask, mask])[None]
+    # ... so the token ids an estimator was trained on do not change
+    assert torch.equal(start.tokenize(roc4), tuned.tokenize(roc4))
+    # the estimator with the new decoder inside, ready to use
+    est = CoordARNet.from_checkpoint(tmp_path / "dec" / "estimator")
+    key = dec[0]
+    assert torch.allclose(est.tokenizer.state_dict()[key].float(), w1[key].float(), atol=1e-3)

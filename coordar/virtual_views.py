@@ -1,0 +1,92 @@
+"""Virtual reference views: a posed RGB-D reference re-rendered from turned viewpoints.
+
+The network's hard case is a query seen from far round the object from its reference (bench,
+one reference: ADD 92 % at 0-30 degrees of relative rotation, 40 % at 60-90). A reference's own
+coloured surface, turned about its centre and splatted into a virtual camera, is a view of the
+object from part of the way round, with a known pose: the network reads it like any reference
+(training masked out parts of the reference, which is what the unseen side of a turned surface
+looks like), and each virtual view adds a hypothesis for the selector to weigh against the real
+references.
+
+The turned viewpoints sit on a cone of half-angle ``angle_deg`` around the reference's viewing
+direction, evenly spaced about it: rotation axes in the image plane of the reference camera.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.ndimage import binary_erosion
+
+from coordar.errors import InputError
+from coordar.geometry.camera import backproject
+from coordar.geometry.transforms import axis_angle_to_matrix, make_transform
+from coordar.selection import render_points
+from coordar.types import RGBDView
+
+
+def turned_view(reference: RGBDView, R_vcam_cam: np.ndarray, splat_px: int = 1,
+                fill_px: int = 3) -> RGBDView:
+    """The reference's visible surface seen by a camera turned by ``R_vcam_cam`` about it.
+
+    The rotation pivots on the centroid ``c`` of the reference's visible points, so the virtual
+    camera keeps the reference camera's distance and intrinsics:
+    ``p_vcam = R (p_cam - c) + c``, ``T_vcam_obj = T_vcam_cam T_cam_obj``.
+
+    Args:
+        reference: a posed view (``T_cam_obj`` set).
+        R_vcam_cam: 3x3 rotation, reference camera frame -> virtual camera frame.
+        splat_px: each point covers ``2 * splat_px + 1`` pixels square.
+        fill_px: gaps a surface opens when seen more obliquely (and the far side showing
+            through them) are filled from a second rendering with this coarser splat, inside
+            its silhouette shrunk back by the difference, so the outline does not grow.
+
+    Returns:
+        A posed RGBDView of the same size and ``K``: RGB from the reference's pixels, z-depth,
+        mask = rendered pixels, ``T_cam_obj`` = the virtual camera's object pose.
+
+    Raises:
+        InputError: unposed reference, or a turn that leaves nothing in front of the camera.
+    """
+    if reference.T_cam_obj is None:
+        raise InputError("reference.T_cam_obj: a reference view needs its known object pose")
+    points, pixels = backproject(reference.depth, reference.K, reference.mask)  # (N, 3) metres
+    colors = reference.rgb[pixels[:, 1], pixels[:, 0]].astype(np.float32)  # (N, 3) 0-255
+    center = points.mean(axis=0)
+    T_vcam_cam = make_transform(R_vcam_cam, center - R_vcam_cam @ center)
+    turned = points @ R_vcam_cam.T + T_vcam_cam[:3, 3]
+    # Coarser and coarser splats fill what the finer ones left empty (or let the far side show
+    # through), so a pixel's depth is that of a point that landed on it whenever one did; the
+    # coarse fill stays inside its silhouette shrunk back by the extra splat (no outline growth).
+    tol = 0.05 * float(np.linalg.norm(points.max(axis=0) - points.min(axis=0)))
+    depth = np.zeros(reference.shape, np.float32)
+    image = np.zeros(reference.shape + (3,), np.float32)
+    for radius in sorted({0, splat_px, max(fill_px, splat_px)}):
+        d, im = render_points(turned, reference.K, reference.shape, radius, colors)
+        region = d > 0
+        if radius > splat_px:
+            region = binary_erosion(region, np.ones((3, 3), bool), iterations=radius - splat_px)
+        fill = region & ((depth == 0) | (depth > d + tol))
+        depth = np.where(fill, d, depth)
+        image = np.where(fill[..., None], im, image)
+    mask = depth > 0
+    if not mask.any():
+        raise InputError("R_vcam_cam: the turned surface falls outside the image")
+    rgb = np.clip(np.rint(image), 0, 255).astype(np.uint8)
+    return RGBDView(rgb=rgb, depth=depth, mask=mask, K=reference.K,
+                    T_cam_obj=T_vcam_cam @ reference.T_cam_obj)
+
+
+def virtual_references(reference: RGBDView, count: int, angle_deg: float = 50.0
+                       ) -> list[RGBDView]:
+    """``count`` turned views of ``reference`` by ``angle_deg``, their axes evenly spaced in
+    the image plane (``count = 4``: turned up, down, left and right)."""
+    if count < 0:
+        raise InputError(f"count: expected >= 0 virtual views, got {count}")
+    if not 0.0 < angle_deg < 180.0:
+        raise InputError(f"angle_deg: expected an angle in (0, 180) degrees, got {angle_deg}")
+    views = []
+    for k in range(count):
+        phi = 2.0 * np.pi * k / count
+        axis = np.array([np.cos(phi), np.sin(phi), 0.0])  # in the reference camera's image plane
+        views.append(turned_view(reference, axis_angle_to_matrix(axis, np.deg2rad(angle_deg))))
+    return views

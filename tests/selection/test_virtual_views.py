@@ -1,0 +1,56 @@
+import numpy as np
+import pytest
+
+from coordar.errors import InputError
+from coordar.geometry.transforms import axis_angle_to_matrix, rotation_angle
+from coordar.virtual_views import turned_view, virtual_references
+from tests.synthetic import asymmetric_object, camera_pose_on_sphere, render_view
+
+
+@pytest.fixture(scope="module")
+def reference():
+    # the object spans about 150 px, as in the benchmark's images
+    K = np.array([[600.0, 0, 159.5], [0, 600.0, 119.5], [0, 0, 1]])
+    return render_view(asymmetric_object(), camera_pose_on_sphere(30, 35), K=K, shape=(240, 320))
+
+
+def test_no_turn_gives_back_the_reference(reference):
+    view = turned_view(reference, np.eye(3), splat_px=0, fill_px=0)  # one pixel per point
+    np.testing.assert_allclose(view.T_cam_obj, reference.T_cam_obj, atol=1e-12)
+    np.testing.assert_array_equal(view.mask, reference.mask & (reference.depth > 0))
+    np.testing.assert_allclose(view.depth[view.mask], reference.depth[view.mask], atol=1e-6)
+    np.testing.assert_array_equal(view.rgb[view.mask], reference.rgb[view.mask])
+    # the default splat draws each point over its neighbours too: nearly the same picture
+    splatted = turned_view(reference, np.eye(3))
+    both = splatted.mask & reference.mask
+    assert both.sum() / reference.mask.sum() > 0.99
+    assert np.median(np.abs(splatted.depth[both] - reference.depth[both])) < 1e-3
+
+
+def test_a_turned_view_matches_a_true_render_from_that_camera(reference):
+    mesh = asymmetric_object()
+    R = axis_angle_to_matrix([1.0, 0.0, 0.0], np.deg2rad(30))
+    view = turned_view(reference, R)
+    assert np.degrees(rotation_angle(view.T_cam_obj, reference.T_cam_obj)) == pytest.approx(30)
+    truth = render_view(mesh, view.T_cam_obj, K=view.K, shape=view.shape)
+    both = view.mask & truth.mask
+    # what the reference saw lands where the true camera sees the object (but for the outline,
+    # which the splat grows by a pixel), at the same depth ...
+    assert both.sum() / view.mask.sum() > 0.93
+    assert np.median(np.abs(view.depth[both] - truth.depth[both])) < 1e-3
+    # ... and covers most of it (the rest was hidden from the reference)
+    assert both.sum() / truth.mask.sum() > 0.6
+
+
+def test_virtual_references_spread_around_the_viewing_direction(reference):
+    views = virtual_references(reference, 4, angle_deg=40)
+    assert len(views) == 4
+    for v in views:
+        assert np.degrees(rotation_angle(v.T_cam_obj, reference.T_cam_obj)) == pytest.approx(40)
+    # opposite turns are 80 degrees apart
+    assert np.degrees(rotation_angle(views[0].T_cam_obj, views[2].T_cam_obj)) == pytest.approx(80)
+    assert virtual_references(reference, 0) == []
+    with pytest.raises(InputError, match="count"):
+        virtual_references(reference, -1)
+    with pytest.raises(InputError, match="angle_deg"):
+        virtual_references(reference, 2, angle_deg=0)
