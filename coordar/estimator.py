@@ -18,7 +18,7 @@ from coordar.errors import EstimationError, InputError
 from coordar.geometry.roc import RocFrame
 from coordar.geometry.transforms import transform_points
 from coordar.pose.ransac import RansacConfig
-from coordar.pose.roc_solver import RocSolution, solve_pose_from_roc
+from coordar.pose.roc_solver import RocSolution, refine_solution_icp, solve_pose_from_roc
 from coordar.preprocess import CroppedView, zoom_in
 from coordar.selection import fused_reference_cloud, fused_scores, select
 from coordar.types import Hypothesis, PoseEstimate, RGBDView
@@ -157,11 +157,9 @@ class PoseEstimator:
             return sol
         posed = [reference] if references is None else references
         cloud_obj = fused_reference_cloud(posed) if cloud_obj is None else cloud_obj
-        refined = solve_pose_from_roc(
-            pred.roc, pred.valid, pred.query_crop.depth, pred.query_crop.K, pred.frame,
-            reference.T_cam_obj, weights=pred.pixel_confidence,
-            ransac=replace(self.config.ransac, seed=self.config.seed),
-            icp_points_ref=transform_points(reference.T_cam_obj, cloud_obj))
+        refined = refine_solution_icp(
+            sol, pred.valid, pred.query_crop.depth, pred.query_crop.K, pred.frame,
+            reference.T_cam_obj, transform_points(reference.T_cam_obj, cloud_obj))
         # the gate: keep ICP only if the pose explains the query better than before
         before, after = fused_scores(
             [Hypothesis(sol.T_query_obj, 0, 0, 0), Hypothesis(refined.T_query_obj, 0, 0, 0)],

@@ -22,6 +22,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from scipy.ndimage import minimum_filter
 
 from coordar.errors import InputError
 from coordar.geometry.camera import backproject
@@ -55,32 +56,43 @@ def render_points(points_cam: np.ndarray, K: np.ndarray, shape: tuple[int, int],
         depth: HxW float32 nearest depth in metres, 0 where empty.
         image: HxWx3 float32 colour of the nearest point (0 where empty), None without colors.
     """
+    # Each point is drawn as one pixel holding its depth rank; a minimum filter of the splat's
+    # size then gives every pixel the nearest point whose square covers it (the same as drawing
+    # every square, at a fraction of the cost), all on the canvas the points can reach.
     H, W = shape
-    zbuf = np.full(H * W, np.inf, np.float64)
+    depth = np.zeros((H, W), np.float32)
+    image = None if colors is None else np.zeros((H, W, 3), np.float32)
+    s = int(splat_px)
     z = points_cam[:, 2]
-    front = z > 1e-6
-    pts, z = points_cam[front], z[front]
-    u = np.round(K[0, 0] * pts[:, 0] / z + K[0, 2]).astype(np.int64)
-    v = np.round(K[1, 1] * pts[:, 1] / z + K[1, 2]).astype(np.int64)
-    offsets = [(du, dv) for du in range(-splat_px, splat_px + 1)
-               for dv in range(-splat_px, splat_px + 1)]
-    footprints = []
-    for du, dv in offsets:
-        uu, vv = u + du, v + dv
-        ok = (uu >= 0) & (uu < W) & (vv >= 0) & (vv < H)
-        pix = vv[ok] * W + uu[ok]
-        np.minimum.at(zbuf, pix, z[ok])
-        footprints.append((pix, ok))
-    image = None
-    if colors is not None:
-        col = np.asarray(colors, np.float32)[front]
-        flat = np.zeros((H * W, 3), np.float32)
-        for pix, ok in footprints:  # a pixel takes the colour of the point that won its z-test
-            won = z[ok] <= zbuf[pix]
-            flat[pix[won]] = col[ok][won]
-        image = flat.reshape(H, W, 3)
-    zbuf[~np.isfinite(zbuf)] = 0.0
-    return zbuf.reshape(H, W).astype(np.float32), image
+    idx = np.nonzero(z > 1e-6)[0]
+    z = z[idx]
+    u = np.round(K[0, 0] * points_cam[idx, 0] / z + K[0, 2]).astype(np.int64)
+    v = np.round(K[1, 1] * points_cam[idx, 1] / z + K[1, 2]).astype(np.int64)
+    near = (u >= -s) & (u < W + s) & (v >= -s) & (v < H + s)
+    if not near.any():
+        return depth, image
+    idx, z, u, v = idx[near], z[near], u[near], v[near]
+    order = np.argsort(z, kind="stable")  # rank r is the r-th nearest point
+    rank = np.empty(len(z), np.int64)
+    rank[order] = np.arange(len(z))
+    u0, v0 = int(u.min()) - s, int(v.min()) - s
+    cw, ch = int(u.max()) + s - u0 + 1, int(v.max()) + s - v0 + 1
+    empty = len(z)
+    canvas = np.full(ch * cw, empty, np.int64)
+    np.minimum.at(canvas, (v - v0) * cw + (u - u0), rank)
+    canvas = canvas.reshape(ch, cw)
+    if s > 0:
+        canvas = minimum_filter(canvas, size=2 * s + 1, mode="constant", cval=empty)
+    x0, y0, x1, y1 = max(u0, 0), max(v0, 0), min(u0 + cw, W), min(v0 + ch, H)
+    if x0 >= x1 or y0 >= y1:
+        return depth, image
+    window = canvas[y0 - v0:y1 - v0, x0 - u0:x1 - u0]
+    hit = window < empty
+    winner = order[window[hit]]  # the nearest point at each covered pixel
+    depth[y0:y1, x0:x1][hit] = z[winner]
+    if image is not None:
+        image[y0:y1, x0:x1][hit] = np.asarray(colors, np.float32)[idx[winner]]
+    return depth, image
 
 
 def reference_surface(reference: RGBDView, max_points: int = 4000, seed: int = 0

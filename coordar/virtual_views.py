@@ -19,9 +19,50 @@ from scipy.ndimage import binary_erosion
 
 from coordar.errors import InputError
 from coordar.geometry.camera import backproject
-from coordar.geometry.transforms import axis_angle_to_matrix, make_transform
+from coordar.geometry.transforms import (
+    axis_angle_to_matrix, invert, make_transform, transform_points,
+)
 from coordar.selection import render_points
 from coordar.types import RGBDView
+
+
+def surface_view(points_obj: np.ndarray, colors: np.ndarray, T_cam_obj: np.ndarray,
+                 K: np.ndarray, shape: tuple[int, int], splat_px: int = 1, fill_px: int = 3
+                 ) -> RGBDView:
+    """A coloured object-frame point cloud seen by a camera at ``T_cam_obj``, as a posed view.
+
+    Coarser and coarser splats fill what the finer ones left empty (or let the far side show
+    through), so a pixel's depth is that of a point that landed on it whenever one did.
+
+    Args:
+        points_obj: (N, 3) metres in the object frame. colors: (N, 3) RGB, 0-255.
+        T_cam_obj: 4x4 pose of the object in the virtual camera. K: 3x3 intrinsics.
+        shape: (H, W) of the image.
+        splat_px: each point covers ``2 * splat_px + 1`` pixels square.
+        fill_px: gaps a surface opens when seen more obliquely are filled from a rendering
+            with this coarser splat, inside its silhouette shrunk back by the difference, so
+            the outline does not grow.
+
+    Raises:
+        InputError: nothing of the cloud lands in the image.
+    """
+    points_cam = transform_points(T_cam_obj, points_obj)
+    tol = 0.05 * float(np.linalg.norm(points_obj.max(axis=0) - points_obj.min(axis=0)))
+    depth = np.zeros(shape, np.float32)
+    image = np.zeros(tuple(shape) + (3,), np.float32)
+    for radius in sorted({0, splat_px, max(fill_px, splat_px)}):
+        d, im = render_points(points_cam, K, shape, radius, colors)
+        region = d > 0
+        if radius > splat_px:
+            region = binary_erosion(region, np.ones((3, 3), bool), iterations=radius - splat_px)
+        fill = region & ((depth == 0) | (depth > d + tol))
+        depth = np.where(fill, d, depth)
+        image = np.where(fill[..., None], im, image)
+    mask = depth > 0
+    if not mask.any():
+        raise InputError("T_cam_obj: the surface falls outside the image")
+    rgb = np.clip(np.rint(image), 0, 255).astype(np.uint8)
+    return RGBDView(rgb=rgb, depth=depth, mask=mask, K=K, T_cam_obj=T_cam_obj)
 
 
 def turned_view(reference: RGBDView, R_vcam_cam: np.ndarray, splat_px: int = 1,
@@ -35,10 +76,7 @@ def turned_view(reference: RGBDView, R_vcam_cam: np.ndarray, splat_px: int = 1,
     Args:
         reference: a posed view (``T_cam_obj`` set).
         R_vcam_cam: 3x3 rotation, reference camera frame -> virtual camera frame.
-        splat_px: each point covers ``2 * splat_px + 1`` pixels square.
-        fill_px: gaps a surface opens when seen more obliquely (and the far side showing
-            through them) are filled from a second rendering with this coarser splat, inside
-            its silhouette shrunk back by the difference, so the outline does not grow.
+        splat_px, fill_px: as in :func:`surface_view`.
 
     Returns:
         A posed RGBDView of the same size and ``K``: RGB from the reference's pixels, z-depth,
@@ -53,27 +91,9 @@ def turned_view(reference: RGBDView, R_vcam_cam: np.ndarray, splat_px: int = 1,
     colors = reference.rgb[pixels[:, 1], pixels[:, 0]].astype(np.float32)  # (N, 3) 0-255
     center = points.mean(axis=0)
     T_vcam_cam = make_transform(R_vcam_cam, center - R_vcam_cam @ center)
-    turned = points @ R_vcam_cam.T + T_vcam_cam[:3, 3]
-    # Coarser and coarser splats fill what the finer ones left empty (or let the far side show
-    # through), so a pixel's depth is that of a point that landed on it whenever one did; the
-    # coarse fill stays inside its silhouette shrunk back by the extra splat (no outline growth).
-    tol = 0.05 * float(np.linalg.norm(points.max(axis=0) - points.min(axis=0)))
-    depth = np.zeros(reference.shape, np.float32)
-    image = np.zeros(reference.shape + (3,), np.float32)
-    for radius in sorted({0, splat_px, max(fill_px, splat_px)}):
-        d, im = render_points(turned, reference.K, reference.shape, radius, colors)
-        region = d > 0
-        if radius > splat_px:
-            region = binary_erosion(region, np.ones((3, 3), bool), iterations=radius - splat_px)
-        fill = region & ((depth == 0) | (depth > d + tol))
-        depth = np.where(fill, d, depth)
-        image = np.where(fill[..., None], im, image)
-    mask = depth > 0
-    if not mask.any():
-        raise InputError("R_vcam_cam: the turned surface falls outside the image")
-    rgb = np.clip(np.rint(image), 0, 255).astype(np.uint8)
-    return RGBDView(rgb=rgb, depth=depth, mask=mask, K=reference.K,
-                    T_cam_obj=T_vcam_cam @ reference.T_cam_obj)
+    return surface_view(transform_points(invert(reference.T_cam_obj), points), colors,
+                        T_vcam_cam @ reference.T_cam_obj, reference.K, reference.shape,
+                        splat_px, fill_px)
 
 
 def virtual_references(reference: RGBDView, count: int, angle_deg: float = 50.0

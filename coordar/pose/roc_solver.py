@@ -81,7 +81,25 @@ def solve_pose_from_roc(
     except DegenerateGeometryError as exc:
         raise EstimationError(f"degenerate ROC correspondences: {exc}") from exc
     T_ref_query = result.T_dst_src
-    if icp_points_ref is not None and len(icp_points_ref) >= 3:
-        T_ref_query, _, _ = icp_refine(points_query, icp_points_ref, T_ref_query, frame.diameter)
+    solution = RocSolution(T_query_obj=invert(T_ref_query) @ T_ref_obj, T_ref_query=T_ref_query,
+                           inlier_ratio=result.inlier_ratio, n_correspondences=n)
+    if icp_points_ref is not None:
+        solution = refine_solution_icp(solution, valid, query_depth, query_K, frame, T_ref_obj,
+                                       icp_points_ref)
+    return solution
+
+
+def refine_solution_icp(solution: RocSolution, valid: np.ndarray, query_depth: np.ndarray,
+                        query_K: np.ndarray, frame: RocFrame, T_ref_obj: np.ndarray,
+                        icp_points_ref: np.ndarray) -> RocSolution:
+    """``solution`` refined by point-to-plane ICP of the query points (the ``valid`` pixels of
+    the crop depth) onto ``icp_points_ref`` ((M, 3) reference-camera object points, metres);
+    unchanged when fewer than 3 points are given."""
+    if len(icp_points_ref) < 3:
+        return solution
+    points_query = depth_to_xyz_map(query_depth, query_K)[valid & (query_depth > 0)]
+    T_ref_query, _, _ = icp_refine(points_query, icp_points_ref, solution.T_ref_query,
+                                   frame.diameter)
     return RocSolution(T_query_obj=invert(T_ref_query) @ T_ref_obj, T_ref_query=T_ref_query,
-                       inlier_ratio=result.inlier_ratio, n_correspondences=n)
+                       inlier_ratio=solution.inlier_ratio,
+                       n_correspondences=solution.n_correspondences)

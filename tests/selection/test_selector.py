@@ -117,3 +117,30 @@ def test_fused_color_tells_apart_poses_that_only_the_texture_distinguishes():
     assert abs(geometric[0] - geometric[1]) < 0.05  # the shape alone cannot tell them apart
     assert select(hyps, query, refs, "fused+color") == 1
     assert hyps[1].score > 0.8 * geometric[1] and hyps[0].score < 0.6 * geometric[0]
+
+
+@pytest.mark.parametrize("splat", [0, 1, 3])
+def test_render_points_equals_drawing_every_square(splat):
+    rng = np.random.default_rng(splat)
+    K = np.array([[80.0, 0, 31.5], [0, 80.0, 23.5], [0, 0, 1]])
+    pts = np.column_stack([rng.uniform(-0.5, 0.5, 400), rng.uniform(-0.4, 0.4, 400),
+                           rng.uniform(0.8, 1.5, 400)])
+    pts[:5, 2] = -1.0  # behind the camera: never drawn
+    colors = rng.random((400, 3))
+    depth, image = render_points(pts, K, (48, 64), splat, colors)
+    # brute force: every point paints its square, the nearest wins
+    best = np.full((48, 64), np.inf)
+    want = np.zeros((48, 64, 3))
+    for p, c in zip(pts, colors):
+        if p[2] <= 0:
+            continue
+        u = int(np.round(K[0, 0] * p[0] / p[2] + K[0, 2]))
+        v = int(np.round(K[1, 1] * p[1] / p[2] + K[1, 2]))
+        for vv in range(max(v - splat, 0), min(v + splat + 1, 48)):
+            for uu in range(max(u - splat, 0), min(u + splat + 1, 64)):
+                if p[2] < best[vv, uu]:
+                    best[vv, uu], want[vv, uu] = p[2], c
+    drawn = np.isfinite(best)
+    np.testing.assert_array_equal(depth > 0, drawn)
+    np.testing.assert_allclose(depth[drawn], best[drawn], rtol=1e-6)
+    np.testing.assert_allclose(image[drawn], want[drawn], rtol=1e-6)

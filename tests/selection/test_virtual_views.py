@@ -54,3 +54,4 @@ def test_virtual_references_spread_around_the_viewing_direction(reference):
         virtual_references(reference, -1)
     with pytest.raises(InputError, match="angle_deg"):
         virtual_references(reference, 2, angle_deg=0)
+
