@@ -18,9 +18,13 @@ from coordar.commands._shared import add_estimator_arguments, estimator_override
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--query", required=True, help="query view .npz")
     parser.add_argument("--refs", required=True, nargs="+", help="reference view .npz files")
-    parser.add_argument("--selector", default="fused",
-                        choices=["miou", "fused", "confidence", "miou+confidence"],
-                        help="how to choose among references (default fused)")
+    from coordar.estimator import EstimatorConfig
+    from coordar.selection import SELECTORS
+
+    default = EstimatorConfig().selector
+    parser.add_argument("--selector", default=default,
+                        choices=[s for s in SELECTORS if s != "oracle"],
+                        help=f"how to choose among hypotheses (default {default})")
     add_estimator_arguments(parser)
     parser.add_argument("--no-icp", action="store_true",
                         help="skip the gated ICP refinement (on by default)")

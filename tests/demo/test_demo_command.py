@@ -117,6 +117,8 @@ def test_demo_unknown_object(tmp_path, capsys):
     (["track", "--frames", "1"], "integer >= 2, got 1"),
     (["demo", "--steps", "0"], "integer >= 1, got 0"),
     (["estimate", "--query", "q.npz", "--refs", "r.npz", "--steps", "two"], "expected an integer"),
+    (["estimate", "--query", "q.npz", "--refs", "r.npz", "--virtual-views", "-1"],
+     "expected an integer >= 0"),
 ])
 def test_commands_refuse_bad_counts(argv, message, capsys):
     with pytest.raises(SystemExit) as exc:
