@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import open3d as o3d
 
-from coordar.geometry.transforms import invert, look_at, make_transform, transform_points
+from coordar.geometry.transforms import invert, look_at
 from coordar.types import RGBDView
 
 
