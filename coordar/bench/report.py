@@ -196,6 +196,21 @@ def _plotted_rows(rows: list[dict]) -> list[dict]:
     return [r for r in rows if r["refs"] == 1 or r["selector"] == "miou"]
 
 
+def _color(i: int):
+    """A distinct colour per plotted row (tab20 has twenty)."""
+    import matplotlib.pyplot as plt
+    return plt.get_cmap("tab20").colors[i % 20]
+
+
+def _legend_below(fig, ax) -> None:
+    """One legend for both panels, under them, so it hides no bar or curve."""
+    handles, labels = ax.get_legend_handles_labels()
+    rows = max(1, -(-len(labels) // 4))
+    bottom = min(0.45, 0.06 + 0.045 * rows)
+    fig.legend(handles, labels, loc="lower center", ncol=4, fontsize=7, frameon=False)
+    fig.tight_layout(rect=(0, bottom, 1, 1))
+
+
 def recall_curve(errors_m: Sequence[float], thresholds_m: np.ndarray) -> np.ndarray:
     """(T,) fraction of errors strictly below each threshold (``inf`` = miss)."""
     e = np.asarray(errors_m, np.float64)[:, None]
@@ -210,23 +225,23 @@ def plot_recall_curves(records: list[dict], rows: list[dict], path: str | os.Pat
 
     records = latest_records(records)
     thresholds = np.linspace(0.0, 0.1, 201)[1:]
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2), sharey=True)
+    fig, axes = plt.subplots(1, 2, figsize=(11, 5.2), sharey=True)
     for ax, key, title in ((axes[0], "add_m", "ADD"), (axes[1], "adds_m", "ADD-S")):
-        for row in _plotted_rows(rows):
+        for i, row in enumerate(_plotted_rows(rows)):
             recs = [r for r in records if variant_key(r) == (row["method"], row["steps"],
                                                             row["refs"], row["selector"])]
             errs = [np.inf if r[key] is None else r[key] for r in recs]
             style = "-" if row["refs"] == 1 else "--"
             label = _label(row) + ("" if row["refs"] == 1 else f", {row['refs']} refs mIoU")
-            ax.plot(thresholds * 100, 100 * recall_curve(errs, thresholds), style, label=label)
+            ax.plot(thresholds * 100, 100 * recall_curve(errs, thresholds), style, label=label,
+                    color=_color(i))
         ax.set_title(f"{title} recall vs threshold")
         ax.set_xlabel("threshold (cm)")
         ax.set_xlim(0, 10)
         ax.set_ylim(0, 100)
         ax.grid(alpha=0.3)
     axes[0].set_ylabel("recall (%)")
-    axes[1].legend(fontsize=7, loc="lower right")
-    fig.tight_layout()
+    _legend_below(fig, axes[0])
     fig.savefig(path, dpi=110)
     plt.close(fig)
 
@@ -239,7 +254,7 @@ def plot_rotation_bins(rows: list[dict], path: str | os.PathLike) -> None:
 
     shown = _plotted_rows(rows)
     names = [b for b, _, _ in ROTATION_BINS]
-    fig, axes = plt.subplots(1, 2, figsize=(12, 4.2), sharey=True)
+    fig, axes = plt.subplots(1, 2, figsize=(12, 5.2), sharey=True)
     width = 0.8 / max(len(shown), 1)
     x = np.arange(len(names))
     for ax, key, title in ((axes[0], "add_01d", "ADD"), (axes[1], "adds_01d", "ADD-S")):
@@ -247,15 +262,14 @@ def plot_rotation_bins(rows: list[dict], path: str | os.PathLike) -> None:
             vals = [row["by_rotation_bin"][b][key] for b in names]
             vals = [np.nan if v is None else v for v in vals]
             label = _label(row) + ("" if row["refs"] == 1 else f", {row['refs']} refs mIoU")
-            ax.bar(x - 0.4 + width * (i + 0.5), vals, width, label=label)
+            ax.bar(x - 0.4 + width * (i + 0.5), vals, width, label=label, color=_color(i))
         counts = [rows[0]["by_rotation_bin"][b]["n"] if rows else 0 for b in names]
         ax.set_xticks(x, [f"{b}\n(n={c})" for b, c in zip(names, counts)])
         ax.set_title(f"{title} at 0.1 d by relative rotation (deg)")
         ax.set_ylim(0, 100)
         ax.grid(axis="y", alpha=0.3)
     axes[0].set_ylabel("recall (%)")
-    axes[1].legend(fontsize=7)
-    fig.tight_layout()
+    _legend_below(fig, axes[0])
     fig.savefig(path, dpi=110)
     plt.close(fig)
 
