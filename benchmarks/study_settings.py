@@ -24,7 +24,7 @@ from coordar.bench.cases import BenchCase
 from coordar.bench.report import ROTATION_BINS, rotation_bin
 from coordar.errors import EstimationError
 from coordar.estimator import EstimatorConfig, PoseEstimator
-from coordar.metrics.pose_error import add, adds
+from coordar.metrics import evaluate_pose
 
 
 def parse_config(text: str) -> dict:
@@ -66,12 +66,9 @@ def main() -> int:
                 except EstimationError:
                     T = None
                 ms = (time.perf_counter() - t0) * 1e3
-                ok = False
-                if T is not None:
-                    G = case.T_cam_obj_gt
-                    err = (adds if case.symmetric else add)(T[:3, :3], T[:3, 3], G[:3, :3],
-                                                           G[:3, 3], case.model_points)
-                    ok = err < 0.1 * case.diameter_m
+                err = evaluate_pose(T, case.T_cam_obj_gt, case.model_points, case.diameter_m,
+                                    symmetric=case.symmetric).add_or_adds_m  # inf for a miss
+                ok = err < 0.1 * case.diameter_m
                 results.setdefault((ci, k), []).append((rotation_bin(case.rot_deg), ok, ms))
     print(f"{'config':>40} {'refs':>4} {'ADD(-S)':>8} " + " ".join(f"{b:>7}" for b in bins)
           + f" {'ms':>7}")

@@ -20,7 +20,9 @@ from coordar.geometry.transforms import transform_points
 from coordar.pose.ransac import RansacConfig
 from coordar.pose.roc_solver import RocSolution, refine_solution_icp, solve_pose_from_roc
 from coordar.preprocess import CroppedView, zoom_in
-from coordar.selection import fused_reference_cloud, fused_scores, select
+from coordar.selection import (
+    fused_reference_cloud, fused_reference_surface, fused_scores, select,
+)
 from coordar.types import Hypothesis, PoseEstimate, RGBDView
 
 #: The checkpoint shipped in the repository (``.safetensors`` weights + ``.json`` config).
@@ -226,7 +228,8 @@ class PoseEstimator:
         t1 = time.perf_counter()
         hypotheses, failures = [], {}
         posed = [refs[i] for i in usable]
-        cloud_obj = fused_reference_cloud(posed)
+        surface = fused_reference_surface(posed)  # points (object frame) and their colours
+        cloud_obj = surface[0]
         for (i, k, view), pred in zip(sources, preds):
             try:
                 sol = self.solve(pred, view, query, posed, cloud_obj)
@@ -246,7 +249,7 @@ class PoseEstimator:
             best = 0
             hypotheses[0].score = hypotheses[0].token_confidence * hypotheses[0].inlier_ratio
         else:
-            best = select(hypotheses, query, posed, selector, ground_truth)
+            best = select(hypotheses, query, posed, selector, ground_truth, surface)
         timing["select"] = (time.perf_counter() - t2) * 1e3
         timing["total"] = (time.perf_counter() - t0) * 1e3
         h = hypotheses[best]

@@ -95,9 +95,10 @@ def render_points(points_cam: np.ndarray, K: np.ndarray, shape: tuple[int, int],
     return depth, image
 
 
-def reference_surface(reference: RGBDView, max_points: int = 4000, seed: int = 0
+def reference_surface(reference: RGBDView, max_points: int | None = 4000, seed: int = 0
                       ) -> tuple[np.ndarray, np.ndarray]:
-    """The reference's visible surface in the object frame, subsampled (seeded).
+    """The reference's visible surface in the object frame, subsampled (seeded; None = every
+    valid pixel).
 
     Returns:
         points: (N, 3) metres in the object frame.
@@ -107,7 +108,7 @@ def reference_surface(reference: RGBDView, max_points: int = 4000, seed: int = 0
         raise InputError("reference.T_cam_obj: a reference view needs its known object pose")
     points, pixels = backproject(reference.depth, reference.K, reference.mask)
     colors = reference.rgb[pixels[:, 1], pixels[:, 0]].astype(np.float32) / 255.0
-    if len(points) > max_points:
+    if max_points is not None and len(points) > max_points:
         keep = np.random.default_rng(seed).choice(len(points), max_points, False)
         points, colors = points[keep], colors[keep]
     return transform_points(invert(reference.T_cam_obj), points), colors
@@ -183,10 +184,11 @@ def color_agreement(rendered_rgb: np.ndarray, observed_rgb: np.ndarray, pixels: 
 
     NCC is the normalised cross-correlation per channel (mean over R, G, B): it ignores a gain
     and an offset per channel, so the different lighting of reference and query views matters
-    less than where the texture lands. Fewer than ``min_pixels`` pixels give the neutral 0.5.
+    less than where the texture lands (and either image may be in [0, 1] or 0-255). Fewer than
+    ``min_pixels`` pixels give the neutral 0.5.
 
     Args:
-        rendered_rgb, observed_rgb: HxWx3 float colours in [0, 1].
+        rendered_rgb, observed_rgb: HxWx3 colours (float or uint8).
         pixels: HxW bool, the pixels to compare.
     """
     if int(pixels.sum()) < min_pixels:
@@ -218,7 +220,7 @@ def consistency_score(points_obj: np.ndarray, T_cam_obj: np.ndarray, query: RGBD
     agree = close.sum() / both.sum() if both.any() else 0.0
     score = float(iou * agree)
     if image is not None:
-        score *= color_agreement(image, query.rgb.astype(np.float32) / 255.0, close)
+        score *= color_agreement(image, query.rgb, close)
     return score
 
 
@@ -254,8 +256,8 @@ def oracle_scores(hypotheses: list[Hypothesis], T_cam_obj_gt: np.ndarray,
 
 
 def select(hypotheses: list[Hypothesis], query: RGBDView, references: list[RGBDView],
-           selector: str = "miou", ground_truth: tuple[np.ndarray, np.ndarray] | None = None
-           ) -> int:
+           selector: str = "miou", ground_truth: tuple[np.ndarray, np.ndarray] | None = None,
+           surface: tuple[np.ndarray, np.ndarray] | None = None) -> int:
     """Score every hypothesis in place (``Hypothesis.score``) and return the index of the best.
 
     Args:
@@ -266,6 +268,8 @@ def select(hypotheses: list[Hypothesis], query: RGBDView, references: list[RGBDV
             ``confidence`` (token confidence x inlier ratio), ``miou+confidence``, ``oracle``.
         ground_truth: ``(T_cam_obj_gt, model_points)``, required by ``oracle`` and refused by
             every other selector.
+        surface: the :func:`fused_reference_surface` of ``references`` when the caller has it
+            (``fused`` and ``fused+color`` use it).
     """
     if selector not in SELECTORS:
         raise InputError(f"selector: unknown {selector!r}, choose one of {SELECTORS}")
@@ -279,10 +283,10 @@ def select(hypotheses: list[Hypothesis], query: RGBDView, references: list[RGBDV
         raise InputError("ground_truth: only the 'oracle' selector may use ground truth")
     elif selector == "miou":
         scores = miou_scores(hypotheses, query, references)
-    elif selector == "fused":
-        scores = fused_scores(hypotheses, query, references)
-    elif selector == "fused+color":
-        scores = fused_scores(hypotheses, query, references, *fused_reference_surface(references))
+    elif selector in ("fused", "fused+color"):
+        cloud, colors = fused_reference_surface(references) if surface is None else surface
+        scores = fused_scores(hypotheses, query, references, cloud,
+                              colors if selector == "fused+color" else None)
     elif selector == "confidence":
         scores = confidence_scores(hypotheses)
     else:

@@ -18,11 +18,8 @@ import numpy as np
 from scipy.ndimage import binary_erosion
 
 from coordar.errors import InputError
-from coordar.geometry.camera import backproject
-from coordar.geometry.transforms import (
-    axis_angle_to_matrix, invert, make_transform, transform_points,
-)
-from coordar.selection import render_points
+from coordar.geometry.transforms import axis_angle_to_matrix, make_transform, transform_points
+from coordar.selection import reference_surface, render_points
 from coordar.types import RGBDView
 
 
@@ -35,7 +32,7 @@ def surface_view(points_obj: np.ndarray, colors: np.ndarray, T_cam_obj: np.ndarr
     through), so a pixel's depth is that of a point that landed on it whenever one did.
 
     Args:
-        points_obj: (N, 3) metres in the object frame. colors: (N, 3) RGB, 0-255.
+        points_obj: (N, 3) metres in the object frame. colors: (N, 3) RGB in [0, 1].
         T_cam_obj: 4x4 pose of the object in the virtual camera. K: 3x3 intrinsics.
         shape: (H, W) of the image.
         splat_px: each point covers ``2 * splat_px + 1`` pixels square.
@@ -61,7 +58,7 @@ def surface_view(points_obj: np.ndarray, colors: np.ndarray, T_cam_obj: np.ndarr
     mask = depth > 0
     if not mask.any():
         raise InputError("T_cam_obj: the surface falls outside the image")
-    rgb = np.clip(np.rint(image), 0, 255).astype(np.uint8)
+    rgb = np.clip(np.rint(image * 255.0), 0, 255).astype(np.uint8)
     return RGBDView(rgb=rgb, depth=depth, mask=mask, K=K, T_cam_obj=T_cam_obj)
 
 
@@ -85,15 +82,18 @@ def turned_view(reference: RGBDView, R_vcam_cam: np.ndarray, splat_px: int = 1,
     Raises:
         InputError: unposed reference, or a turn that leaves nothing in front of the camera.
     """
-    if reference.T_cam_obj is None:
-        raise InputError("reference.T_cam_obj: a reference view needs its known object pose")
-    points, pixels = backproject(reference.depth, reference.K, reference.mask)  # (N, 3) metres
-    colors = reference.rgb[pixels[:, 1], pixels[:, 0]].astype(np.float32)  # (N, 3) 0-255
-    center = points.mean(axis=0)
+    return _turned(reference, reference_surface(reference, max_points=None), R_vcam_cam,
+                   splat_px, fill_px)
+
+
+def _turned(reference: RGBDView, surface: tuple[np.ndarray, np.ndarray], R_vcam_cam: np.ndarray,
+            splat_px: int = 1, fill_px: int = 3) -> RGBDView:
+    """:func:`turned_view` from the reference's :func:`~coordar.selection.reference_surface`."""
+    points_obj, colors = surface
+    center = transform_points(reference.T_cam_obj, points_obj.mean(axis=0)[None])[0]
     T_vcam_cam = make_transform(R_vcam_cam, center - R_vcam_cam @ center)
-    return surface_view(transform_points(invert(reference.T_cam_obj), points), colors,
-                        T_vcam_cam @ reference.T_cam_obj, reference.K, reference.shape,
-                        splat_px, fill_px)
+    return surface_view(points_obj, colors, T_vcam_cam @ reference.T_cam_obj, reference.K,
+                        reference.shape, splat_px, fill_px)
 
 
 def virtual_references(reference: RGBDView, count: int, angle_deg: float = 50.0
@@ -104,9 +104,13 @@ def virtual_references(reference: RGBDView, count: int, angle_deg: float = 50.0
         raise InputError(f"count: expected >= 0 virtual views, got {count}")
     if not 0.0 < angle_deg < 180.0:
         raise InputError(f"angle_deg: expected an angle in (0, 180) degrees, got {angle_deg}")
+    if count == 0:
+        return []
+    surface = reference_surface(reference, max_points=None)  # back-projected once for all views
     views = []
     for k in range(count):
         phi = 2.0 * np.pi * k / count
         axis = np.array([np.cos(phi), np.sin(phi), 0.0])  # in the reference camera's image plane
-        views.append(turned_view(reference, axis_angle_to_matrix(axis, np.deg2rad(angle_deg))))
+        views.append(_turned(reference, surface,
+                             axis_angle_to_matrix(axis, np.deg2rad(angle_deg))))
     return views

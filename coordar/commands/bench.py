@@ -320,8 +320,6 @@ def build_methods(args: argparse.Namespace):
         elif m == "coordar+views":
             for s in args.steps:
                 est = main.with_config(steps=s, refine_icp=True)
-                if est.config.virtual_views < 1:
-                    raise InputError("coordar+views: the estimator's virtual_views is 0")
                 runners.append(MethodRunner(m, est, steps=s, single_selector=est.config.selector,
                                             single_only=True))
         elif m == "o3d":

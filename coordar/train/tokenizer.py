@@ -143,8 +143,8 @@ def train_tokenizer(arrays: dict, run_dir: str | Path, cfg: TokenizerTrainConfig
         return tokenizer_checkpoint(tok)
 
     evaluate = (lambda: evaluate_tokenizer(tok, pairs, val_idx, device)) if len(val_idx) else None
-    trainer = Trainer(_TokenizerStep(tok, cfg.decoder_only), step_fn, loop, run_dir, kind=TOKENIZER_KIND,
-                      export=export, device=device, dist_info=dist_info, extra_state=gen_hooks,
+    trainer = Trainer(_TokenizerStep(tok, cfg.decoder_only), step_fn, loop, run_dir,
+                      kind=TOKENIZER_KIND, export=export, device=device, dist_info=dist_info, extra_state=gen_hooks,
                       run_config={"train": config_to_dict(cfg), "tokenizer": mcfg.to_dict(),
                                   "init": str(init or "")},
                       evaluate=evaluate)
