@@ -39,6 +39,35 @@ class RansacResult:
     inliers: np.ndarray
 
 
+def squared_residuals(T_dst_src: np.ndarray, src: np.ndarray, dst: np.ndarray) -> np.ndarray:
+    """``|R_b src_m + t_b - dst_m|^2`` (m^2) for every hypothesis b and point m, as an (M, B) array.
+
+    Args:
+        T_dst_src: (B, 4, 4) hypotheses.
+        src, dst: (M, 3) corresponding points (metres).
+
+    The square is expanded, ``|s|^2 + |d|^2 + |t|^2 - 2 d.Rs + 2 s.R^T t - 2 d.t``, so that all
+    B hypotheses are scored by one (M, 15) x (15, B) matrix product instead of materialising the
+    (B, M, 3) transformed points. The points are centred first (the residual is invariant to a
+    common shift of src and of dst once t absorbs it), which keeps the cancellation in float64
+    far below any inlier threshold.
+    """
+    src_mean, dst_mean = src.mean(axis=0), dst.mean(axis=0)
+    s, d = src - src_mean, dst - dst_mean  # (M, 3)
+    R = T_dst_src[:, :3, :3]  # (B, 3, 3)
+    t = T_dst_src[:, :3, 3] + np.einsum("bij,j->bi", R, src_mean) - dst_mean  # (B, 3) centred
+    point_terms = np.concatenate([
+        -2.0 * (d[:, :, None] * s[:, None, :]).reshape(len(s), 9),  # pairs with vec(R)
+        2.0 * s,  # pairs with R^T t
+        -2.0 * d,  # pairs with t
+    ], axis=1)  # (M, 15)
+    hypothesis_terms = np.concatenate([
+        R.reshape(len(R), 9), np.einsum("bji,bj->bi", R, t), t], axis=1)  # (B, 15)
+    sq = point_terms @ hypothesis_terms.T  # (M, B)
+    sq += ((s ** 2).sum(axis=1) + (d ** 2).sum(axis=1))[:, None] + (t ** 2).sum(axis=1)[None]
+    return np.maximum(sq, 0.0)
+
+
 def ransac_rigid(src: np.ndarray, dst: np.ndarray, diameter: float,
                  config: RansacConfig = RansacConfig(),
                  weights: np.ndarray | None = None) -> RansacResult:
@@ -77,10 +106,8 @@ def ransac_rigid(src: np.ndarray, dst: np.ndarray, diameter: float,
     # score the hypotheses on a fixed random subset: the ranking needs only a sample of the
     # correspondences, and the refit below uses all of them
     score_idx = rng.choice(n, size=min(n, config.score_points), replace=False)
-    s_src, s_dst = src[score_idx], dst[score_idx]  # (M, 3)
-    pred = np.matmul(s_src[None], T[:, :3, :3].transpose(0, 2, 1)) + T[:, None, :3, 3]  # (B,M,3)
-    sq_residual = ((pred - s_dst[None]) ** 2).sum(axis=-1)  # (B, M)
-    scores = ((sq_residual < threshold ** 2) * weights[score_idx][None]).sum(axis=1)  # (B,)
+    sq_residual = squared_residuals(T, src[score_idx], dst[score_idx])  # (M, B)
+    scores = weights[score_idx] @ (sq_residual < threshold ** 2)  # (B,)
     T_best = T[int(np.argmax(scores))]
     inliers = np.linalg.norm(src @ T_best[:3, :3].T + T_best[:3, 3] - dst, axis=1) < threshold
     for _ in range(config.refits):

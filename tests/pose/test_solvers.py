@@ -6,7 +6,7 @@ from coordar.geometry.transforms import (
     axis_angle_to_matrix, make_transform, random_rotation, rotation_angle, transform_points,
 )
 from coordar.pose.icp import icp_refine
-from coordar.pose.ransac import RansacConfig, ransac_rigid
+from coordar.pose.ransac import RansacConfig, ransac_rigid, squared_residuals
 from coordar.pose.umeyama import umeyama
 
 
@@ -73,6 +73,23 @@ def test_ransac_deterministic_under_seed():
     b = ransac_rigid(src, dst, 0.3, RansacConfig(seed=7))
     np.testing.assert_array_equal(a.T_dst_src, b.T_dst_src)
     np.testing.assert_array_equal(a.inliers, b.inliers)
+
+
+def test_squared_residuals_match_direct_evaluation():
+    # camera-like coordinates (about 0.7 m away, a 10 cm object): the expanded square must not
+    # lose the millimetre residuals that decide inliers to cancellation
+    rng = np.random.default_rng(2)
+    src = rng.uniform(-0.05, 0.05, size=(300, 3)) + [0.02, -0.01, 0.7]
+    dst = rng.uniform(-0.05, 0.05, size=(300, 3)) + [-0.1, 0.03, 0.6]
+    T = np.stack([make_transform(random_rotation(rng), rng.normal(scale=0.3, size=3))
+                  for _ in range(17)])
+    direct = np.stack([((transform_points(Tb, src) - dst) ** 2).sum(axis=1) for Tb in T], axis=1)
+    got = squared_residuals(T, src, dst)
+    assert got.shape == (300, 17)
+    np.testing.assert_allclose(got, direct, rtol=0, atol=1e-14)
+    # an exact hypothesis scores zero everywhere
+    T_true, src_c, dst_c = random_case(rng)
+    assert squared_residuals(T_true[None], src_c, dst_c).max() < 1e-15  # below (0.1 um)^2
 
 
 def test_degenerate_inputs_raise():
