@@ -337,6 +337,19 @@ class CoordARNet(nn.Module):
         """``(tensors, config)`` of this model (tokenizer included)."""
         return dict(self.state_dict()), {"model": self.config.to_dict()}
 
+    def with_head(self, head: str) -> "CoordARNet":
+        """A copy with the decoder head ``head`` (``HEADS``): encoders, fusion and tokenizer
+        keep their weights, the new decoder starts from its initialisation. Warm-starts the
+        "w/o tokenization" ablation from a trained token model (and back)."""
+        if head == self.config.head:
+            return self
+        net = CoordARNet(replace(self.config, head=head))
+        kept = {k: v for k, v in self.state_dict().items() if not k.startswith("decoder.")}
+        missing, unexpected = net.load_state_dict(kept, strict=False)
+        assert not unexpected and all(k.startswith("decoder.") for k in missing), (
+            missing, unexpected)
+        return net.to(self.device)
+
     def save(self, path: str | os.PathLike, half: bool = True, meta: dict | None = None) -> None:
         """Write ``path.safetensors`` + ``path.json`` (fp16 weights by default)."""
         from coordar.checkpoint import save_checkpoint

@@ -109,13 +109,14 @@ def evaluate_estimator(net: CoordARNet, pairs: PairTensors, indices: torch.Tenso
 def build_estimator(cfg: EstimatorTrainConfig, tokenizer_path: str | None, init: str | None,
                     resolution: int) -> CoordARNet:
     """The network to train: from ``init`` (a shipped checkpoint; fine-tuning; a given
-    ``tokenizer_path`` then replaces its tokenizer, e.g. one fine-tuned on new data), or a fresh
-    preset around the trained tokenizer at ``tokenizer_path``."""
+    ``tokenizer_path`` then replaces its tokenizer, e.g. one fine-tuned on new data; a
+    ``cfg.head`` other than the checkpoint's gets a fresh decoder on the trained encoders), or a
+    fresh preset around the trained tokenizer at ``tokenizer_path``."""
     if init:
         net = CoordARNet.from_checkpoint(init)
         if tokenizer_path:
             net.set_tokenizer(load_tokenizer(tokenizer_path))
-        return net
+        return net.with_head(cfg.head)
     if not tokenizer_path:
         raise CheckpointError("tokenizer: a trained tokenizer checkpoint is required "
                               "(or --init a CoordAR checkpoint)")

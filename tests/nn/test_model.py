@@ -60,6 +60,20 @@ def test_regression_head_shapes_and_prediction():
     assert pred.roc.shape == (2, 128, 128, 3) and (pred.token_ids == -1).all()
 
 
+def test_with_head_keeps_encoders_and_fusion_and_renews_the_decoder(net):
+    reg = net.with_head("regression")
+    assert reg.config.head == "regression" and net.config.head == "tokens"
+    assert net.with_head("tokens") is net
+    old, new = net.state_dict(), reg.state_dict()
+    shared = [k for k in new if not k.startswith("decoder.")]
+    assert shared and all(torch.equal(new[k], old[k]) for k in shared)
+    assert type(reg.decoder) is not type(net.decoder)
+    inp = _inputs()
+    torch.testing.assert_close(reg.encode(inp.ref_rgb, inp.ref_roc, inp.qry_rgb, inp.qry_geo),
+                               net.encode(inp.ref_rgb, inp.ref_roc, inp.qry_rgb, inp.qry_geo))
+    assert reg.eval().forward_inputs(inp).shape == (2, 4, 128, 128)
+
+
 def test_tokenizer_frozen_and_stays_in_eval(net):
     assert not any(p.requires_grad for p in net.tokenizer.parameters())
     net.train()

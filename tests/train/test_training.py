@@ -119,6 +119,20 @@ def test_cli_tokenizer_then_estimator_then_init_and_regression(tmp_path):
                      str(tmp_path / "t" / "model"), "--out", str(tmp_path / "g"),
                      "--head", "regression", "--no-bf16", *common]) == 0
     assert CoordARNet.from_checkpoint(tmp_path / "g" / "model").config.head == "regression"
+    # --init keeps the checkpoint's head unless --head names the other one: then the encoders
+    # and fusion are warm-started and only the decoder is new
+    assert cli_main(["train", "estimator", "--data", str(data), "--init",
+                     str(tmp_path / "g" / "model"), "--out", str(tmp_path / "g2"), "--no-bf16",
+                     *common]) == 0
+    assert CoordARNet.from_checkpoint(tmp_path / "g2" / "model").config.head == "regression"
+    assert cli_main(["train", "estimator", "--data", str(data), "--init",
+                     str(tmp_path / "e" / "model"), "--head", "regression", "--out",
+                     str(tmp_path / "h"), "--no-bf16", *common, "--lr", "0"]) == 0
+    warm = CoordARNet.from_checkpoint(tmp_path / "h" / "model")
+    src = CoordARNet.from_checkpoint(tmp_path / "e" / "model")
+    assert warm.config.head == "regression"
+    key = [k for k in src.state_dict() if k.startswith("fusion") and k.endswith("weight")][0]
+    assert torch.equal(warm.state_dict()[key], src.state_dict()[key])
     log = [json.loads(l) for l in (tmp_path / "e" / "log.jsonl").read_text().splitlines()]
     assert any("val_add_proxy" in h for h in log)
 
