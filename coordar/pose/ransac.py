@@ -47,7 +47,7 @@ def squared_residuals(T_dst_src: np.ndarray, src: np.ndarray, dst: np.ndarray) -
         src, dst: (M, 3) corresponding points (metres).
 
     The square is expanded, ``|s|^2 + |d|^2 + |t|^2 - 2 d.Rs + 2 s.R^T t - 2 d.t``, so that all
-    B hypotheses are scored by one (M, 15) x (15, B) matrix product instead of materialising the
+    B hypotheses are scored by one (M, 15) x (15, B) product instead of materialising the
     (B, M, 3) transformed points. The points are centred first (the residual is invariant to a
     common shift of src and of dst once t absorbs it), which keeps the cancellation in float64
     far below any inlier threshold.
@@ -63,7 +63,9 @@ def squared_residuals(T_dst_src: np.ndarray, src: np.ndarray, dst: np.ndarray) -
     ], axis=1)  # (M, 15)
     hypothesis_terms = np.concatenate([
         R.reshape(len(R), 9), np.einsum("bji,bj->bi", R, t), t], axis=1)  # (B, 15)
-    sq = point_terms @ hypothesis_terms.T  # (M, B)
+    # einsum, not a BLAS matmul: OpenBLAS would start its own threads, which keep spinning
+    # after the call and take the cores from the next network pass (estimate() 60 -> 140 ms)
+    sq = np.einsum("mk,bk->mb", point_terms, hypothesis_terms)  # (M, B)
     sq += ((s ** 2).sum(axis=1) + (d ** 2).sum(axis=1))[:, None] + (t ** 2).sum(axis=1)[None]
     return np.maximum(sq, 0.0)
 
