@@ -8,6 +8,9 @@
 #   Stage 3: fine-tune the tokenizer's decoder alone on both sets (encoder and codebook frozen,
 #            so the estimator's token ids stay valid); writes RUNS/tokenizer3/estimator, the
 #            shipped checkpoint.
+#   Stage 4: the paper's "w/o tokenization" ablation (measured, not shipped): a continuous
+#            regression head on the stage-2 encoders (fresh decoder), both sets, 100 minutes;
+#            writes RUNS/reg/model. Bench it with `coordar bench --checkpoint RUNS/reg/model`.
 #   TOK_MIN=20 EST_MIN=100 DEC_MIN=25 PAIRS=12000 bash scripts/train_all.sh   # stages 1 and 3
 # To fine-tune the shipped model when the scratch state is gone (fresh machine), run a stage
 # alone from it: INIT=coordar/checkpoints/coordar_small STAGES=2 bash scripts/train_all.sh
@@ -19,6 +22,7 @@ EST_MIN=${EST_MIN:-100}
 TOK2_MIN=${TOK2_MIN:-20}
 EST2_MIN=${EST2_MIN:-85}
 DEC_MIN=${DEC_MIN:-25}
+REG_MIN=${REG_MIN:-100}
 STAGES=${STAGES:-1 3}
 DATA=${DATA:-data/train}
 DATA2=${DATA2:-data/train180}
@@ -67,5 +71,13 @@ if [[ " $STAGES " == *" 3 "* ]]; then
      --out "$RUNS/tokenizer3" --minutes "$DEC_MIN" --lr 2e-4 --warmup-steps 50 \
      $(resume_flag "$RUNS/tokenizer3")
   echo "trained: $RUNS/tokenizer3/estimator"
+fi
+if [[ " $STAGES " == *" 4 "* ]]; then
+  INIT=${INIT:-$RUNS/estimator3/model}
+  generate "$DATA" 1
+  generate "$DATA2" 2 --rot-max 180 --noise on
+  $C train estimator --data "$DATA" "$DATA2" --init "$INIT" --head regression \
+     --out "$RUNS/reg" --minutes "$REG_MIN" --lr 3e-4 --warmup-steps 100 $(resume_flag "$RUNS/reg")
+  echo "trained: $RUNS/reg/model"
 fi
 echo "copy the last trained model to coordar/checkpoints/coordar_small.* once the benchmark says it is better"
