@@ -37,6 +37,11 @@ generate() {  # out seed extra-flags...
     $C generate --objects train --pairs "$PAIRS" --seed "$seed" --out "$out" --workers 2 "$@"
   fi
 }
+generate_both() {  # the 0-90 degree set and the 0-180 degree set with depth noise
+  generate "$DATA" 1
+  generate "$DATA2" 2 --rot-max 180 --noise on
+}
+INIT_GIVEN=${INIT:-}
 
 if [[ " $STAGES " == *" 1 "* ]]; then
   generate "$DATA" 1
@@ -47,8 +52,7 @@ if [[ " $STAGES " == *" 1 "* ]]; then
 fi
 if [[ " $STAGES " == *" 2 "* ]]; then
   INIT=${INIT:-$RUNS/estimator/model}
-  generate "$DATA" 1
-  generate "$DATA2" 2 --rot-max 180 --noise on
+  generate_both
   tok_flag=""
   if [ -n "${TOK2:-}" ]; then
     # Optional: fine-tune the tokenizer on both sets too (measured: 4.6 -> 3.3 mm on the mixed
@@ -65,18 +69,17 @@ if [[ " $STAGES " == *" 2 "* ]]; then
 fi
 if [[ " $STAGES " == *" 3 "* ]]; then
   INIT=${INIT:-$RUNS/estimator/model}
-  generate "$DATA" 1
-  generate "$DATA2" 2 --rot-max 180 --noise on
+  generate_both
   $C train tokenizer --data "$DATA" "$DATA2" --init "$INIT" --decoder-only \
      --out "$RUNS/tokenizer3" --minutes "$DEC_MIN" --lr 2e-4 --warmup-steps 50 \
      $(resume_flag "$RUNS/tokenizer3")
   echo "trained: $RUNS/tokenizer3/estimator"
 fi
 if [[ " $STAGES " == *" 4 "* ]]; then
-  INIT=${INIT:-$RUNS/estimator3/model}
-  generate "$DATA" 1
-  generate "$DATA2" 2 --rot-max 180 --noise on
-  $C train estimator --data "$DATA" "$DATA2" --init "$INIT" --head regression \
+  # the stage-2 encoders (or a given INIT), not the stage-1 model an earlier stage set INIT to
+  REG_INIT=${INIT_GIVEN:-$RUNS/estimator3/model}
+  generate_both
+  $C train estimator --data "$DATA" "$DATA2" --init "$REG_INIT" --head regression \
      --out "$RUNS/reg" --minutes "$REG_MIN" --lr 3e-4 --warmup-steps 100 $(resume_flag "$RUNS/reg")
   echo "trained: $RUNS/reg/model"
 fi

@@ -93,23 +93,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                      help="feed the query's own normalised XYZ (off: the paper's RGB-only query)")
     est.add_argument("--head", default=None, choices=["tokens", "regression"],
                      help="masked-AR tokens, or continuous regression (ablation); default: the "
-                          f"--init checkpoint's head, else {d.head}. With --init of the other "
+                          "--init checkpoint's head, else tokens. With --init of the other "
                           "head: its encoders and fusion, a fresh decoder")
     est.add_argument("--mask-ratio-min", type=float, default=d.mask_ratio_min,
                      help=f"lowest per-batch mask ratio (default {d.mask_ratio_min})")
     est.add_argument("--rgb-pretrained", default=d.rgb_pretrained,
                      help="LOCAL safetensors of ViT weights for the RGB encoder (never downloaded)")
-
-
-def _head(args: argparse.Namespace, default: str) -> str:
-    """``--head``, else the ``--init`` checkpoint's head, else ``default``."""
-    if args.head:
-        return args.head
-    if args.init:
-        from coordar.checkpoint import load_checkpoint_config
-
-        return load_checkpoint_config(args.init)["config"]["model"].get("head", default)
-    return default
 
 
 def run(args: argparse.Namespace) -> int:
@@ -130,7 +119,7 @@ def run(args: argparse.Namespace) -> int:
 
         base = EstimatorTrainConfig()
         cfg = replace(base, loop=_loop_from(args, base.loop), augment=augment, model=args.model,
-                      query_geometry=args.query_geometry, head=_head(args, base.head),
+                      query_geometry=args.query_geometry, head=args.head,
                       mask_ratio_min=args.mask_ratio_min, rgb_pretrained=args.rgb_pretrained)
         metrics = train_estimator(arrays, args.out, args.tokenizer or None, cfg, resume=args.resume,
                                   init=args.init or None, val_count=args.val_count)

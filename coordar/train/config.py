@@ -80,7 +80,9 @@ class EstimatorTrainConfig:
     augment: AugmentConfig = field(default_factory=AugmentConfig)
     model: str = "small"  # CoordARConfig preset
     query_geometry: bool = True  # the query's own normalised XYZ as a second query modality
-    head: str = "tokens"  # "tokens" (masked AR) or "regression" (w/o tokenization ablation)
+    # "tokens" (masked AR) or "regression" (w/o tokenization ablation); None: the init
+    # checkpoint's head when fine-tuning, else "tokens"
+    head: str | None = None
     mask_ratio_min: float = 0.7  # per-batch mask ratio ~ truncated normal on [min, 1], mean 1
     mask_ratio_std: float = 0.25
     label_smoothing: float = 0.0

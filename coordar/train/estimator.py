@@ -24,7 +24,7 @@ import torch.nn.functional as F
 from coordar.errors import CheckpointError
 from coordar.nn.inputs import xyz_map
 from coordar.nn.mar import MaskedARDecoder
-from coordar.nn.model import MODEL_KIND, PRESETS, CoordARConfig, CoordARNet
+from coordar.nn.model import HEADS, MODEL_KIND, PRESETS, CoordARConfig, CoordARNet
 from coordar.nn.tokenizer import load_tokenizer
 from coordar.train.augment import prepare_batch
 from coordar.train.config import AugmentConfig, EstimatorTrainConfig, config_to_dict
@@ -110,13 +110,13 @@ def build_estimator(cfg: EstimatorTrainConfig, tokenizer_path: str | None, init:
                     resolution: int) -> CoordARNet:
     """The network to train: from ``init`` (a shipped checkpoint; fine-tuning; a given
     ``tokenizer_path`` then replaces its tokenizer, e.g. one fine-tuned on new data; a
-    ``cfg.head`` other than the checkpoint's gets a fresh decoder on the trained encoders), or a
+    ``cfg.head`` given and other than the checkpoint's gets a fresh decoder on the trained encoders), or a
     fresh preset around the trained tokenizer at ``tokenizer_path``."""
     if init:
         net = CoordARNet.from_checkpoint(init)
         if tokenizer_path:
             net.set_tokenizer(load_tokenizer(tokenizer_path))
-        return net.with_head(cfg.head)
+        return net.with_head(cfg.head or net.config.head)
     if not tokenizer_path:
         raise CheckpointError("tokenizer: a trained tokenizer checkpoint is required "
                               "(or --init a CoordAR checkpoint)")
@@ -125,7 +125,7 @@ def build_estimator(cfg: EstimatorTrainConfig, tokenizer_path: str | None, init:
         raise CheckpointError(f"{tokenizer_path}: tokenizer resolution {tok.config.resolution} "
                               f"differs from the data's {resolution}")
     mcfg = PRESETS[cfg.model](tokenizer=tok.config, query_geometry=cfg.query_geometry,
-                              head=cfg.head)
+                              head=cfg.head or HEADS[0])
     net = CoordARNet(mcfg)
     net.set_tokenizer(tok)
     if cfg.rgb_pretrained:
