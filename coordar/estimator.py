@@ -15,8 +15,10 @@ from pathlib import Path
 import numpy as np
 
 from coordar.errors import EstimationError, InputError
-from coordar.geometry.roc import RocFrame
+from coordar.geometry.camera import backproject
+from coordar.geometry.roc import RocFrame, estimate_diameter
 from coordar.geometry.transforms import transform_points
+from coordar.pose.flips import flipped_poses
 from coordar.pose.ransac import RansacConfig
 from coordar.pose.roc_solver import RocSolution, refine_solution_icp, solve_pose_from_roc
 from coordar.preprocess import CroppedView, zoom_in
@@ -27,6 +29,12 @@ from coordar.types import Hypothesis, PoseEstimate, RGBDView
 
 #: The checkpoint shipped in the repository (``.safetensors`` weights + ``.json`` config).
 SHIPPED_CHECKPOINT = Path(__file__).resolve().parent / "checkpoints" / "coordar_small"
+
+
+#: Selectors that can tell a pose from its symmetry flip (texture, or ground truth): the others
+#: see the same silhouette and depth either way round, so the flips only add look-alikes for
+#: them (development set, 8 references: ``miou`` 76.7 -> 61.7 % with flips).
+FLIP_SELECTORS = ("fused+color", "oracle")
 
 
 @dataclass(frozen=True)
@@ -52,6 +60,10 @@ class EstimatorConfig:
             each adding a hypothesis for the selector; 0 = off. Several references already
             surround the object, so they get none.
         virtual_angle_deg: how far the virtual views are turned from their reference.
+        symmetry_flips: with a selector of ``FLIP_SELECTORS``, every hypothesis also goes to
+            the selector turned half-way round each principal axis of the references' surface
+            and ICP-refined (``coordar.pose.flips``): near-symmetric objects are often predicted
+            the wrong way round, and the colour-aware selector sees which side faces the camera.
     """
 
     padding: float = 1.4
@@ -66,6 +78,7 @@ class EstimatorConfig:
     selector: str = "fused+color"
     virtual_views: int = 4
     virtual_angle_deg: float = 75.0
+    symmetry_flips: bool = True
 
 
 @dataclass
@@ -183,6 +196,21 @@ class PoseEstimator:
             sources += [(i, k + 1, v) for k, v in enumerate(turned)]
         return sources
 
+    def _flips(self, hypotheses: list[Hypothesis], query: RGBDView, cloud_obj: np.ndarray,
+               max_points: int = 2000) -> list[Hypothesis]:
+        """Each hypothesis turned about the principal axes of the references' fused surface
+        ``cloud_obj`` and ICP-refined on the query's points (``coordar.pose.flips``)."""
+        points, _ = backproject(query.depth, query.K, query.mask)
+        if len(points) < 3:
+            return []
+        if len(points) > max_points:  # ICP cost; the selector scores the full query anyway
+            points = points[np.random.default_rng(self.config.seed).choice(
+                len(points), max_points, replace=False)]
+        diameter = estimate_diameter(query.depth, query.mask, query.K)
+        return [replace(h, T_cam_obj=T, flip=k, score=float("nan"))
+                for h in hypotheses
+                for k, T in enumerate(flipped_poses(h.T_cam_obj, cloud_obj, points, diameter), 1)]
+
     # --- step 5: several references -------------------------------------------------------
     def estimate(self, query: RGBDView, references: RGBDView | list[RGBDView],
                  selector: str | None = None,
@@ -239,6 +267,8 @@ class PoseEstimator:
             hypotheses.append(Hypothesis(
                 T_cam_obj=sol.T_query_obj, reference_index=i, inlier_ratio=sol.inlier_ratio,
                 token_confidence=float(pred.token_confidence.mean()), roc_map=pred.roc, view=k))
+        if self.config.symmetry_flips and selector in FLIP_SELECTORS and hypotheses:
+            hypotheses += self._flips(hypotheses, query, cloud_obj)
         made = {h.reference_index for h in hypotheses}
         skipped.update({i: why for i, why in failures.items() if i not in made})
         timing["pose"] = (time.perf_counter() - t1) * 1e3

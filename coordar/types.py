@@ -95,6 +95,8 @@ class Hypothesis:
         roc_map: the predicted query ROC map (R x R x 3, crop resolution) or None.
         view: 0 when made from the reference itself, k >= 1 from its k-th virtual view
             (``coordar.virtual_views``).
+        flip: 0 as solved, k >= 1 turned half-way round the k-th principal axis of the
+            references' surface and ICP-refined (``coordar.pose.flips``).
     """
 
     T_cam_obj: np.ndarray
@@ -104,6 +106,7 @@ class Hypothesis:
     score: float = float("nan")
     roc_map: np.ndarray | None = None
     view: int = 0
+    flip: int = 0
 
 
 @dataclass

@@ -38,10 +38,13 @@ import argparse
 from coordar.commands._shared import load_library, positive_int
 import sys
 
-METHODS = ("coordar", "coordar+icp", "coordar+views", "o3d", "tokenizer-oracle", "gt-roc")
-#: ``coordar`` and ``coordar+icp`` are the network alone (no virtual views); ``coordar+views`` is
-#: the estimator's default single-reference pipeline: coordar+icp plus virtual views of the
-#: reference (coordar.virtual_views), its hypotheses chosen by the default selector
+METHODS = ("coordar", "coordar+icp", "coordar+views", "coordar+flips", "o3d", "tokenizer-oracle",
+           "gt-roc")
+#: ``coordar`` and ``coordar+icp`` are the network alone (no virtual views, no symmetry flips);
+#: ``coordar+views`` adds virtual views of the single reference (coordar.virtual_views), its
+#: hypotheses chosen by the default selector; ``coordar+flips`` is the estimator's default
+#: single-reference pipeline: coordar+views plus the symmetry flips of every hypothesis
+#: (coordar.pose.flips)
 DEFAULT_METHODS = ",".join(METHODS)
 
 
@@ -294,7 +297,7 @@ def build_methods(args: argparse.Namespace):
 
     from coordar.bench.runner import O3D_SELECTORS, MethodRunner
     from coordar.errors import InputError
-    from coordar.estimator import EstimatorConfig, PoseEstimator
+    from coordar.estimator import FLIP_SELECTORS, EstimatorConfig, PoseEstimator
 
     unknown = [m for m in args.methods if m not in METHODS]
     if unknown:
@@ -306,22 +309,29 @@ def build_methods(args: argparse.Namespace):
     if clash:
         raise InputError(f"--ablation: name(s) {sorted(clash)} are taken")
     # ceilings and ablations are solved by RANSAC alone, like the plain ``coordar`` rows
-    base_cfg = EstimatorConfig(seed=args.seed, refine_icp=False, virtual_views=0)
-    needs_net = any(m in args.methods
-                    for m in ("coordar", "coordar+icp", "coordar+views", "tokenizer-oracle"))
+    base_cfg = EstimatorConfig(seed=args.seed, refine_icp=False, virtual_views=0,
+                               symmetry_flips=False)
+    needs_net = any(m in args.methods for m in ("coordar", "coordar+icp", "coordar+views",
+                                                 "coordar+flips", "tokenizer-oracle"))
     main = (PoseEstimator.from_pretrained(args.checkpoint, device=args.device, seed=args.seed)
             if needs_net else None)
     runners = []
     for m in args.methods:
         if m in ("coordar", "coordar+icp"):
             for s in args.steps:
-                est = main.with_config(steps=s, refine_icp=(m == "coordar+icp"), virtual_views=0)
+                est = main.with_config(steps=s, refine_icp=(m == "coordar+icp"), virtual_views=0,
+                                       symmetry_flips=False)
                 runners.append(MethodRunner(m, est, steps=s))
-        elif m == "coordar+views":
+        elif m in ("coordar+views", "coordar+flips"):
             for s in args.steps:
-                est = main.with_config(steps=s, refine_icp=True)
-                runners.append(MethodRunner(m, est, steps=s, single_selector=est.config.selector,
-                                            single_only=True))
+                est = main.with_config(steps=s, refine_icp=True,
+                                       symmetry_flips=(m == "coordar+flips"))
+                if m == "coordar+views":  # virtual views are for a single reference
+                    runners.append(MethodRunner(m, est, steps=s, single_only=True,
+                                                single_selector=est.config.selector))
+                else:  # flips need a selector that sees texture (FLIP_SELECTORS)
+                    runners.append(MethodRunner(m, est, steps=s, selectors=FLIP_SELECTORS,
+                                                cheap_selector="fused+color"))
         elif m == "o3d":
             from coordar.baselines.o3d_registration import (
                 O3DRegistration, O3DRegistrationConfig,
@@ -339,8 +349,8 @@ def build_methods(args: argparse.Namespace):
     for name, path in args.ablation:
         est = PoseEstimator.from_pretrained(path, device=args.device, seed=args.seed)
         for s in args.steps:
-            runners.append(MethodRunner(name, est.with_config(steps=s, refine_icp=False,
-                                                              virtual_views=0), steps=s))
+            runners.append(MethodRunner(name, est.with_config(
+                steps=s, refine_icp=False, virtual_views=0, symmetry_flips=False), steps=s))
     return runners
 
 

@@ -105,7 +105,8 @@ def test_coordar_methods_with_a_tiny_untrained_checkpoint(tmp_path):
     CoordARNet(CoordARConfig.tiny()).save(ckpt)
     out = tmp_path / "b"
     argv = ["bench", "--objects", "test", "--pairs", "1", "--refs", "2", "--seed", "5",
-            "--methods", "coordar,coordar+icp,coordar+views,tokenizer-oracle", "--steps", "1,2",
+            "--methods", "coordar,coordar+icp,coordar+views,coordar+flips,tokenizer-oracle",
+            "--steps", "1,2",
             "--checkpoint", str(ckpt), "--ablation", f"coordar-rgb={ckpt}", "--out", str(out),
             "--gallery", "0"]
     assert main(argv) == 0
@@ -118,9 +119,13 @@ def test_coordar_methods_with_a_tiny_untrained_checkpoint(tmp_path):
     # coordar+views: the single-reference row only (its virtual views are for one reference)
     assert {k for k in keys if k[0] == "coordar+views"} == {("coordar+views", s, 1, "single")
                                                            for s in (1, 2)}
+    # coordar+flips: single and the selectors that tell a pose from its flip
+    assert {k for k in keys if k[0] == "coordar+flips"} == {
+        ("coordar+flips", s, k, sel) for s in (1, 2)
+        for k, sel in ((1, "single"), (2, "fused+color"), (2, "oracle"))}
     # 3 methods x 2 step counts x (single + 6 selectors) + tokenizer-oracle (single + 6)
-    # + coordar+views x 2 step counts
-    assert len(rows) == 3 * 2 * 7 + 7 + 2
+    # + coordar+views x 2 step counts + coordar+flips x 2 step counts x 3
+    assert len(rows) == 3 * 2 * 7 + 7 + 2 + 2 * 3
     for r in rows:
         assert ROW_KEYS <= set(r) and r["n"] == 1  # an untrained net may miss: never a crash
 
