@@ -2,7 +2,8 @@
 
 Prints the median over repeats of: the network at 1, 4 and 16 generation steps, the pose solve
 (RANSAC-Umeyama on the predicted ROC map, alone and with the gated ICP), and whole
-single-reference ``estimate`` calls without ICP, with it, and with the virtual views (the default).
+single-reference ``estimate`` calls without ICP, with it, with the virtual views, and with the
+symmetry flips too (the default).
 
     python benchmarks/bench_latency.py [--checkpoint PATH] [--threads 2] [--repeats 20]
 """
@@ -55,15 +56,16 @@ def main() -> None:
         ms = median_ms(lambda: est.net.predict_views([r], [q], steps=steps), args.repeats)
         print(f"network, {steps:2d} step(s): {ms:7.1f} ms")
     pred = est.predict(query, [ref])[0]
-    no_icp = est.with_config(refine_icp=False, virtual_views=0)
-    icp_only = est.with_config(virtual_views=0)
+    no_icp = est.with_config(refine_icp=False, virtual_views=0, symmetry_flips=False)
+    icp_only = no_icp.with_config(refine_icp=True)
+    views = icp_only.with_config(virtual_views=est.config.virtual_views)
     rows = [
         ("pose solve, RANSAC alone", lambda: no_icp.solve(pred, ref, query)),
         ("pose solve + gated ICP", lambda: est.solve(pred, ref, query)),
         ("estimate(), 1 step, no ICP", lambda: no_icp.estimate(query, ref)),
         ("estimate(), + gated ICP", lambda: icp_only.estimate(query, ref)),
-        (f"estimate(), + {est.config.virtual_views} virtual views (default)",
-         lambda: est.estimate(query, ref)),
+        (f"estimate(), + {est.config.virtual_views} virtual views", lambda: views.estimate(query, ref)),
+        ("estimate(), + symmetry flips (default)", lambda: est.estimate(query, ref)),
         ("estimate(), 16 steps, no ICP", lambda: no_icp.with_config(steps=16).estimate(query, ref)),
     ]
     for name, fn in rows:

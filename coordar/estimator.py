@@ -3,7 +3,9 @@
 The pipeline of DESIGN.md in order: zoom-in crops of the query and every reference, one batched
 network pass predicting the query's ROC map from each reference, a robust rigid fit per
 reference (optionally ICP-refined onto the fused surface of all references, kept only when it
-improves the geometric consistency score), then a selector among the hypotheses.
+improves the geometric consistency score), with one reference its virtual views too, the
+symmetry flips of every distinct hypothesis for the colour-aware selector, then a selector among
+the hypotheses.
 """
 
 from __future__ import annotations
@@ -18,7 +20,8 @@ from coordar.errors import EstimationError, InputError
 from coordar.geometry.camera import backproject
 from coordar.geometry.roc import RocFrame, estimate_diameter
 from coordar.geometry.transforms import transform_points
-from coordar.pose.flips import flipped_poses
+from coordar.pose.flips import distinct_poses, flipped_poses
+from coordar.pose.icp import surface_normals
 from coordar.pose.ransac import RansacConfig
 from coordar.pose.roc_solver import RocSolution, refine_solution_icp, solve_pose_from_roc
 from coordar.preprocess import CroppedView, zoom_in
@@ -198,8 +201,8 @@ class PoseEstimator:
 
     def _flips(self, hypotheses: list[Hypothesis], query: RGBDView, cloud_obj: np.ndarray,
                max_points: int = 2000) -> list[Hypothesis]:
-        """Each hypothesis turned about the principal axes of the references' fused surface
-        ``cloud_obj`` and ICP-refined on the query's points (``coordar.pose.flips``)."""
+        """Each distinct hypothesis turned about the principal axes of the references' fused
+        surface ``cloud_obj`` and ICP-refined on the query's points (``coordar.pose.flips``)."""
         points, _ = backproject(query.depth, query.K, query.mask)
         if len(points) < 3:
             return []
@@ -207,9 +210,13 @@ class PoseEstimator:
             points = points[np.random.default_rng(self.config.seed).choice(
                 len(points), max_points, replace=False)]
         diameter = estimate_diameter(query.depth, query.mask, query.K)
+        normals = surface_normals(cloud_obj, diameter)  # once for every flip's ICP
+        chosen = [hypotheses[i] for i in
+                  distinct_poses([h.T_cam_obj for h in hypotheses], diameter)]
         return [replace(h, T_cam_obj=T, flip=k, score=float("nan"))
-                for h in hypotheses
-                for k, T in enumerate(flipped_poses(h.T_cam_obj, cloud_obj, points, diameter), 1)]
+                for h in chosen
+                for k, T in enumerate(
+                    flipped_poses(h.T_cam_obj, cloud_obj, points, diameter, normals), 1)]
 
     # --- step 5: several references -------------------------------------------------------
     def estimate(self, query: RGBDView, references: RGBDView | list[RGBDView],

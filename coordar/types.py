@@ -122,7 +122,8 @@ class PoseEstimate:
         inlier_ratio: RANSAC inlier fraction of the chosen hypothesis.
         roc_map: predicted query ROC map of the chosen hypothesis (crop resolution), or None.
         timing_ms: wall time per stage in milliseconds.
-        hypotheses: every hypothesis with its selection score (one per usable reference).
+        hypotheses: every hypothesis with its selection score (one per usable reference, and
+            per virtual view and symmetry flip: ``Hypothesis.view``, ``Hypothesis.flip``).
         skipped: reasons for references that gave no hypothesis, by reference index.
     """
 

@@ -14,7 +14,8 @@ for part in $WHAT; do
   echo "== $part"
   case $part in
     bench) $C bench --objects test --pairs 100 --refs 8 --seed 0 \
-             --methods coordar,coordar+icp,coordar+views,o3d,tokenizer-oracle,gt-roc --steps 1 $ckpt_flag --out "$OUT" ;;
+             --methods coordar,coordar+icp,coordar+views,coordar+flips,o3d,tokenizer-oracle,gt-roc \
+             --steps 1 $ckpt_flag --out "$OUT" ;;
     steps) $C bench --objects test --pairs 40 --refs 1 --seed 0 --methods coordar --steps 1,4,16 \
              $ckpt_flag --out "$OUT-steps" ;;
     latency) .venv/bin/python benchmarks/bench_latency.py $ckpt_flag ;;

@@ -25,8 +25,8 @@ positive_int = int_at_least(1)
 
 
 def add_estimator_arguments(parser: argparse.ArgumentParser) -> None:
-    """``--checkpoint``, ``--steps`` and ``--virtual-views``, as every command that runs the
-    estimator takes them; :func:`estimator_overrides` turns them into
+    """``--checkpoint``, ``--steps``, ``--virtual-views`` and ``--no-symmetry-flips``, as every
+    command that runs the estimator takes them; :func:`estimator_overrides` turns them into
     ``PoseEstimator.from_pretrained`` arguments."""
     parser.add_argument("--checkpoint", default=None,
                         help="estimator checkpoint name (default: the shipped one), e.g. "
@@ -36,11 +36,15 @@ def add_estimator_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--virtual-views", type=int_at_least(0), default=None,
                         help="virtual views per reference when there is a single reference "
                              "(default: the estimator's; 0 = off)")
+    parser.add_argument("--no-symmetry-flips", dest="symmetry_flips", action="store_false",
+                        default=None,
+                        help="do not add the half-turned hypotheses (faster, less accurate)")
 
 
 def estimator_overrides(args: argparse.Namespace) -> dict:
     """The ``EstimatorConfig`` overrides named on the command line (none for defaults)."""
-    names = {"steps": args.steps, "virtual_views": args.virtual_views}
+    names = {"steps": args.steps, "virtual_views": args.virtual_views,
+             "symmetry_flips": args.symmetry_flips}
     return {k: v for k, v in names.items() if v is not None}
 
 

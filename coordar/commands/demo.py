@@ -284,7 +284,8 @@ def _selection_report(estimate, error, T_gt, points, record, selector: str) -> d
     hyps = []
     for h in estimate.hypotheses:
         a = add(h.T_cam_obj[:3, :3], h.T_cam_obj[:3, 3], T_gt[:3, :3], T_gt[:3, 3], points)
-        hyps.append({"reference_index": h.reference_index, "score": round(float(h.score), 4),
+        hyps.append({"reference_index": h.reference_index, "view": h.view, "flip": h.flip,
+                     "score": round(float(h.score), 4),
                      "inlier_ratio": round(float(h.inlier_ratio), 4),
                      "token_confidence": round(float(h.token_confidence), 4),
                      "rot_err_deg": round(float(np.rad2deg(rotation_angle(h.T_cam_obj, T_gt))), 2),
@@ -294,6 +295,13 @@ def _selection_report(estimate, error, T_gt, points, record, selector: str) -> d
             "confidence": round(float(estimate.confidence), 4),
             "oracle_reference_index": best, "hypotheses": hyps,
             "skipped": {str(k): v for k, v in estimate.skipped.items()}, "error": None}
+
+
+def _hypothesis_label(h: dict) -> str:
+    """``3`` for reference 3's own hypothesis, ``3v2`` its 2nd virtual view, ``3f1`` flipped
+    about the 1st principal axis (``3v2f1`` both)."""
+    return (f"{h['reference_index']}" + (f"v{h['view']}" if h.get("view") else "")
+            + (f"f{h['flip']}" if h.get("flip") else ""))
 
 
 def _grasp_report(plan, result, plan_s: float) -> dict:
@@ -331,7 +339,7 @@ def _print_report(r: dict) -> None:
         print(f"  pose:      rotation error {pose['rot_err_deg']:.1f} deg, translation error "
               f"{pose['trans_err_mm']:.1f} mm, ADD {pose['add_over_diameter']:.3f} d "
               f"({1e3 * pose['add_m']:.1f} mm) -> {verdict} at 0.1 d")
-        scores = ", ".join(f"{h['reference_index']}: {h['score']:.3f}" for h in sel["hypotheses"])
+        scores = ", ".join(f"{_hypothesis_label(h)}: {h['score']:.3f}" for h in sel["hypotheses"])
         print(f"  selection: reference {sel['reference_index']} of {r['refs']} ({sel['selector']} scores "
               f"{scores}); confidence {sel['confidence']:.2f}; the best in hindsight was "
               f"reference {sel['oracle_reference_index']}")
@@ -398,7 +406,9 @@ def _write_pictures(out_dir, est, query, references, estimate, T_gt, points, pla
         viz.hstack([viz.caption(img, title), viz.caption(close, "close-up")]))
 
     # 2. the references, scored; the selected one framed in red
-    scores = {} if estimate is None else {h.reference_index: h.score for h in estimate.hypotheses}
+    scores = {}  # a reference's best hypothesis (itself, its virtual views, their flips)
+    for h in [] if estimate is None else estimate.hypotheses:
+        scores[h.reference_index] = max(h.score, scores.get(h.reference_index, -np.inf))
     chosen = None if estimate is None else estimate.reference_index
     thumbs = []
     for i, r in enumerate(references):

@@ -16,8 +16,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from coordar.geometry.transforms import axis_angle_to_matrix, invert, make_transform
-from coordar.pose.icp import icp_refine
+from coordar.geometry.transforms import (
+    axis_angle_to_matrix, invert, make_transform, rotation_angle,
+)
+from coordar.pose.icp import icp_refine, surface_normals
 from coordar.validation import check_points, check_transform
 
 
@@ -42,7 +44,8 @@ def principal_flips(points_obj: np.ndarray) -> np.ndarray:
 
 
 def flipped_poses(T_cam_obj: np.ndarray, points_obj: np.ndarray, query_points_cam: np.ndarray,
-                  diameter: float) -> list[np.ndarray]:
+                  diameter: float, normals_obj: np.ndarray | None = None,
+                  iterations: int = 30) -> list[np.ndarray]:
     """``T_cam_obj`` turned about each principal axis of ``points_obj``, each refined by ICP.
 
     Args:
@@ -50,15 +53,42 @@ def flipped_poses(T_cam_obj: np.ndarray, points_obj: np.ndarray, query_points_ca
         points_obj: (N, 3) the references' surface in the object frame (metres).
         query_points_cam: (M, 3) the query's back-projected object points (metres).
         diameter: object diameter (metres), scales the ICP correspondence distance.
+        normals_obj: (N, 3) normals of ``points_obj`` (``coordar.pose.icp.surface_normals``)
+            when the caller has them; None estimates them once here.
+        iterations: ICP iterations per flip.
 
     Returns:
         Three 4x4 poses ``T_cam_obj``: ``T_cam_obj @ flip`` for each of
         :func:`principal_flips`, then point-to-plane ICP of the query points onto ``points_obj``.
     """
     T_cam_obj = check_transform(T_cam_obj, "T_cam_obj")
+    if normals_obj is None:
+        normals_obj = surface_normals(points_obj, diameter)
     out = []
     for flip in principal_flips(points_obj):
         T_obj_cam, _, _ = icp_refine(query_points_cam, points_obj, invert(T_cam_obj @ flip),
-                                     diameter)
+                                     diameter, dst_normals=normals_obj, iterations=iterations)
         out.append(invert(T_obj_cam))
     return out
+
+
+def distinct_poses(poses: list[np.ndarray], diameter: float, min_angle_deg: float = 5.0,
+                   min_shift_fraction: float = 0.02) -> list[int]:
+    """Indices of the poses that differ from every earlier kept one (greedy, in order).
+
+    Hypotheses from several views often converge to the same pose after ICP; their flips would
+    too, so only one of each is flipped.
+
+    Args:
+        poses: 4x4 transforms. diameter: object diameter (metres).
+        min_angle_deg, min_shift_fraction: a pose is new when its rotation differs by more than
+            ``min_angle_deg`` or its translation by more than ``min_shift_fraction`` x diameter
+            from each kept pose.
+    """
+    kept: list[int] = []
+    for i, T in enumerate(poses):
+        if all(np.degrees(rotation_angle(T, poses[j])) > min_angle_deg
+               or np.linalg.norm(T[:3, 3] - poses[j][:3, 3]) > min_shift_fraction * diameter
+               for j in kept):
+            kept.append(i)
+    return kept

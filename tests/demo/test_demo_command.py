@@ -125,3 +125,16 @@ def test_commands_refuse_bad_counts(argv, message, capsys):
         main(argv)
     assert exc.value.code == 2
     assert message in capsys.readouterr().err
+
+
+def test_estimator_flags_map_onto_config_overrides():
+    import argparse
+
+    from coordar.commands._shared import add_estimator_arguments, estimator_overrides
+
+    parser = argparse.ArgumentParser()
+    add_estimator_arguments(parser)
+    assert estimator_overrides(parser.parse_args([])) == {}
+    assert estimator_overrides(parser.parse_args(
+        ["--steps", "4", "--virtual-views", "0", "--no-symmetry-flips"])) == {
+        "steps": 4, "virtual_views": 0, "symmetry_flips": False}

@@ -10,7 +10,7 @@ from coordar.geometry.transforms import (
     axis_angle_to_matrix, make_transform, rotation_angle, transform_points,
 )
 from coordar.oracles import GroundTruthRocNet
-from coordar.pose.flips import flipped_poses, principal_flips
+from coordar.pose.flips import distinct_poses, flipped_poses, principal_flips
 from tests.synthetic import camera_pose_on_sphere, render_view
 
 SIZE = np.array([0.12, 0.06, 0.035])  # a box: symmetric under a half turn about each axis
@@ -111,3 +111,14 @@ def test_selectors_blind_to_texture_get_no_flips():
     for selector in ("miou", "fused", "confidence"):
         out = est.estimate(query, [reference, reference], selector=selector)
         assert [h.flip for h in out.hypotheses] == [0, 0]
+
+
+def test_distinct_poses_keeps_one_of_each_pose():
+    base = make_transform(axis_angle_to_matrix(np.array([0.0, 0.0, 1.0]), 0.3), [0.0, 0.0, 0.5])
+    near = base @ make_transform(axis_angle_to_matrix(np.array([1.0, 0.0, 0.0]),
+                                                      np.radians(2.0)), [0.001, 0.0, 0.0])
+    turned = base @ make_transform(axis_angle_to_matrix(np.array([1.0, 0.0, 0.0]),
+                                                        np.radians(30.0)), np.zeros(3))
+    shifted = base @ make_transform(np.eye(3), [0.01, 0.0, 0.0])  # 10 mm on a 0.1 m object
+    assert distinct_poses([base, near, turned, near, shifted], diameter=0.1) == [0, 2, 4]
+    assert distinct_poses([], diameter=0.1) == []

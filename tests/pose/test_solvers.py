@@ -5,7 +5,7 @@ from coordar.errors import DegenerateGeometryError, InputError
 from coordar.geometry.transforms import (
     axis_angle_to_matrix, make_transform, random_rotation, rotation_angle, transform_points,
 )
-from coordar.pose.icp import icp_refine
+from coordar.pose.icp import icp_refine, surface_normals
 from coordar.pose.ransac import RansacConfig, ransac_rigid, squared_residuals
 from coordar.pose.umeyama import umeyama
 
@@ -119,6 +119,17 @@ def test_icp_refines_small_offset():
     assert np.linalg.norm(T_est[:3, 3] - T[:3, 3]) < 5e-4
     assert np.rad2deg(rotation_angle(T_est, T)) < 0.2
     assert fitness > 0.95 and rmse < 1e-3
+    # normals estimated once and turned with their points give the same answer
+    normals = surface_normals(dst, 0.14)
+    assert np.allclose(np.linalg.norm(normals, axis=1), 1.0)
+    assert np.abs(normals[:, 2]).mean() > 0.7  # a gently bumpy patch in the z = 0 plane
+    R = axis_angle_to_matrix([1.0, 2.0, -0.5], 0.8)
+    moved = make_transform(R, [0.1, 0.0, 0.3])
+    T_moved, _, _ = icp_refine(src, transform_points(moved, dst), moved, diameter=0.14,
+                               dst_normals=normals @ R.T)
+    assert np.allclose(T_moved, moved @ T_est, atol=1e-6)
+    with pytest.raises(InputError, match="dst_normals"):
+        icp_refine(src, dst, np.eye(4), diameter=0.14, dst_normals=normals[:10])
 
 
 def test_gt_roc_recovers_query_pose():
