@@ -204,7 +204,7 @@ class PoseEstimator:
         """Each distinct hypothesis turned about the principal axes of the references' fused
         surface ``cloud_obj`` and ICP-refined on the query's points (``coordar.pose.flips``)."""
         points, _ = backproject(query.depth, query.K, query.mask)
-        if len(points) < 3:
+        if len(points) < 3 or len(cloud_obj) < 3:  # nothing to fit or no axes to turn about
             return []
         if len(points) > max_points:  # ICP cost; the selector scores the full query anyway
             points = points[np.random.default_rng(self.config.seed).choice(
