@@ -3,7 +3,7 @@
 # CKPT=path/to/checkpoint for the benchmark and latency). Pick the parts with WHAT.
 #   bash scripts/measure_all.sh                      # all: bench latency trials track demo
 #   WHAT="bench" CKPT=runs/estimator2/model OUT=bench_out/v2 bash scripts/measure_all.sh
-# About 35 minutes on 2 cores; the bench's rendered cases are cached in OUT/cases.
+# About 45 minutes on 2 cores (estimated); the bench's rendered cases are cached in OUT/cases.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 WHAT=${WHAT:-"bench latency trials track demo"}
