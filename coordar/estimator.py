@@ -20,7 +20,7 @@ from coordar.errors import EstimationError, InputError
 from coordar.geometry.camera import backproject
 from coordar.geometry.roc import RocFrame, estimate_diameter
 from coordar.geometry.transforms import transform_points
-from coordar.pose.flips import distinct_poses, flipped_poses
+from coordar.pose.flips import distinct_poses, flipped_poses, principal_flips
 from coordar.pose.icp import surface_normals
 from coordar.pose.ransac import RansacConfig
 from coordar.pose.roc_solver import RocSolution, refine_solution_icp, solve_pose_from_roc
@@ -210,13 +210,14 @@ class PoseEstimator:
             points = points[np.random.default_rng(self.config.seed).choice(
                 len(points), max_points, replace=False)]
         diameter = estimate_diameter(query.depth, query.mask, query.K)
-        normals = surface_normals(cloud_obj, diameter)  # once for every flip's ICP
+        # the axes and the normals depend on the cloud alone: once for every hypothesis
+        flips, normals = principal_flips(cloud_obj), surface_normals(cloud_obj, diameter)
         chosen = [hypotheses[i] for i in
                   distinct_poses([h.T_cam_obj for h in hypotheses], diameter)]
         return [replace(h, T_cam_obj=T, flip=k, score=float("nan"))
                 for h in chosen
                 for k, T in enumerate(
-                    flipped_poses(h.T_cam_obj, cloud_obj, points, diameter, normals), 1)]
+                    flipped_poses(h.T_cam_obj, cloud_obj, points, diameter, normals, flips), 1)]
 
     # --- step 5: several references -------------------------------------------------------
     def estimate(self, query: RGBDView, references: RGBDView | list[RGBDView],

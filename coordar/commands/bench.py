@@ -322,16 +322,16 @@ def build_methods(args: argparse.Namespace):
                 est = main.with_config(steps=s, refine_icp=(m == "coordar+icp"), virtual_views=0,
                                        symmetry_flips=False)
                 runners.append(MethodRunner(m, est, steps=s))
-        elif m in ("coordar+views", "coordar+flips"):
+        elif m == "coordar+views":  # virtual views are for a single reference
             for s in args.steps:
-                est = main.with_config(steps=s, refine_icp=True,
-                                       symmetry_flips=(m == "coordar+flips"))
-                if m == "coordar+views":  # virtual views are for a single reference
-                    runners.append(MethodRunner(m, est, steps=s, single_only=True,
-                                                single_selector=est.config.selector))
-                else:  # flips need a selector that sees texture (FLIP_SELECTORS)
-                    runners.append(MethodRunner(m, est, steps=s, selectors=FLIP_SELECTORS,
-                                                cheap_selector="fused+color"))
+                est = main.with_config(steps=s, refine_icp=True, symmetry_flips=False)
+                runners.append(MethodRunner(m, est, steps=s, single_only=True,
+                                            single_selector=est.config.selector))
+        elif m == "coordar+flips":  # flips need a selector that sees texture (FLIP_SELECTORS)
+            for s in args.steps:
+                est = main.with_config(steps=s, refine_icp=True, symmetry_flips=True)
+                runners.append(MethodRunner(m, est, steps=s, selectors=FLIP_SELECTORS,
+                                            cheap_selector="fused+color"))
         elif m == "o3d":
             from coordar.baselines.o3d_registration import (
                 O3DRegistration, O3DRegistrationConfig,

@@ -45,7 +45,7 @@ def principal_flips(points_obj: np.ndarray) -> np.ndarray:
 
 def flipped_poses(T_cam_obj: np.ndarray, points_obj: np.ndarray, query_points_cam: np.ndarray,
                   diameter: float, normals_obj: np.ndarray | None = None,
-                  iterations: int = 30) -> list[np.ndarray]:
+                  flips: np.ndarray | None = None) -> list[np.ndarray]:
     """``T_cam_obj`` turned about each principal axis of ``points_obj``, each refined by ICP.
 
     Args:
@@ -55,7 +55,8 @@ def flipped_poses(T_cam_obj: np.ndarray, points_obj: np.ndarray, query_points_ca
         diameter: object diameter (metres), scales the ICP correspondence distance.
         normals_obj: (N, 3) normals of ``points_obj`` (``coordar.pose.icp.surface_normals``)
             when the caller has them; None estimates them once here.
-        iterations: ICP iterations per flip.
+        flips: the (3, 4, 4) :func:`principal_flips` of ``points_obj`` when the caller has them
+            (they depend on the cloud alone); None computes them here.
 
     Returns:
         Three 4x4 poses ``T_cam_obj``: ``T_cam_obj @ flip`` for each of
@@ -65,9 +66,9 @@ def flipped_poses(T_cam_obj: np.ndarray, points_obj: np.ndarray, query_points_ca
     if normals_obj is None:
         normals_obj = surface_normals(points_obj, diameter)
     out = []
-    for flip in principal_flips(points_obj):
+    for flip in principal_flips(points_obj) if flips is None else flips:
         T_obj_cam, _, _ = icp_refine(query_points_cam, points_obj, invert(T_cam_obj @ flip),
-                                     diameter, dst_normals=normals_obj, iterations=iterations)
+                                     diameter, dst_normals=normals_obj)
         out.append(invert(T_obj_cam))
     return out
 
