@@ -6,9 +6,14 @@ rendered through each hypothesis with a z-buffer, and the score is the silhouett
 query mask times the fraction of overlapping pixels whose rendered depth agrees with the query
 depth (within 5 % of the diameter). It is also the estimator's confidence.
 
-``fused+color`` also renders the references' colours and multiplies in how well they correlate
-with the query's colours where the depths agree: on an object that looks alike in shape from
-two sides, a hypothesis turned the wrong way round still puts the texture in the wrong place.
+``fused+color`` multiplies in two more terms. The surface fit: the fraction of the query's points
+that lie on the fused surface (within 2 % of the diameter, nearest point in 3D), which sees
+the parts of the query the z-buffer hides. And the colours: the references' colours are
+rendered too and correlated with the query's where the depths agree, since on an object that
+looks alike in shape from two sides a hypothesis turned the wrong way round still puts the
+texture in the wrong place. The colour term counts by how textured the references are
+(:func:`texture_weight`): on a texture-less object the correlation only measures shading,
+which differs between the references' lighting and the query's.
 
 ``miou`` is the paper's selector: every reference's object points are re-projected into the
 query through a hypothesis, z-buffered, and compared with the query mask by IoU; the score of a
@@ -23,6 +28,7 @@ import math
 
 import numpy as np
 from scipy.ndimage import minimum_filter
+from scipy.spatial import cKDTree
 
 from coordar.errors import InputError
 from coordar.geometry.camera import backproject
@@ -201,15 +207,52 @@ def color_agreement(rendered_rgb: np.ndarray, observed_rgb: np.ndarray, pixels: 
     return float((1.0 + ncc.mean()) / 2.0)
 
 
+def texture_weight(colors: np.ndarray, chroma_floor: float = 0.004) -> float:
+    """How much the colour term may count, in [0, 1]: ``s^2 / (s^2 + chroma_floor^2)``.
+
+    ``s`` is the standard deviation of the chromaticity ``(r, g) / (r + g + b)`` of the
+    references' surface colours (mean over the two channels), which shading does not change: a
+    texture-less object under one light has ``s`` near 0 (under 0.0025 on every texture-less
+    development object) and gets a weight near 0, a textured one (``s`` above 0.006) a weight
+    near 1.
+
+    Args:
+        colors: (N, 3) float RGB in [0, 1] of the references' points.
+    """
+    colors = np.asarray(colors, np.float64)
+    if len(colors) < 2:
+        return 0.0
+    chroma = colors[:, :2] / (colors.sum(axis=1, keepdims=True) + 1e-3)
+    s2 = float(chroma.std(axis=0).mean()) ** 2
+    return s2 / (s2 + chroma_floor ** 2)
+
+
+def surface_fit(surface_tree: cKDTree, T_cam_obj: np.ndarray, query_points_cam: np.ndarray,
+                tol_m: float) -> float:
+    """Fraction of the query's points within ``tol_m`` of the object surface placed by a pose.
+
+    Args:
+        surface_tree: KD-tree of the object-frame surface points (metres).
+        T_cam_obj: 4x4 pose hypothesis of the object in the query camera.
+        query_points_cam: (M, 3) the query's object points in its camera frame, metres.
+        tol_m: distance in metres under which a query point counts as on the surface.
+    """
+    if len(query_points_cam) == 0:
+        return 0.0
+    distance, _ = surface_tree.query(transform_points(invert(T_cam_obj), query_points_cam))
+    return float(np.mean(distance < tol_m))
+
+
 def consistency_score(points_obj: np.ndarray, T_cam_obj: np.ndarray, query: RGBDView,
                       splat_px: int, depth_tol_m: float, occlusion_tol_m: float = 0.01,
-                      colors: np.ndarray | None = None) -> float:
+                      colors: np.ndarray | None = None, color_weight: float = 1.0) -> float:
     """Silhouette IoU x depth agreement of object points rendered through ``T_cam_obj``.
 
     With ``colors`` ((N, 3) in [0, 1], the points' colours in their reference images) the score
     is further multiplied by the :func:`color_agreement` of the rendered and the observed query
-    colours where the depths agree: a pose that puts the right surface in the right place but
-    turned the wrong way round shows the texture in the wrong place.
+    colours where the depths agree, raised to ``color_weight`` (0 ignores it): a pose that puts
+    the right surface in the right place but turned the wrong way round shows the texture in
+    the wrong place.
     """
     rendered, image = render_points(transform_points(T_cam_obj, points_obj), query.K,
                                     query.shape, splat_px, colors)
@@ -220,24 +263,40 @@ def consistency_score(points_obj: np.ndarray, T_cam_obj: np.ndarray, query: RGBD
     agree = close.sum() / both.sum() if both.any() else 0.0
     score = float(iou * agree)
     if image is not None:
-        score *= color_agreement(image, query.rgb, close)
+        score *= color_agreement(image, query.rgb, close) ** color_weight
     return score
 
 
 def fused_scores(hypotheses: list[Hypothesis], query: RGBDView, references: list[RGBDView],
-                 cloud: np.ndarray | None = None, colors: np.ndarray | None = None
-                 ) -> np.ndarray:
-    """(H,) :func:`consistency_score` of the fused reference cloud for each hypothesis.
+                 cloud: np.ndarray | None = None, colors: np.ndarray | None = None,
+                 max_query_points: int = 3000) -> np.ndarray:
+    """(H,) geometric consistency of the fused reference cloud with the query, per hypothesis.
+
+    Without ``colors`` (the ``fused`` selector, the ICP gate, the estimate's confidence): the
+    :func:`consistency_score`. With them (``fused+color``): that score with the colour term
+    weighted by :func:`texture_weight`, times the :func:`surface_fit` of the query's points
+    (``max_query_points`` of them, seeded) at 2 % of the diameter.
 
     ``cloud``: the :func:`fused_reference_cloud` of ``references`` when the caller has it;
-    ``colors``: its colours (from :func:`fused_reference_surface`) to score texture too.
+    ``colors``: its colours (from :func:`fused_reference_surface`).
     """
     from coordar.geometry.roc import estimate_diameter
 
     cloud = fused_reference_cloud(references) if cloud is None else cloud
     splat = max(splat_radius(r, query) for r in references)
-    tol = 0.05 * estimate_diameter(query.depth, query.mask, query.K)
-    return np.array([consistency_score(cloud, h.T_cam_obj, query, splat, tol, colors=colors)
+    diameter = estimate_diameter(query.depth, query.mask, query.K)
+    tol = 0.05 * diameter
+    if colors is None:
+        return np.array([consistency_score(cloud, h.T_cam_obj, query, splat, tol)
+                         for h in hypotheses])
+    weight = texture_weight(colors)
+    tree = cKDTree(cloud)
+    points, _ = backproject(query.depth, query.K, query.mask)
+    if len(points) > max_query_points:
+        points = points[np.random.default_rng(0).choice(len(points), max_query_points, False)]
+    return np.array([consistency_score(cloud, h.T_cam_obj, query, splat, tol, colors=colors,
+                                       color_weight=weight)
+                     * surface_fit(tree, h.T_cam_obj, points, 0.02 * diameter)
                      for h in hypotheses])
 
 

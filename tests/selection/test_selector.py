@@ -3,7 +3,12 @@ import pytest
 
 from coordar.errors import InputError
 from coordar.geometry.transforms import axis_angle_to_matrix, make_transform
-from coordar.selection import color_agreement, render_point_depth, render_points, select
+from scipy.spatial import cKDTree
+
+from coordar.geometry.transforms import transform_points
+from coordar.selection import (
+    color_agreement, render_point_depth, render_points, select, surface_fit, texture_weight,
+)
 from coordar.types import Hypothesis
 from tests.synthetic import asymmetric_object, camera_pose_on_sphere, render_view
 
@@ -117,6 +122,59 @@ def test_fused_color_tells_apart_poses_that_only_the_texture_distinguishes():
     assert abs(geometric[0] - geometric[1]) < 0.05  # the shape alone cannot tell them apart
     assert select(hyps, query, refs, "fused+color") == 1
     assert hyps[1].score > 0.8 * geometric[1] and hyps[0].score < 0.6 * geometric[0]
+
+
+def test_texture_weight_tells_texture_from_shading():
+    rng = np.random.default_rng(0)
+    shading = rng.uniform(0.2, 1.0, (500, 1))
+    uniform = np.array([[0.8, 0.3, 0.2]]) * shading  # one colour, lit unevenly
+    assert texture_weight(uniform) < 0.01
+    two_colours = np.where(rng.random((500, 1)) < 0.5, [[0.9, 0.1, 0.1]], [[0.1, 0.1, 0.9]])
+    assert texture_weight(two_colours * shading) > 0.99
+    assert texture_weight(uniform[:1]) == 0.0
+
+
+def test_surface_fit_counts_the_query_points_on_the_surface():
+    u, v = np.meshgrid(np.linspace(-0.05, 0.05, 21), np.linspace(-0.05, 0.05, 21))
+    plane_obj = np.stack([u.ravel(), v.ravel(), np.zeros(u.size)], 1)  # 5 mm grid
+    tree = cKDTree(plane_obj)
+    T_cam_obj = make_transform(axis_angle_to_matrix([1, 0, 0], 0.3), [0.01, 0, 0.5])
+    on = transform_points(T_cam_obj, plane_obj)
+    assert surface_fit(tree, T_cam_obj, on, 0.002) == 1.0
+    lifted = plane_obj + [0, 0, 0.004]  # 4 mm off the plane, over the 2 mm tolerance
+    half = np.concatenate([plane_obj[::2], lifted[1::2]])
+    assert surface_fit(tree, T_cam_obj, transform_points(T_cam_obj, lifted), 0.002) == 0.0
+    expected = len(plane_obj[::2]) / len(half)
+    assert surface_fit(tree, T_cam_obj, transform_points(T_cam_obj, half), 0.002) == expected
+    assert surface_fit(tree, T_cam_obj, np.zeros((0, 3)), 0.002) == 0.0
+
+
+def test_fused_color_leaves_a_textureless_flip_to_the_geometry():
+    import open3d as o3d
+
+    box = o3d.geometry.TriangleMesh.create_box(0.12, 0.07, 0.05)
+    box.translate([-0.06, -0.035, -0.025])  # symmetric under 180 deg about z
+    box.compute_triangle_normals()
+
+    def lit_from_above(view):  # one colour, shaded by the camera's own light
+        rows = np.arange(view.shape[0], dtype=np.float64)[:, None] / view.shape[0]
+        shade = np.broadcast_to(1.0 - 0.7 * rows, view.shape)[view.mask]
+        view.rgb[view.mask] = (np.array([200, 90, 60]) * shade[:, None]).astype(np.uint8)
+        return view
+
+    refs = [lit_from_above(render_view(box, camera_pose_on_sphere(az, 35)))
+            for az in (10, 130, 250)]
+    T_gt = camera_pose_on_sphere(60, 45, 0.45)
+    query = lit_from_above(render_view(box, T_gt))
+    flipped = T_gt @ make_transform(axis_angle_to_matrix([0, 0, 1], np.pi), [0, 0, 0])
+    hyps = [Hypothesis(flipped, 0, 1.0, 1.0), Hypothesis(T_gt, 1, 1.0, 1.0)]
+    select(hyps, query, refs, "fused")
+    geometric = np.array([h.score for h in hyps])
+    select(hyps, query, refs, "fused+color")
+    with_color = np.array([h.score for h in hyps])
+    # the shading carries no weight: each score is the geometric one times a surface fit near 1
+    np.testing.assert_allclose(with_color, geometric, rtol=0.1)
+    assert geometric.min() > 0.5
 
 
 @pytest.mark.parametrize("splat", [0, 1, 3])
