@@ -6,9 +6,12 @@ rendered through each hypothesis with a z-buffer, and the score is the silhouett
 query mask times the fraction of overlapping pixels whose rendered depth agrees with the query
 depth (within 5 % of the diameter). It is also the estimator's confidence.
 
-``fused+color`` multiplies in two more terms. The surface fit: the fraction of the query's points
-that lie on the fused surface (within 2 % of the diameter, nearest point in 3D), which sees
-the parts of the query the z-buffer hides. And the colours: the references' colours are
+``fused+color`` multiplies in two more terms. With several references, the surface fit: the
+fraction of the query's points that lie on the fused surface (within 2 % of the diameter,
+nearest point in 3D), which sees the parts of the query the z-buffer hides. One reference
+shows only one side of the object, so at a large rotation most of what the query sees is
+surface it never saw, and the fit would favour the poses that turn the query's surface onto
+the seen side (the network's own failure); it is left out there. And the colours: the references' colours are
 rendered too and correlated with the query's where the depths agree, since on an object that
 looks alike in shape from two sides a hypothesis turned the wrong way round still puts the
 texture in the wrong place. The colour term counts by how textured the references are
@@ -274,8 +277,9 @@ def fused_scores(hypotheses: list[Hypothesis], query: RGBDView, references: list
 
     Without ``colors`` (the ``fused`` selector, the ICP gate, the estimate's confidence): the
     :func:`consistency_score`. With them (``fused+color``): that score with the colour term
-    weighted by :func:`texture_weight`, times the :func:`surface_fit` of the query's points
-    (``max_query_points`` of them, seeded) at 2 % of the diameter.
+    weighted by :func:`texture_weight`, and with several references times the
+    :func:`surface_fit` of the query's points (``max_query_points`` of them, seeded) at 2 % of
+    the diameter (one reference's partial surface cannot explain a query seen from elsewhere).
 
     ``cloud``: the :func:`fused_reference_cloud` of ``references`` when the caller has it;
     ``colors``: its colours (from :func:`fused_reference_surface`).
@@ -290,14 +294,16 @@ def fused_scores(hypotheses: list[Hypothesis], query: RGBDView, references: list
         return np.array([consistency_score(cloud, h.T_cam_obj, query, splat, tol)
                          for h in hypotheses])
     weight = texture_weight(colors)
+    scores = np.array([consistency_score(cloud, h.T_cam_obj, query, splat, tol, colors=colors,
+                                         color_weight=weight) for h in hypotheses])
+    if len(references) < 2:
+        return scores
     tree = cKDTree(cloud)
     points, _ = backproject(query.depth, query.K, query.mask)
     if len(points) > max_query_points:
         points = points[np.random.default_rng(0).choice(len(points), max_query_points, False)]
-    return np.array([consistency_score(cloud, h.T_cam_obj, query, splat, tol, colors=colors,
-                                       color_weight=weight)
-                     * surface_fit(tree, h.T_cam_obj, points, 0.02 * diameter)
-                     for h in hypotheses])
+    return scores * np.array([surface_fit(tree, h.T_cam_obj, points, 0.02 * diameter)
+                              for h in hypotheses])
 
 
 def confidence_scores(hypotheses: list[Hypothesis]) -> np.ndarray:

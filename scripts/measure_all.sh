@@ -3,6 +3,7 @@
 # CKPT=path/to/checkpoint for the benchmark and latency). Pick the parts with WHAT.
 #   bash scripts/measure_all.sh                      # all: bench latency trials track demo
 #   WHAT="bench" CKPT=runs/estimator2/model OUT=bench_out/v2 bash scripts/measure_all.sh
+#   WHAT=dev bash scripts/measure_all.sh             # the three development sets (tuning only)
 # About 45 minutes on 2 cores (estimated); the bench's rendered cases are cached in OUT/cases.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -23,6 +24,13 @@ for part in $WHAT; do
               --refs 8 --seed 0 --out out/trials ;;
     track) $C track --frames 30 --seed 0 $ckpt_flag --out out/track ;;
     demo) $C demo --out out/demo $ckpt_flag ;;
+    dev) for spec in "train 60 1" "train 120 2" "train:uniform 80 3"; do
+           set -- $spec
+           d=bench_out/dev-${1/:/-}-seed$3
+           $C bench --objects "$1" --dev --pairs "$2" --refs 8 --seed "$3" --methods o3d --out "$d"
+           .venv/bin/python benchmarks/study_settings.py "$d"/cases/* --refs 8 \
+             --config symmetry_flips=True $ckpt_flag
+         done ;;
     *) echo "unknown part $part" >&2; exit 2 ;;
   esac
 done

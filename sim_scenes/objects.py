@@ -8,6 +8,9 @@ Three sources, each a list of :class:`ObjectRecord`:
   procedural texture. The test split adds pybullet_data's named objects (duck, teddy, mug,
   jenga, lego, domino, cube_small) and uniform-colour (texture-less) variants of every fourth
   test mesh.
+- ``library("train:uniform")``: the train meshes, each in one colour (texture-less) instead of
+  its procedural texture: a development set shaped like the test split's texture-less variants.
+  Training never uses it.
 - ``library(PATH)``: every OBJ (with its MTL and texture), STL or single-link URDF under a folder;
   metres unless ``millimetres=True``. A file that cannot load is reported by name in
   ``skipped`` and left out.
@@ -20,7 +23,7 @@ from __future__ import annotations
 
 import os
 import xml.etree.ElementTree as ET
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from functools import lru_cache
 
 import numpy as np
@@ -166,12 +169,15 @@ def library(source: str, millimetres: bool = False, scale: float | None = None) 
     """The objects of ``source``: 'train', 'test' or a folder path.
 
     Args:
-        source: 'train', 'test', or a folder of OBJ/STL/URDF files (searched recursively).
+        source: 'train', 'test', 'train:uniform' (the train meshes texture-less), or a folder of
+            OBJ/STL/URDF files (searched recursively).
         millimetres: external meshes are in millimetres (default metres).
         scale: extra global scale for external meshes (default 1).
     """
     if source in ("train", "test"):
         return _builtin_library(source)
+    if source == "train:uniform":
+        return _uniform_variants(_builtin_library("train"))
     if not os.path.isdir(source):
         raise InputError(f"objects: expected 'train', 'test' or a folder, got {source!r}")
     return _folder_library(source, millimetres, 1.0 if scale is None else scale)
@@ -211,6 +217,13 @@ def _builtin_library(split: str) -> Library:
                     len(objects), f"random_urdfs/{number:03d}:uniform", path, (base,) * 3,
                     RANDOM_URDF_SCALE, split, texture="uniform", texture_seed=5000 + number))
     return Library(objects, split, skipped)
+
+
+def _uniform_variants(lib: Library) -> Library:
+    """Every object of ``lib`` in one colour (``name:uniform``, colour seed 5000 + id)."""
+    objects = [replace(o, name=f"{o.name}:uniform", texture="uniform",
+                       texture_seed=5000 + o.object_id) for o in lib.objects]
+    return Library(objects, f"{lib.source}:uniform", lib.skipped)
 
 
 def _folder_library(folder: str, millimetres: bool, scale: float) -> Library:

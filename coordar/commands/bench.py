@@ -90,10 +90,10 @@ def _ablation(text: str) -> tuple[str, str]:
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--objects", required=True,
                         help="'test' (held-out pybullet_data objects) or a folder of OBJ/STL/URDF; "
-                             "'train' only with --dev")
+                             "'train' or 'train:uniform' (its meshes texture-less) only with --dev")
     parser.add_argument("--dev", action="store_true",
-                        help="allow --objects train: a development set for choosing inference "
-                             "settings without looking at the test split (its figures flatter "
+                        help="allow --objects train or train:uniform: a development set for "
+                             "choosing inference settings without looking at the test split (its figures flatter "
                              "the network, which trained on these objects; never report them)")
     parser.add_argument("--mm", action="store_true", help="external meshes are in millimetres")
     parser.add_argument("--pairs", type=positive_int, required=True,
@@ -393,9 +393,9 @@ def run(args: argparse.Namespace) -> int:
     from sim_scenes.objects import library
 
     t_start = time.perf_counter()
-    if args.objects == "train" and not args.dev:
-        print("error: --objects train: benchmark the held-out objects ('test') or a folder "
-              "(--dev allows the training objects as a development set)", file=sys.stderr)
+    if args.objects in ("train", "train:uniform") and not args.dev:
+        print(f"error: --objects {args.objects}: benchmark the held-out objects ('test') or a "
+              "folder (--dev allows the training objects as a development set)", file=sys.stderr)
         return 2
     args.methods = list(dict.fromkeys(args.methods))
     lib = load_library(args.objects, millimetres=args.mm)
@@ -408,7 +408,7 @@ def run(args: argparse.Namespace) -> int:
                 "is missing? o3d and gt-roc need none)")
         print(f"error: {exc}{hint}", file=sys.stderr)
         return 2
-    source = args.objects if args.objects in ("test", "train") else lib.source
+    source = args.objects if args.objects in ("test", "train", "train:uniform") else lib.source
     options = case_options(args, source)
     run_config = {
         **{k: options[k] for k in ("objects", "refs", "seed", "noise", "occlusion_rate",

@@ -137,3 +137,7 @@ def test_bad_requests_fail_cleanly(tmp_path, capsys):
     assert main(base + ["--methods", "coordar", "--checkpoint", str(tmp_path / "none")]) == 2
     with pytest.raises(SystemExit):
         main(base + ["--steps", "0"])
+    for objects in ("train", "train:uniform"):  # training objects only as a development set
+        dev = ["bench", "--objects", objects, "--pairs", "1", "--out", str(tmp_path)]
+        assert main(dev + ["--methods", "o3d"]) == 2
+        assert f"--objects {objects}" in capsys.readouterr().err

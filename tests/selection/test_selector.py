@@ -177,6 +177,31 @@ def test_fused_color_leaves_a_textureless_flip_to_the_geometry():
     assert geometric.min() > 0.5
 
 
+def test_fused_color_with_one_reference_leaves_out_the_surface_fit():
+    import open3d as o3d
+
+    from coordar.geometry.camera import backproject
+    from coordar.selection import fused_reference_cloud
+
+    box = o3d.geometry.TriangleMesh.create_box(0.12, 0.07, 0.05)
+    box.translate([-0.06, -0.035, -0.025])
+    box.compute_triangle_normals()
+    plain = lambda points: np.tile(np.array([[180, 120, 40]], np.uint8), (len(points), 1))
+    ref = render_view(box, camera_pose_on_sphere(10, 35), texture=plain)
+    T_gt = camera_pose_on_sphere(60, 45, 0.45)
+    query = render_view(box, T_gt, texture=plain)
+    # the query sees faces the reference did not: the fit would count against the true pose
+    tree = cKDTree(fused_reference_cloud([ref]))
+    fit = surface_fit(tree, T_gt, backproject(query.depth, query.K, query.mask)[0], 0.003)
+    assert fit < 0.9
+    flipped = T_gt @ make_transform(axis_angle_to_matrix([0, 0, 1], np.pi), [0, 0, 0])
+    hyps = [Hypothesis(flipped, 0, 1.0, 1.0), Hypothesis(T_gt, 0, 1.0, 1.0)]
+    select(hyps, query, [ref], "fused")
+    geometric = [h.score for h in hyps]
+    select(hyps, query, [ref], "fused+color")  # one colour: weight 0, and no fit
+    np.testing.assert_allclose([h.score for h in hyps], geometric, rtol=1e-9)
+
+
 @pytest.mark.parametrize("splat", [0, 1, 3])
 def test_render_points_equals_drawing_every_square(splat):
     rng = np.random.default_rng(splat)

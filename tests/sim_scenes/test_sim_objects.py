@@ -67,6 +67,15 @@ def test_split_rule_and_sizes():
     assert 0.05 < np.median(d) < 0.1  # 12.7 cm median largest size x 0.6
 
 
+def test_uniform_train_variants_are_the_train_meshes_in_one_colour():
+    train, uniform = library("train"), library("train:uniform")
+    assert len(uniform) == len(train) and uniform.source == "train:uniform"
+    for a, b in zip(train.objects[:50], uniform.objects[:50]):
+        assert b.name == a.name + ":uniform" and b.texture == "uniform"
+        assert (b.mesh_path, b.diameter_m, b.object_id) == (a.mesh_path, a.diameter_m, a.object_id)
+    assert len({o.texture_seed for o in uniform.objects}) == len(uniform)
+
+
 def test_ids_are_indices_and_json_round_trip():
     test = library("test")
     assert [o.object_id for o in test.objects] == list(range(len(test)))
