@@ -96,6 +96,16 @@ def test_color_agreement_is_one_for_a_match_and_ignores_gain_and_offset():
     assert color_agreement(1.0 - img, img, few) == 0.5  # too few pixels: neutral
 
 
+def _centred_box():
+    """A 12 x 7 x 5 cm box centred on the origin: symmetric under 180 deg about z."""
+    import open3d as o3d
+
+    box = o3d.geometry.TriangleMesh.create_box(0.12, 0.07, 0.05)
+    box.translate([-0.06, -0.035, -0.025])
+    box.compute_triangle_normals()
+    return box
+
+
 def _half_red_half_blue(points_obj: np.ndarray) -> np.ndarray:
     """Texture of the box test: red where x > 0, blue where x < 0, green stripes along y."""
     rgb = np.zeros((len(points_obj), 3), np.uint8)
@@ -106,11 +116,7 @@ def _half_red_half_blue(points_obj: np.ndarray) -> np.ndarray:
 
 
 def test_fused_color_tells_apart_poses_that_only_the_texture_distinguishes():
-    import open3d as o3d
-
-    box = o3d.geometry.TriangleMesh.create_box(0.12, 0.07, 0.05)
-    box.translate([-0.06, -0.035, -0.025])  # centred: symmetric under 180 deg about z
-    box.compute_triangle_normals()
+    box = _centred_box()
     refs = [render_view(box, camera_pose_on_sphere(az, 35), texture=_half_red_half_blue)
             for az in (10, 130, 250)]
     T_gt = camera_pose_on_sphere(60, 45, 0.45)
@@ -150,11 +156,7 @@ def test_surface_fit_counts_the_query_points_on_the_surface():
 
 
 def test_fused_color_leaves_a_textureless_flip_to_the_geometry():
-    import open3d as o3d
-
-    box = o3d.geometry.TriangleMesh.create_box(0.12, 0.07, 0.05)
-    box.translate([-0.06, -0.035, -0.025])  # symmetric under 180 deg about z
-    box.compute_triangle_normals()
+    box = _centred_box()
 
     def lit_from_above(view):  # one colour, shaded by the camera's own light
         rows = np.arange(view.shape[0], dtype=np.float64)[:, None] / view.shape[0]
@@ -178,14 +180,10 @@ def test_fused_color_leaves_a_textureless_flip_to_the_geometry():
 
 
 def test_fused_color_with_one_reference_leaves_out_the_surface_fit():
-    import open3d as o3d
-
     from coordar.geometry.camera import backproject
     from coordar.selection import fused_reference_cloud
 
-    box = o3d.geometry.TriangleMesh.create_box(0.12, 0.07, 0.05)
-    box.translate([-0.06, -0.035, -0.025])
-    box.compute_triangle_normals()
+    box = _centred_box()
     plain = lambda points: np.tile(np.array([[180, 120, 40]], np.uint8), (len(points), 1))
     ref = render_view(box, camera_pose_on_sphere(10, 35), texture=plain)
     T_gt = camera_pose_on_sphere(60, 45, 0.45)
