@@ -67,9 +67,6 @@ class EstimatorConfig:
             the selector turned half-way round each principal axis of the references' surface
             and ICP-refined (``coordar.pose.flips``): near-symmetric objects are often predicted
             the wrong way round, and the colour-aware selector sees which side faces the camera.
-        flip_top: flip only this many distinct hypotheses, the best by the ``fused+color``
-            score (0 = every distinct one): with several references most of the hypotheses are
-            look-alikes, and each flip costs three ICPs.
     """
 
     padding: float = 1.4
@@ -85,7 +82,6 @@ class EstimatorConfig:
     virtual_views: int = 4
     virtual_angle_deg: float = 75.0
     symmetry_flips: bool = True
-    flip_top: int = 0
 
 
 @dataclass
@@ -203,13 +199,10 @@ class PoseEstimator:
             sources += [(i, k + 1, v) for k, v in enumerate(turned)]
         return sources
 
-    def _flips(self, hypotheses: list[Hypothesis], query: RGBDView, references: list[RGBDView],
-               surface: tuple[np.ndarray, np.ndarray], max_points: int = 2000
-               ) -> list[Hypothesis]:
-        """Each distinct hypothesis (the ``config.flip_top`` best) turned about the principal
-        axes of the references' fused surface (``surface``: its points and colours) and
-        ICP-refined on the query's points (``coordar.pose.flips``)."""
-        cloud_obj = surface[0]
+    def _flips(self, hypotheses: list[Hypothesis], query: RGBDView, cloud_obj: np.ndarray,
+               max_points: int = 2000) -> list[Hypothesis]:
+        """Each distinct hypothesis turned about the principal axes of the references' fused
+        surface ``cloud_obj`` and ICP-refined on the query's points (``coordar.pose.flips``)."""
         points, _ = backproject(query.depth, query.K, query.mask)
         if len(points) < 3 or len(cloud_obj) < 3:  # nothing to fit or no axes to turn about
             return []
@@ -221,10 +214,6 @@ class PoseEstimator:
         flips, normals = principal_flips(cloud_obj), surface_normals(cloud_obj, diameter)
         chosen = [hypotheses[i] for i in
                   distinct_poses([h.T_cam_obj for h in hypotheses], diameter)]
-        top = self.config.flip_top
-        if 0 < top < len(chosen):
-            scores = fused_scores(chosen, query, references, *surface)
-            chosen = [chosen[i] for i in np.argsort(-scores, kind="stable")[:top]]
         return [replace(h, T_cam_obj=T, flip=k, score=float("nan"))
                 for h in chosen
                 for k, T in enumerate(
@@ -287,7 +276,7 @@ class PoseEstimator:
                 T_cam_obj=sol.T_query_obj, reference_index=i, inlier_ratio=sol.inlier_ratio,
                 token_confidence=float(pred.token_confidence.mean()), roc_map=pred.roc, view=k))
         if self.config.symmetry_flips and selector in FLIP_SELECTORS and hypotheses:
-            hypotheses += self._flips(hypotheses, query, posed, surface)
+            hypotheses += self._flips(hypotheses, query, cloud_obj)
         made = {h.reference_index for h in hypotheses}
         skipped.update({i: why for i, why in failures.items() if i not in made})
         timing["pose"] = (time.perf_counter() - t1) * 1e3
