@@ -11,12 +11,12 @@ fraction of the query's points that lie on the fused surface (within 2 % of the 
 nearest point in 3D), which sees the parts of the query the z-buffer hides. One reference
 shows only one side of the object, so at a large rotation most of what the query sees is
 surface it never saw, and the fit would favour the poses that turn the query's surface onto
-the seen side (the network's own failure); it is left out there. And the colours: the references' colours are
-rendered too and correlated with the query's where the depths agree, since on an object that
-looks alike in shape from two sides a hypothesis turned the wrong way round still puts the
-texture in the wrong place. The colour term counts by how textured the references are
-(:func:`texture_weight`): on a texture-less object the correlation only measures shading,
-which differs between the references' lighting and the query's.
+the seen side (the network's own failure); it is left out there. And the colours: the
+references' colours are rendered too and correlated with the query's where the depths agree,
+since on an object that looks alike in shape from two sides a hypothesis turned the wrong way
+round still puts the texture in the wrong place. The colour term counts by how textured the
+references are (:func:`texture_weight`): on a texture-less object the correlation only
+measures shading, which differs between the references' lighting and the query's.
 
 ``miou`` is the paper's selector: every reference's object points are re-projected into the
 query through a hypothesis, z-buffered, and compared with the query mask by IoU; the score of a
