@@ -93,8 +93,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "'train' or 'train:uniform' (its meshes texture-less) only with --dev")
     parser.add_argument("--dev", action="store_true",
                         help="allow --objects train or train:uniform: a development set for "
-                             "choosing inference settings without looking at the test split (its figures flatter "
-                             "the network, which trained on these objects; never report them)")
+                             "choosing inference settings without looking at the test split "
+                             "(its figures flatter the network, which trained on these "
+                             "objects; never report them)")
     parser.add_argument("--mm", action="store_true", help="external meshes are in millimetres")
     parser.add_argument("--pairs", type=positive_int, required=True,
                         help="number of query cases")
