@@ -17,7 +17,6 @@ from pathlib import Path
 import numpy as np
 
 from coordar.errors import EstimationError, InputError
-from coordar.geometry.camera import backproject
 from coordar.geometry.roc import RocFrame, estimate_diameter
 from coordar.geometry.transforms import transform_points
 from coordar.pose.flips import distinct_poses, flipped_poses, principal_flips
@@ -26,7 +25,7 @@ from coordar.pose.ransac import RansacConfig
 from coordar.pose.roc_solver import RocSolution, refine_solution_icp, solve_pose_from_roc
 from coordar.preprocess import CroppedView, zoom_in
 from coordar.selection import (
-    fused_reference_cloud, fused_reference_surface, fused_scores, select,
+    fused_reference_cloud, fused_reference_surface, fused_scores, query_points, select,
 )
 from coordar.types import Hypothesis, PoseEstimate, RGBDView
 
@@ -203,12 +202,10 @@ class PoseEstimator:
                max_points: int = 2000) -> list[Hypothesis]:
         """Each distinct hypothesis turned about the principal axes of the references' fused
         surface ``cloud_obj`` and ICP-refined on the query's points (``coordar.pose.flips``)."""
-        points, _ = backproject(query.depth, query.K, query.mask)
+        # at most max_points for the ICP's cost; the selector scores the full query anyway
+        points = query_points(query, max_points, self.config.seed)
         if len(points) < 3 or len(cloud_obj) < 3:  # nothing to fit or no axes to turn about
             return []
-        if len(points) > max_points:  # ICP cost; the selector scores the full query anyway
-            points = points[np.random.default_rng(self.config.seed).choice(
-                len(points), max_points, replace=False)]
         diameter = estimate_diameter(query.depth, query.mask, query.K)
         # the axes and the normals depend on the cloud alone: once for every hypothesis
         flips, normals = principal_flips(cloud_obj), surface_normals(cloud_obj, diameter)

@@ -123,6 +123,15 @@ def reference_surface(reference: RGBDView, max_points: int | None = 4000, seed: 
     return transform_points(invert(reference.T_cam_obj), points), colors
 
 
+def query_points(query: RGBDView, max_points: int, seed: int = 0) -> np.ndarray:
+    """The query's object points (N, 3) in its camera frame, metres: every masked pixel with
+    depth, subsampled to ``max_points`` (seeded) when there are more."""
+    points, _ = backproject(query.depth, query.K, query.mask)
+    if len(points) > max_points:
+        points = points[np.random.default_rng(seed).choice(len(points), max_points, False)]
+    return points
+
+
 def reference_points_in_object(reference: RGBDView, max_points: int = 4000,
                                seed: int = 0) -> np.ndarray:
     """The reference's visible surface in the object frame, (N, 3) metres (subsampled)."""
@@ -299,9 +308,7 @@ def fused_scores(hypotheses: list[Hypothesis], query: RGBDView, references: list
     if len(references) < 2:
         return scores
     tree = cKDTree(cloud)
-    points, _ = backproject(query.depth, query.K, query.mask)
-    if len(points) > max_query_points:
-        points = points[np.random.default_rng(0).choice(len(points), max_query_points, False)]
+    points = query_points(query, max_query_points)
     return scores * np.array([surface_fit(tree, h.T_cam_obj, points, 0.02 * diameter)
                               for h in hypotheses])
 

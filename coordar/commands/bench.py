@@ -409,7 +409,7 @@ def run(args: argparse.Namespace) -> int:
                 "is missing? o3d and gt-roc need none)")
         print(f"error: {exc}{hint}", file=sys.stderr)
         return 2
-    source = args.objects if args.objects in ("test", "train", "train:uniform") else lib.source
+    source = lib.source  # the built-in names as given, a folder as its absolute path
     options = case_options(args, source)
     run_config = {
         **{k: options[k] for k in ("objects", "refs", "seed", "noise", "occlusion_rate",
