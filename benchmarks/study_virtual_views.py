@@ -29,7 +29,7 @@ from coordar.errors import EstimationError
 from coordar.estimator import PoseEstimator
 from coordar.geometry.transforms import axis_angle_to_matrix
 from coordar.metrics import evaluate_pose
-from coordar.selection import fused_reference_surface, fused_scores
+from coordar.selection import fused_color_scores, fused_reference_surface, fused_scores
 from coordar.types import Hypothesis
 from coordar.virtual_views import turned_view
 
@@ -55,7 +55,7 @@ def case_hypotheses(est: PoseEstimator, case: BenchCase) -> list[dict]:
             continue
         h = Hypothesis(sol.T_query_obj, 0, sol.inlier_ratio, float(pred.token_confidence.mean()))
         fused = float(fused_scores([h], case.query, [ref], cloud=cloud)[0])
-        color = float(fused_scores([h], case.query, [ref], cloud, colors)[0])
+        color = float(fused_color_scores([h], case.query, [ref], (cloud, colors))[0])
         err = evaluate_pose(sol.T_query_obj, case.T_cam_obj_gt, case.model_points,
                             case.diameter_m, symmetric=case.symmetric).add_or_adds_m
         out.append({"angle": angle, "k": k, "fused": fused, "fused+color": color,

@@ -6,17 +6,30 @@ rendered through each hypothesis with a z-buffer, and the score is the silhouett
 query mask times the fraction of overlapping pixels whose rendered depth agrees with the query
 depth (within 5 % of the diameter). It is also the estimator's confidence.
 
-``fused+color`` multiplies in two more terms. With several references, the surface fit: the
-fraction of the query's points that lie on the fused surface (within 2 % of the diameter,
-nearest point in 3D), which sees the parts of the query the z-buffer hides. One reference
-shows only one side of the object, so at a large rotation most of what the query sees is
-surface it never saw, and the fit would favour the poses that turn the query's surface onto
-the seen side (the network's own failure); it is left out there. And the colours: the
-references' colours are rendered too and correlated with the query's where the depths agree,
-since on an object that looks alike in shape from two sides a hypothesis turned the wrong way
-round still puts the texture in the wrong place. The colour term counts by how textured the
-references are (:func:`texture_weight`): on a texture-less object the correlation only
-measures shading, which differs between the references' lighting and the query's.
+``fused+color`` asks of a hypothesis only what the views can actually contradict, point by
+point and without a z-buffer, because the references rarely show the whole object: the face it
+rested on at the registration station is never seen, so the true pose of a query that sees that
+face renders the far side of the fused surface and looks wrong to ``fused`` (development set,
+8 references: the true pose scored below the chosen wrong one in 6 of 7 misses). Its terms, each
+in [0, 1] and multiplied:
+
+- free space in the query: the fraction of the fused points that are *not* in front of the
+  query's observed depth at their pixel (the query camera looked past where the hypothesis puts
+  surface; this also counts a silhouette that spills onto seen background). Points behind the
+  observed depth are hidden (the far side, clutter) and contradict nothing;
+- free space in the references: the fraction of the query's points, placed in the object frame
+  by the hypothesis, that no reference saw past. A query point on a face no reference saw lies
+  behind their surfaces, so it is not counted against the pose;
+- the colours: where fused points land on the query's observed surface (within 5 % of the
+  diameter), their colours in the references are correlated with the query's there, since on an
+  object that looks alike in shape from two sides a hypothesis turned the wrong way round still
+  puts the texture in the wrong place. The term counts by how textured the references are
+  (:func:`texture_weight`): on a texture-less object the correlation only measures shading;
+- with several references, the surface fit: the fraction of the query's points within 5 % of
+  the diameter of the fused surface. One reference shows one side of the object, so at a large
+  rotation most of what the query sees is surface it never saw, and the fit would favour the
+  poses that turn the query's surface onto the seen side (the network's own failure); it is
+  left out there.
 
 ``miou`` is the paper's selector: every reference's object points are re-projected into the
 query through a hypothesis, z-buffered, and compared with the query mask by IoU; the score of a
@@ -34,7 +47,7 @@ from scipy.ndimage import minimum_filter
 from scipy.spatial import cKDTree
 
 from coordar.errors import InputError
-from coordar.geometry.camera import backproject
+from coordar.geometry.camera import backproject, project
 from coordar.geometry.transforms import invert, transform_points
 from coordar.types import Hypothesis, RGBDView
 
@@ -196,25 +209,24 @@ def fused_reference_cloud(references: list[RGBDView], max_points: int = 8000) ->
     return fused_reference_surface(references, max_points)[0]
 
 
-def color_agreement(rendered_rgb: np.ndarray, observed_rgb: np.ndarray, pixels: np.ndarray,
-                    min_pixels: int = 30) -> float:
-    """How well rendered colours match observed ones on ``pixels``: (1 + NCC) / 2 in [0, 1].
+def color_agreement(colors_a: np.ndarray, colors_b: np.ndarray, min_count: int = 30) -> float:
+    """How well two sets of colours match, pair by pair: (1 + NCC) / 2 in [0, 1].
 
     NCC is the normalised cross-correlation per channel (mean over R, G, B): it ignores a gain
     and an offset per channel, so the different lighting of reference and query views matters
-    less than where the texture lands (and either image may be in [0, 1] or 0-255). Fewer than
-    ``min_pixels`` pixels give the neutral 0.5.
+    less than where the texture lands (and either set may be in [0, 1] or 0-255). Fewer than
+    ``min_count`` pairs give the neutral 0.5.
 
     Args:
-        rendered_rgb, observed_rgb: HxWx3 colours (float or uint8).
-        pixels: HxW bool, the pixels to compare.
+        colors_a, colors_b: (M, 3) colours (float or uint8), row i of one paired with row i of
+            the other.
     """
-    if int(pixels.sum()) < min_pixels:
+    if len(colors_a) != len(colors_b):
+        raise InputError(f"colors: {len(colors_a)} and {len(colors_b)} rows do not pair up")
+    if len(colors_a) < min_count:
         return 0.5
-    a = rendered_rgb[pixels].astype(np.float64)  # (M, 3)
-    b = observed_rgb[pixels].astype(np.float64)
-    a -= a.mean(axis=0)
-    b -= b.mean(axis=0)
+    a = np.asarray(colors_a, np.float64) - np.mean(colors_a, axis=0)
+    b = np.asarray(colors_b, np.float64) - np.mean(colors_b, axis=0)
     ncc = (a * b).sum(axis=0) / np.sqrt((a * a).sum(axis=0) * (b * b).sum(axis=0) + 1e-12)
     return float((1.0 + ncc.mean()) / 2.0)
 
@@ -256,61 +268,122 @@ def surface_fit(surface_tree: cKDTree, T_cam_obj: np.ndarray, query_points_cam: 
 
 
 def consistency_score(points_obj: np.ndarray, T_cam_obj: np.ndarray, query: RGBDView,
-                      splat_px: int, depth_tol_m: float, occlusion_tol_m: float = 0.01,
-                      colors: np.ndarray | None = None, color_weight: float = 1.0) -> float:
-    """Silhouette IoU x depth agreement of object points rendered through ``T_cam_obj``.
-
-    With ``colors`` ((N, 3) in [0, 1], the points' colours in their reference images) the score
-    is further multiplied by the :func:`color_agreement` of the rendered and the observed query
-    colours where the depths agree, raised to ``color_weight`` (0 ignores it): a pose that puts
-    the right surface in the right place but turned the wrong way round shows the texture in
-    the wrong place.
-    """
-    rendered, image = render_points(transform_points(T_cam_obj, points_obj), query.K,
-                                    query.shape, splat_px, colors)
+                      splat_px: int, depth_tol_m: float, occlusion_tol_m: float = 0.01) -> float:
+    """Silhouette IoU x depth agreement of object points rendered through ``T_cam_obj``."""
+    rendered = render_point_depth(transform_points(T_cam_obj, points_obj), query.K, query.shape,
+                                  splat_px)
     inter, union = _overlap(rendered, query, occlusion_tol_m)
     iou = inter.sum() / max(union.sum(), 1)
     both = inter & (query.depth > 0)
     close = both & (np.abs(rendered - query.depth) < depth_tol_m)
     agree = close.sum() / both.sum() if both.any() else 0.0
-    score = float(iou * agree)
-    if image is not None:
-        score *= color_agreement(image, query.rgb, close) ** color_weight
-    return score
+    return float(iou * agree)
 
 
 def fused_scores(hypotheses: list[Hypothesis], query: RGBDView, references: list[RGBDView],
-                 cloud: np.ndarray | None = None, colors: np.ndarray | None = None,
-                 max_query_points: int = 3000) -> np.ndarray:
-    """(H,) geometric consistency of the fused reference cloud with the query, per hypothesis.
+                 cloud: np.ndarray | None = None) -> np.ndarray:
+    """(H,) :func:`consistency_score` of the fused reference cloud with the query, per hypothesis
+    (the ``fused`` selector, the ICP gate, the estimate's confidence).
 
-    Without ``colors`` (the ``fused`` selector, the ICP gate, the estimate's confidence): the
-    :func:`consistency_score`. With them (``fused+color``): that score with the colour term
-    weighted by :func:`texture_weight`, and with several references times the
-    :func:`surface_fit` of the query's points (``max_query_points`` of them, seeded) at 2 % of
-    the diameter (one reference's partial surface cannot explain a query seen from elsewhere).
-
-    ``cloud``: the :func:`fused_reference_cloud` of ``references`` when the caller has it;
-    ``colors``: its colours (from :func:`fused_reference_surface`).
+    ``cloud``: the :func:`fused_reference_cloud` of ``references`` when the caller has it.
     """
     from coordar.geometry.roc import estimate_diameter
 
     cloud = fused_reference_cloud(references) if cloud is None else cloud
     splat = max(splat_radius(r, query) for r in references)
-    diameter = estimate_diameter(query.depth, query.mask, query.K)
-    tol = 0.05 * diameter
-    if colors is None:
-        return np.array([consistency_score(cloud, h.T_cam_obj, query, splat, tol)
-                         for h in hypotheses])
+    tol = 0.05 * estimate_diameter(query.depth, query.mask, query.K)
+    return np.array([consistency_score(cloud, h.T_cam_obj, query, splat, tol)
+                     for h in hypotheses])
+
+
+def nearest_depth(view: RGBDView, window_px: int) -> np.ndarray:
+    """HxW float64: the nearest valid depth (m) within a ``window_px`` square around each pixel,
+    inf where there is none. Tests against it are lenient at depth edges and sensor dropouts:
+    a point is only said to be in free space if it is in front of every surface near its pixel.
+    """
+    return minimum_filter(np.where(view.depth > 0, view.depth.astype(np.float64), np.inf),
+                          size=window_px, mode="nearest")
+
+
+def pixels_of(points_cam: np.ndarray, K: np.ndarray, shape: tuple[int, int]
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Nearest pixels of camera-frame points (N, 3) metres.
+
+    Returns:
+        u, v: (N,) int64 column and row (0 where not inside); z: (N,) depths in metres;
+        inside: (N,) bool, in front of the camera and inside the ``(H, W)`` image.
+    """
+    uv, z = project(points_cam, K)
+    inside = (z > 1e-6) & np.isfinite(uv).all(axis=1)
+    uv = np.where(inside[:, None], np.round(uv), 0.0)
+    H, W = shape
+    inside &= (uv[:, 0] >= 0) & (uv[:, 0] < W) & (uv[:, 1] >= 0) & (uv[:, 1] < H)
+    uv[~inside] = 0
+    return uv[:, 0].astype(np.int64), uv[:, 1].astype(np.int64), z, inside
+
+
+def seen_through(points_cam: np.ndarray, K: np.ndarray, nearest: np.ndarray, tol_m: float
+                 ) -> np.ndarray:
+    """(N,) bool: the points a camera saw past, more than ``tol_m`` in front of the surface it
+    observed around their pixel (``nearest``, from :func:`nearest_depth`): where such a point
+    is, the camera saw empty space. Points outside the image, behind the camera, behind the
+    observed surface (hidden) or where the camera measured nothing nearby (unknown) are not.
+
+    Args:
+        points_cam: (N, 3) metres in the camera frame. K: 3x3 intrinsics.
+        nearest: HxW :func:`nearest_depth` of the camera's view. tol_m: metres.
+    """
+    u, v, z, inside = pixels_of(points_cam, K, nearest.shape)
+    observed = np.where(inside, nearest[v, u], np.inf)
+    return inside & np.isfinite(observed) & (z < observed - tol_m)
+
+
+#: Fewer fused points than this on the query's observed surface scale the score down (a pose
+#: that puts the object out of sight contradicts nothing, but explains nothing either).
+MIN_SUPPORT_POINTS = 30
+
+
+def fused_color_scores(hypotheses: list[Hypothesis], query: RGBDView,
+                       references: list[RGBDView],
+                       surface: tuple[np.ndarray, np.ndarray] | None = None,
+                       max_query_points: int = 3000) -> np.ndarray:
+    """(H,) the ``fused+color`` score of each hypothesis (the module docstring gives its terms).
+
+    Args:
+        hypotheses: the poses to score. query: the query view. references: the posed views.
+        surface: the :func:`fused_reference_surface` of ``references`` when the caller has it.
+        max_query_points: the query's points used (seeded subsample).
+
+    All distance tolerances are 5 % of the diameter estimated from the query.
+    """
+    from coordar.geometry.roc import estimate_diameter
+
+    cloud, colors = fused_reference_surface(references) if surface is None else surface
+    tol = 0.05 * estimate_diameter(query.depth, query.mask, query.K)
     weight = texture_weight(colors)
-    scores = np.array([consistency_score(cloud, h.T_cam_obj, query, splat, tol, colors=colors,
-                                         color_weight=weight) for h in hypotheses])
-    if len(references) < 2:
-        return scores
-    tree = cKDTree(cloud)
+    query_near = nearest_depth(query, 3)
+    reference_near = [nearest_depth(r, 5) for r in references]
     points = query_points(query, max_query_points)
-    return scores * np.array([surface_fit(tree, h.T_cam_obj, points, 0.02 * diameter)
-                              for h in hypotheses])
+    tree = cKDTree(cloud) if len(references) >= 2 else None
+    scores = np.zeros(len(hypotheses))
+    for i, h in enumerate(hypotheses):
+        cloud_cam = transform_points(h.T_cam_obj, cloud)
+        u, v, z, inside = pixels_of(cloud_cam, query.K, query.shape)
+        free_query = 1.0 - (np.count_nonzero(seen_through(cloud_cam, query.K, query_near, tol))
+                            / max(np.count_nonzero(inside), 1))
+        observed = np.where(inside, query.depth[v, u], 0.0)
+        on_surface = inside & query.mask[v, u] & (observed > 0) & (np.abs(z - observed) < tol)
+        color = color_agreement(colors[on_surface], query.rgb[v[on_surface], u[on_surface]])
+        points_obj = transform_points(invert(h.T_cam_obj), points)
+        carved = np.zeros(len(points_obj), bool)
+        for r, near in zip(references, reference_near):
+            carved |= seen_through(transform_points(r.T_cam_obj, points_obj), r.K, near, tol)
+        free_references = 1.0 - carved.mean() if len(carved) else 0.0
+        support = min(1.0, np.count_nonzero(on_surface) / MIN_SUPPORT_POINTS)
+        scores[i] = free_query * free_references * color ** weight * support
+        if tree is not None:
+            scores[i] *= surface_fit(tree, h.T_cam_obj, points, tol)
+    return scores
 
 
 def confidence_scores(hypotheses: list[Hypothesis]) -> np.ndarray:
@@ -355,10 +428,11 @@ def select(hypotheses: list[Hypothesis], query: RGBDView, references: list[RGBDV
         raise InputError("ground_truth: only the 'oracle' selector may use ground truth")
     elif selector == "miou":
         scores = miou_scores(hypotheses, query, references)
-    elif selector in ("fused", "fused+color"):
-        cloud, colors = fused_reference_surface(references) if surface is None else surface
-        scores = fused_scores(hypotheses, query, references, cloud,
-                              colors if selector == "fused+color" else None)
+    elif selector == "fused":
+        scores = fused_scores(hypotheses, query, references,
+                              None if surface is None else surface[0])
+    elif selector == "fused+color":
+        scores = fused_color_scores(hypotheses, query, references, surface)
     elif selector == "confidence":
         scores = confidence_scores(hypotheses)
     else:

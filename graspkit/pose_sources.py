@@ -2,7 +2,7 @@
 
 - ``gt``: the ground truth the simulator knows (the ceiling); the query view handed to it
   carries ``T_cam_obj``. Every other source gets the query with ``T_cam_obj`` removed.
-- ``coordar``: the shipped CoordAR checkpoint with its mIoU selector
+- ``coordar``: the shipped CoordAR checkpoint with its default selector (``fused+color``)
   (``coordar.estimator.PoseEstimator.from_pretrained()``).
 - ``o3d``: the classical peer, Open3D FPFH + RANSAC + ICP
   (``coordar.baselines.o3d_registration.O3DRegistration``).

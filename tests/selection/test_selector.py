@@ -7,9 +7,10 @@ from scipy.spatial import cKDTree
 
 from coordar.geometry.transforms import transform_points
 from coordar.selection import (
-    color_agreement, render_point_depth, render_points, select, surface_fit, texture_weight,
+    color_agreement, nearest_depth, pixels_of, render_point_depth, render_points, seen_through,
+    select, surface_fit, texture_weight,
 )
-from coordar.types import Hypothesis
+from coordar.types import Hypothesis, RGBDView
 from tests.synthetic import asymmetric_object, camera_pose_on_sphere, render_view
 
 
@@ -84,16 +85,33 @@ def test_render_points_colours_come_from_the_nearest_point():
 
 def test_color_agreement_is_one_for_a_match_and_ignores_gain_and_offset():
     rng = np.random.default_rng(0)
-    img = rng.random((20, 20, 3)).astype(np.float32)
-    pixels = np.ones((20, 20), bool)
-    assert color_agreement(img, img, pixels) == pytest.approx(1.0)
-    assert color_agreement(0.5 * img + 0.2, img, pixels) == pytest.approx(1.0)
-    assert color_agreement(1.0 - img, img, pixels) == pytest.approx(0.0, abs=1e-9)
-    shuffled = img[::-1, ::-1]
-    assert 0.3 < color_agreement(shuffled, img, pixels) < 0.7  # unrelated: about 0.5
-    few = np.zeros((20, 20), bool)
-    few[0, :5] = True
-    assert color_agreement(1.0 - img, img, few) == 0.5  # too few pixels: neutral
+    colors = rng.random((400, 3)).astype(np.float32)
+    assert color_agreement(colors, colors) == pytest.approx(1.0)
+    assert color_agreement(0.5 * colors + 0.2, colors) == pytest.approx(1.0)
+    assert color_agreement(1.0 - colors, colors) == pytest.approx(0.0, abs=1e-9)
+    assert 0.3 < color_agreement(colors[::-1], colors) < 0.7  # unrelated: about 0.5
+    assert color_agreement(1.0 - colors[:5], colors[:5]) == 0.5  # too few pairs: neutral
+    with pytest.raises(InputError, match="pair up"):
+        color_agreement(colors, colors[:10])
+
+
+def test_seen_through_flags_points_in_front_of_the_observed_surface():
+    K = np.array([[100.0, 0, 16], [0, 100.0, 12], [0, 0, 1]])
+    depth = np.full((24, 32), 1.0, np.float32)  # a wall 1 m away
+    depth[:, :4] = 0.0  # dropouts: nothing observed there
+    view = RGBDView(np.zeros((24, 32, 3), np.uint8), depth, depth > 0, K)
+    near = nearest_depth(view, 3)
+    points = np.array([[0, 0, 0.9],        # in front of the wall: the camera saw past it
+                       [0, 0, 0.995],      # on the wall, within the 1 cm tolerance
+                       [0, 0, 1.3],        # behind the wall: hidden, not contradicted
+                       [-0.13, 0, 0.9],    # in front, but where the sensor saw nothing
+                       [5.0, 0, 0.9],      # outside the image
+                       [0, 0, -0.9]])      # behind the camera
+    np.testing.assert_array_equal(seen_through(points, K, near, 0.01),
+                                  [True, False, False, False, False, False])
+    u, v, z, inside = pixels_of(points, K, depth.shape)
+    assert (u[0], v[0]) == (16, 12) and z[2] == pytest.approx(1.3)
+    assert inside.tolist() == [True, True, True, True, False, False]
 
 
 def _centred_box():
@@ -127,7 +145,7 @@ def test_fused_color_tells_apart_poses_that_only_the_texture_distinguishes():
     geometric = [h.score for h in hyps]
     assert abs(geometric[0] - geometric[1]) < 0.05  # the shape alone cannot tell them apart
     assert select(hyps, query, refs, "fused+color") == 1
-    assert hyps[1].score > 0.8 * geometric[1] and hyps[0].score < 0.6 * geometric[0]
+    assert hyps[1].score > 0.9 and hyps[0].score < 0.2
 
 
 def test_texture_weight_tells_texture_from_shading():
@@ -170,16 +188,13 @@ def test_fused_color_leaves_a_textureless_flip_to_the_geometry():
     query = lit_from_above(render_view(box, T_gt))
     flipped = T_gt @ make_transform(axis_angle_to_matrix([0, 0, 1], np.pi), [0, 0, 0])
     hyps = [Hypothesis(flipped, 0, 1.0, 1.0), Hypothesis(T_gt, 1, 1.0, 1.0)]
-    select(hyps, query, refs, "fused")
-    geometric = np.array([h.score for h in hyps])
     select(hyps, query, refs, "fused+color")
-    with_color = np.array([h.score for h in hyps])
-    # the shading carries no weight: each score is the geometric one times a surface fit near 1
-    np.testing.assert_allclose(with_color, geometric, rtol=0.1)
-    assert geometric.min() > 0.5
+    # the shading carries no weight: the shape cannot tell the two apart, so neither can the score
+    scores = np.array([h.score for h in hyps])
+    assert scores.min() > 0.9 and abs(scores[0] - scores[1]) < 0.02
 
 
-def test_fused_color_with_one_reference_leaves_out_the_surface_fit():
+def test_fused_color_does_not_count_faces_no_reference_saw_against_the_pose():
     from coordar.geometry.camera import backproject
     from coordar.selection import fused_reference_cloud
 
@@ -188,16 +203,20 @@ def test_fused_color_with_one_reference_leaves_out_the_surface_fit():
     ref = render_view(box, camera_pose_on_sphere(10, 35), texture=plain)
     T_gt = camera_pose_on_sphere(60, 45, 0.45)
     query = render_view(box, T_gt, texture=plain)
-    # the query sees faces the reference did not: the fit would count against the true pose
+    # the query sees faces the reference did not: a surface fit would count against the true pose
     tree = cKDTree(fused_reference_cloud([ref]))
     fit = surface_fit(tree, T_gt, backproject(query.depth, query.K, query.mask)[0], 0.003)
     assert fit < 0.9
-    flipped = T_gt @ make_transform(axis_angle_to_matrix([0, 0, 1], np.pi), [0, 0, 0])
-    hyps = [Hypothesis(flipped, 0, 1.0, 1.0), Hypothesis(T_gt, 0, 1.0, 1.0)]
-    select(hyps, query, [ref], "fused")
-    geometric = [h.score for h in hyps]
-    select(hyps, query, [ref], "fused+color")  # one colour: weight 0, and no fit
-    np.testing.assert_allclose([h.score for h in hyps], geometric, rtol=1e-9)
+    shifted = T_gt.copy()
+    shifted[:3, 3] += [0.02, 0.0, 0.0]
+    tilted = T_gt @ make_transform(axis_angle_to_matrix([1, 0, 0], 0.6), [0, 0, 0])
+    out_of_sight = T_gt.copy()
+    out_of_sight[:3, 3] += [0.0, 0.0, 5.0]
+    hyps = [Hypothesis(T, 0, 1.0, 1.0) for T in (shifted, T_gt, tilted, out_of_sight)]
+    assert select(hyps, query, [ref], "fused+color") == 1
+    scores = [h.score for h in hyps]
+    # nothing the views saw contradicts the true pose; the wrong ones put surface in seen space
+    assert scores[1] > 0.95 and max(scores[0], scores[2]) < scores[1] - 0.1 and scores[3] == 0.0
 
 
 @pytest.mark.parametrize("splat", [0, 1, 3])
