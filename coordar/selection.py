@@ -25,11 +25,13 @@ in [0, 1] and multiplied:
   object that looks alike in shape from two sides a hypothesis turned the wrong way round still
   puts the texture in the wrong place. The term counts by how textured the references are
   (:func:`texture_weight`): on a texture-less object the correlation only measures shading;
-- with several references, the surface fit: the fraction of the query's points within 5 % of
-  the diameter of the fused surface. One reference shows one side of the object, so at a large
-  rotation most of what the query sees is surface it never saw, and the fit would favour the
-  poses that turn the query's surface onto the seen side (the network's own failure); it is
-  left out there.
+- the surface fit: the fraction of the query's points within 5 % of the diameter of the fused
+  surface, the one term that rewards covering the query's surface. One reference shows one
+  side of the object, so at a large rotation much of what the query sees is surface it never
+  saw, and a tight fit would favour the poses that turn the query's surface onto the seen side
+  (the network's own failure); with one reference it counts within 10 % of the diameter
+  (development sets, one reference: 5 % 78.5, no fit 80.0, 10 % 80.8 ADD(-S), ADD-S 98.1 / 97.3
+  / 98.8).
 
 ``miou`` is the paper's selector: every reference's object points are re-projected into the
 query through a hypothesis, z-buffered, and compared with the query mask by IoU; the score of a
@@ -354,7 +356,8 @@ def fused_color_scores(hypotheses: list[Hypothesis], query: RGBDView,
         surface: the :func:`fused_reference_surface` of ``references`` when the caller has it.
         max_query_points: the query's points used (seeded subsample).
 
-    All distance tolerances are 5 % of the diameter estimated from the query.
+    The distance tolerances are 5 % of the diameter estimated from the query (the surface fit's
+    10 % with a single reference).
     """
     from coordar.geometry.roc import estimate_diameter
 
@@ -364,7 +367,8 @@ def fused_color_scores(hypotheses: list[Hypothesis], query: RGBDView,
     query_near = nearest_depth(query, 3)
     reference_near = [nearest_depth(r, 5) for r in references]
     points = query_points(query, max_query_points)
-    tree = cKDTree(cloud) if len(references) >= 2 else None
+    tree = cKDTree(cloud)
+    fit_tol = tol if len(references) >= 2 else 2.0 * tol
     scores = np.zeros(len(hypotheses))
     for i, h in enumerate(hypotheses):
         cloud_cam = transform_points(h.T_cam_obj, cloud)
@@ -380,9 +384,8 @@ def fused_color_scores(hypotheses: list[Hypothesis], query: RGBDView,
             carved |= seen_through(transform_points(r.T_cam_obj, points_obj), r.K, near, tol)
         free_references = 1.0 - carved.mean() if len(carved) else 0.0
         support = min(1.0, np.count_nonzero(on_surface) / MIN_SUPPORT_POINTS)
-        scores[i] = free_query * free_references * color ** weight * support
-        if tree is not None:
-            scores[i] *= surface_fit(tree, h.T_cam_obj, points, tol)
+        fit = surface_fit(tree, h.T_cam_obj, points, fit_tol)
+        scores[i] = free_query * free_references * color ** weight * support * fit
     return scores
 
 

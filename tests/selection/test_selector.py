@@ -203,7 +203,7 @@ def test_fused_color_does_not_count_faces_no_reference_saw_against_the_pose():
     ref = render_view(box, camera_pose_on_sphere(10, 35), texture=plain)
     T_gt = camera_pose_on_sphere(60, 45, 0.45)
     query = render_view(box, T_gt, texture=plain)
-    # the query sees faces the reference did not: a surface fit would count against the true pose
+    # the query sees faces the reference did not: a tight surface fit would count against it
     tree = cKDTree(fused_reference_cloud([ref]))
     fit = surface_fit(tree, T_gt, backproject(query.depth, query.K, query.mask)[0], 0.003)
     assert fit < 0.9
