@@ -345,19 +345,26 @@ def seen_through(points_cam: np.ndarray, K: np.ndarray, nearest: np.ndarray, tol
 MIN_SUPPORT_POINTS = 30
 
 
-def fused_color_scores(hypotheses: list[Hypothesis], query: RGBDView,
-                       references: list[RGBDView],
-                       surface: tuple[np.ndarray, np.ndarray] | None = None,
-                       max_query_points: int = 3000) -> np.ndarray:
-    """(H,) the ``fused+color`` score of each hypothesis (the module docstring gives its terms).
+#: The factors of the ``fused+color`` score, in the order :func:`fused_color_terms` gives them.
+FUSED_COLOR_TERMS = ("free_query", "free_references", "color", "support", "fit")
+
+
+def fused_color_terms(hypotheses: list[Hypothesis], query: RGBDView,
+                      references: list[RGBDView],
+                      surface: tuple[np.ndarray, np.ndarray] | None = None,
+                      max_query_points: int = 3000) -> dict[str, np.ndarray]:
+    """The factors of the ``fused+color`` score of each hypothesis (the module docstring).
 
     Args:
         hypotheses: the poses to score. query: the query view. references: the posed views.
         surface: the :func:`fused_reference_surface` of ``references`` when the caller has it.
         max_query_points: the query's points used (seeded subsample).
 
-    The distance tolerances are 5 % of the diameter estimated from the query (the surface fit's
-    10 % with a single reference).
+    Returns:
+        ``{name: (H,) array in [0, 1]}`` for each of :data:`FUSED_COLOR_TERMS`, the colour term
+        already raised to the references' :func:`texture_weight`; their product is the score.
+        The distance tolerances are 5 % of the diameter estimated from the query (the surface
+        fit's 10 % with a single reference).
     """
     from coordar.geometry.roc import estimate_diameter
 
@@ -369,24 +376,35 @@ def fused_color_scores(hypotheses: list[Hypothesis], query: RGBDView,
     points = query_points(query, max_query_points)
     tree = cKDTree(cloud)
     fit_tol = tol if len(references) >= 2 else 2.0 * tol
-    scores = np.zeros(len(hypotheses))
+    terms = {name: np.zeros(len(hypotheses)) for name in FUSED_COLOR_TERMS}
     for i, h in enumerate(hypotheses):
         cloud_cam = transform_points(h.T_cam_obj, cloud)
         u, v, z, inside = pixels_of(cloud_cam, query.K, query.shape)
-        free_query = 1.0 - (np.count_nonzero(seen_through(cloud_cam, query.K, query_near, tol))
-                            / max(np.count_nonzero(inside), 1))
+        terms["free_query"][i] = 1.0 - (
+            np.count_nonzero(seen_through(cloud_cam, query.K, query_near, tol))
+            / max(np.count_nonzero(inside), 1))
         observed = np.where(inside, query.depth[v, u], 0.0)
         on_surface = inside & query.mask[v, u] & (observed > 0) & (np.abs(z - observed) < tol)
-        color = color_agreement(colors[on_surface], query.rgb[v[on_surface], u[on_surface]])
+        terms["color"][i] = color_agreement(
+            colors[on_surface], query.rgb[v[on_surface], u[on_surface]]) ** weight
         points_obj = transform_points(invert(h.T_cam_obj), points)
         carved = np.zeros(len(points_obj), bool)
         for r, near in zip(references, reference_near):
             carved |= seen_through(transform_points(r.T_cam_obj, points_obj), r.K, near, tol)
-        free_references = 1.0 - carved.mean() if len(carved) else 0.0
-        support = min(1.0, np.count_nonzero(on_surface) / MIN_SUPPORT_POINTS)
-        fit = surface_fit(tree, h.T_cam_obj, points, fit_tol)
-        scores[i] = free_query * free_references * color ** weight * support * fit
-    return scores
+        terms["free_references"][i] = 1.0 - carved.mean() if len(carved) else 0.0
+        terms["support"][i] = min(1.0, np.count_nonzero(on_surface) / MIN_SUPPORT_POINTS)
+        terms["fit"][i] = surface_fit(tree, h.T_cam_obj, points, fit_tol)
+    return terms
+
+
+def fused_color_scores(hypotheses: list[Hypothesis], query: RGBDView,
+                       references: list[RGBDView],
+                       surface: tuple[np.ndarray, np.ndarray] | None = None,
+                       max_query_points: int = 3000) -> np.ndarray:
+    """(H,) the ``fused+color`` score of each hypothesis: the product of its
+    :func:`fused_color_terms` (same arguments)."""
+    terms = fused_color_terms(hypotheses, query, references, surface, max_query_points)
+    return np.prod([terms[name] for name in FUSED_COLOR_TERMS], axis=0)
 
 
 def confidence_scores(hypotheses: list[Hypothesis]) -> np.ndarray:

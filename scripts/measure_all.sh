@@ -30,6 +30,7 @@ for part in $WHAT; do
            $C bench --objects "$1" --dev --pairs "$2" --refs 8 --seed "$3" --methods o3d --out "$d"
            .venv/bin/python benchmarks/study_settings.py "$d"/cases/* --refs 8 \
              --config symmetry_flips=True $ckpt_flag
+           .venv/bin/python benchmarks/study_selector_terms.py "$d"/cases/* --refs 8 $ckpt_flag
          done ;;
     *) echo "unknown part $part" >&2; exit 2 ;;
   esac

@@ -7,7 +7,7 @@ from scipy.spatial import cKDTree
 
 from coordar.geometry.transforms import transform_points
 from coordar.selection import (
-    color_agreement, nearest_depth, pixels_of, render_point_depth, render_points, seen_through,
+    FUSED_COLOR_TERMS, color_agreement, fused_color_terms, nearest_depth, pixels_of, render_point_depth, render_points, seen_through,
     select, surface_fit, texture_weight,
 )
 from coordar.types import Hypothesis, RGBDView
@@ -146,6 +146,12 @@ def test_fused_color_tells_apart_poses_that_only_the_texture_distinguishes():
     assert abs(geometric[0] - geometric[1]) < 0.05  # the shape alone cannot tell them apart
     assert select(hyps, query, refs, "fused+color") == 1
     assert hyps[1].score > 0.9 and hyps[0].score < 0.2
+    terms = fused_color_terms(hyps, query, refs)
+    assert tuple(terms) == FUSED_COLOR_TERMS
+    np.testing.assert_allclose(np.prod(list(terms.values()), axis=0), [h.score for h in hyps])
+    # the free-space terms see the same shape either way round: the colour term decides
+    assert abs(terms["free_query"][0] - terms["free_query"][1]) < 0.05
+    assert terms["color"][1] > terms["color"][0] + 0.5
 
 
 def test_texture_weight_tells_texture_from_shading():
