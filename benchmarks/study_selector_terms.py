@@ -11,12 +11,10 @@ with all factors (the shipped selector), with each factor left out in turn, and 
 
 from __future__ import annotations
 
-import argparse
-import glob
-import os
 import sys
 
 import numpy as np
+from _study import case_paths, study_parser
 from tqdm import tqdm
 
 from coordar.bench.cases import BenchCase
@@ -36,16 +34,8 @@ def choices(terms: dict[str, np.ndarray]) -> dict[str, int]:
 
 
 def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("cases", help="folder of bench case_*.npz files (a development set)")
-    parser.add_argument("--checkpoint", default=None)
-    parser.add_argument("--refs", type=int, default=1, help="also run with this many references")
-    parser.add_argument("--limit", type=int, default=0, help="first N cases only")
-    args = parser.parse_args()
-    paths = sorted(glob.glob(os.path.join(args.cases, "case_*.npz")))[:args.limit or None]
-    if not paths:
-        print(f"error: no case_*.npz in {args.cases}", file=sys.stderr)
-        return 2
+    args = study_parser(__doc__).parse_args()
+    paths = case_paths(args)
     est = PoseEstimator.from_pretrained(args.checkpoint)
     hits: dict[tuple[int, str], list[bool]] = {}
     for p in tqdm(paths, desc="cases"):

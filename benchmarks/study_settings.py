@@ -11,13 +11,11 @@ Each ``--config`` is a comma-separated list of ``EstimatorConfig`` overrides; ev
 
 from __future__ import annotations
 
-import argparse
-import glob
-import os
 import sys
 import time
 
 import numpy as np
+from _study import case_paths, study_parser
 from tqdm import tqdm
 
 from coordar.bench.cases import BenchCase
@@ -40,17 +38,10 @@ def parse_config(text: str) -> dict:
 
 
 def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("cases", help="folder of bench case_*.npz files (a development set)")
+    parser = study_parser(__doc__)
     parser.add_argument("--config", action="append", type=parse_config, required=True)
-    parser.add_argument("--checkpoint", default=None)
-    parser.add_argument("--refs", type=int, default=1, help="also run with this many references")
-    parser.add_argument("--limit", type=int, default=0)
     args = parser.parse_args()
-    paths = sorted(glob.glob(os.path.join(args.cases, "case_*.npz")))[:args.limit or None]
-    if not paths:
-        print(f"error: no case_*.npz in {args.cases}", file=sys.stderr)
-        return 2
+    paths = case_paths(args)
     base = PoseEstimator.from_pretrained(args.checkpoint)
     bins = [b for b, _, _ in ROTATION_BINS]
     results = {}

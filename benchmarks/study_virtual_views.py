@@ -14,13 +14,11 @@ Prints one line per setting: overall recall, recall per rotation bin, network pa
 
 from __future__ import annotations
 
-import argparse
-import glob
 import itertools
-import os
 import sys
 
 import numpy as np
+from _study import case_paths, study_parser
 from tqdm import tqdm
 
 from coordar.bench.cases import BenchCase
@@ -64,17 +62,8 @@ def case_hypotheses(est: PoseEstimator, case: BenchCase) -> list[dict]:
 
 
 def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("cases", help="folder of bench case_*.npz files (a development set)")
-    parser.add_argument("--checkpoint", default=None)
-    parser.add_argument("--limit", type=int, default=0, help="first N cases only")
-    args = parser.parse_args()
-    paths = sorted(glob.glob(os.path.join(args.cases, "case_*.npz")))
-    if args.limit:
-        paths = paths[:args.limit]
-    if not paths:
-        print(f"error: no case_*.npz in {args.cases}", file=sys.stderr)
-        return 2
+    args = study_parser(__doc__, refs=False).parse_args()
+    paths = case_paths(args)
     est = PoseEstimator.from_pretrained(args.checkpoint)
     rows = []
     for p in tqdm(paths, desc="cases"):

@@ -1,0 +1,31 @@
+"""What the development-set studies share: their command line and the cached cases they read."""
+
+from __future__ import annotations
+
+import argparse
+import glob
+import os
+import sys
+
+
+def study_parser(doc: str, refs: bool = True) -> argparse.ArgumentParser:
+    """The studies' common arguments: the cases folder, ``--checkpoint``, ``--limit`` and, with
+    ``refs``, ``--refs`` (also run with this many references)."""
+    parser = argparse.ArgumentParser(description=doc.split("\n")[0])
+    parser.add_argument("cases", help="folder of bench case_*.npz files (a development set)")
+    parser.add_argument("--checkpoint", default=None)
+    parser.add_argument("--limit", type=int, default=0, help="first N cases only")
+    if refs:
+        parser.add_argument("--refs", type=int, default=1,
+                            help="also run with this many references")
+    return parser
+
+
+def case_paths(args: argparse.Namespace) -> list[str]:
+    """The sorted ``case_*.npz`` files of ``args.cases`` (the first ``args.limit`` when set);
+    exits with status 2 and a message when there are none."""
+    paths = sorted(glob.glob(os.path.join(args.cases, "case_*.npz")))[:args.limit or None]
+    if not paths:
+        print(f"error: no case_*.npz in {args.cases}", file=sys.stderr)
+        sys.exit(2)
+    return paths
