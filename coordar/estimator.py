@@ -225,8 +225,8 @@ class PoseEstimator:
         Args:
             query: the query view (its ``T_cam_obj`` is ignored).
             references: one view or a list; each needs ``T_cam_obj``.
-            selector: ``miou`` (the paper's) | ``fused`` | ``confidence`` | ``miou+confidence``
-                | ``oracle``; None takes ``config.selector``.
+            selector: ``fused+color`` (the default) | ``miou`` (the paper's) | ``fused`` |
+                ``confidence`` | ``miou+confidence`` | ``oracle``; None takes ``config.selector``.
             ground_truth: ``(T_cam_obj_gt, model_points)`` for the ``oracle`` selector only.
 
         Returns:
