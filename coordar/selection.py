@@ -335,7 +335,12 @@ def seen_through(points_cam: np.ndarray, K: np.ndarray, nearest: np.ndarray, tol
         points_cam: (N, 3) metres in the camera frame. K: 3x3 intrinsics.
         nearest: HxW :func:`nearest_depth` of the camera's view. tol_m: metres.
     """
-    u, v, z, inside = pixels_of(points_cam, K, nearest.shape)
+    return _seen_through_at(*pixels_of(points_cam, K, nearest.shape), nearest, tol_m)
+
+
+def _seen_through_at(u: np.ndarray, v: np.ndarray, z: np.ndarray, inside: np.ndarray,
+                     nearest: np.ndarray, tol_m: float) -> np.ndarray:
+    """:func:`seen_through` of points already projected by :func:`pixels_of`."""
     observed = np.where(inside, nearest[v, u], np.inf)
     return inside & np.isfinite(observed) & (z < observed - tol_m)
 
@@ -380,8 +385,8 @@ def fused_color_terms(hypotheses: list[Hypothesis], query: RGBDView,
     for i, h in enumerate(hypotheses):
         cloud_cam = transform_points(h.T_cam_obj, cloud)
         u, v, z, inside = pixels_of(cloud_cam, query.K, query.shape)
-        terms["free_query"][i] = 1.0 - (
-            np.count_nonzero(seen_through(cloud_cam, query.K, query_near, tol))
+        terms["free_query"][i] = 1.0 - (  # one projection serves this test and the colours
+            np.count_nonzero(_seen_through_at(u, v, z, inside, query_near, tol))
             / max(np.count_nonzero(inside), 1))
         observed = np.where(inside, query.depth[v, u], 0.0)
         on_surface = inside & query.mask[v, u] & (observed > 0) & (np.abs(z - observed) < tol)
