@@ -7,6 +7,14 @@ Parameters (all relative to the diameter ``d`` estimated from the reference view
 is scale-free like the estimator): voxel ``d / 25`` (NOTES.md), normal radius 2 voxels, FPFH radius
 5 voxels (max 100 neighbours), RANSAC correspondence distance 1.5 voxels with edge-length (0.9)
 and distance checkers, 100,000 iterations at confidence 0.999, ICP distance 1 voxel (30 its).
+
+Open3D's RANSAC runs its iterations on a thread pool whose split varies from run to run, so with
+several threads the same inputs and seed can give different registrations (earlier benchmark runs
+read 59 and 61 on identical cases). ``threads`` (default 1) pins Open3D to that many threads for
+the call and restores the previous setting afterwards. On the 2-core build machine that made
+120 development-set registrations repeat exactly, and costs time: the benchmark's 62 -> 89 ms
+per single-reference query, 476 -> 687 ms with eight references. ``threads=None`` gives the
+speed back and the repeatability up.
 """
 
 from __future__ import annotations
@@ -35,6 +43,7 @@ class O3DRegistrationConfig:
     icp_distance_voxels: float = 1.0
     icp_iterations: int = 30
     seed: int = 0
+    threads: int | None = 1  # None: Open3D's own thread count (faster on many cores, not repeatable)
 
 
 def _prepare(points: np.ndarray, voxel: float, cfg: O3DRegistrationConfig):
@@ -59,6 +68,20 @@ def register_points(points_query: np.ndarray, points_ref: np.ndarray, diameter: 
         points_query: (N, 3) query-camera points (m). points_ref: (M, 3) reference-camera points.
         diameter: object diameter estimate (m) that scales every radius.
     """
+    import open3d as o3d
+
+    if cfg.threads is None:
+        return _register(points_query, points_ref, diameter, cfg)
+    previous = o3d.utility.get_max_threads()
+    o3d.utility.set_max_threads(cfg.threads)
+    try:
+        return _register(points_query, points_ref, diameter, cfg)
+    finally:
+        o3d.utility.set_max_threads(previous)
+
+
+def _register(points_query: np.ndarray, points_ref: np.ndarray, diameter: float,
+              cfg: O3DRegistrationConfig) -> tuple[np.ndarray, float]:
     import open3d as o3d
 
     reg = o3d.pipelines.registration
