@@ -59,13 +59,17 @@ def main() -> None:
     no_icp = est.with_config(refine_icp=False, virtual_views=0, symmetry_flips=False)
     icp_only = no_icp.with_config(refine_icp=True)
     views = icp_only.with_config(virtual_views=est.config.virtual_views)
+    views_label = (f"{est.config.virtual_views} turned, "
+                   f"{2 if est.config.virtual_roll_deg else 0} rolled views")
     rows = [
         ("pose solve, RANSAC alone", lambda: no_icp.solve(pred, ref, query)),
         ("pose solve + gated ICP", lambda: est.solve(pred, ref, query)),
         ("estimate(), 1 step, no ICP", lambda: no_icp.estimate(query, ref)),
         ("estimate(), + gated ICP", lambda: icp_only.estimate(query, ref)),
-        (f"estimate(), + {est.config.virtual_views} virtual views", lambda: views.estimate(query, ref)),
+        (f"estimate(), + {views_label}", lambda: views.estimate(query, ref)),
         ("estimate(), + symmetry flips (default)", lambda: est.estimate(query, ref)),
+        ("estimate(), default without rolled views",
+         lambda: est.with_config(virtual_roll_deg=0.0).estimate(query, ref)),
         ("estimate(), 16 steps, no ICP", lambda: no_icp.with_config(steps=16).estimate(query, ref)),
     ]
     for name, fn in rows:

@@ -62,6 +62,8 @@ class EstimatorConfig:
             each adding a hypothesis for the selector; 0 = off. Several references already
             surround the object, so they get none.
         virtual_angle_deg: how far the virtual views are turned from their reference.
+        virtual_roll_deg: with a single usable reference (and ``virtual_views`` > 0), two more
+            virtual views of it rolled by +/- this angle about its viewing direction; 0 = off.
         symmetry_flips: with a selector of ``FLIP_SELECTORS``, every hypothesis also goes to
             the selector turned half-way round each principal axis of the references' surface
             and ICP-refined (``coordar.pose.flips``): near-symmetric objects are often predicted
@@ -80,6 +82,7 @@ class EstimatorConfig:
     selector: str = "fused+color"
     virtual_views: int = 4
     virtual_angle_deg: float = 75.0
+    virtual_roll_deg: float = 90.0
     symmetry_flips: bool = True
 
 
@@ -194,7 +197,8 @@ class PoseEstimator:
         if self.config.virtual_views and len(usable) == 1:
             i = usable[0]
             turned = virtual_references(refs[i], self.config.virtual_views,
-                                        self.config.virtual_angle_deg)
+                                        self.config.virtual_angle_deg,
+                                        self.config.virtual_roll_deg)
             sources += [(i, k + 1, v) for k, v in enumerate(turned)]
         return sources
 

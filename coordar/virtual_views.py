@@ -96,21 +96,26 @@ def _turned(reference: RGBDView, surface: tuple[np.ndarray, np.ndarray], R_vcam_
                         reference.shape, splat_px, fill_px)
 
 
-def virtual_references(reference: RGBDView, count: int, angle_deg: float = 50.0
-                       ) -> list[RGBDView]:
+def virtual_references(reference: RGBDView, count: int, angle_deg: float = 50.0,
+                       roll_deg: float = 0.0) -> list[RGBDView]:
     """``count`` turned views of ``reference`` by ``angle_deg``, their axes evenly spaced in
-    the image plane (``count = 4``: turned up, down, left and right)."""
+    the image plane (``count = 4``: turned up, down, left and right), then, with ``roll_deg``
+    > 0, two views rolled by +``roll_deg`` and -``roll_deg`` about the reference's viewing
+    direction (the same surface seen with the image turned in its plane: the network is not
+    rotation-invariant, and a query rolled far from its reference is one it reads badly)."""
     if count < 0:
         raise InputError(f"count: expected >= 0 virtual views, got {count}")
     if not 0.0 < angle_deg < 180.0:
         raise InputError(f"angle_deg: expected an angle in (0, 180) degrees, got {angle_deg}")
-    if count == 0:
+    if not 0.0 <= roll_deg < 180.0:
+        raise InputError(f"roll_deg: expected an angle in [0, 180) degrees, got {roll_deg}")
+    axes = [np.array([np.cos(2.0 * np.pi * k / count), np.sin(2.0 * np.pi * k / count), 0.0])
+            for k in range(count)]  # in the reference camera's image plane
+    turns = [axis_angle_to_matrix(axis, np.deg2rad(angle_deg)) for axis in axes]
+    if roll_deg > 0.0:
+        turns += [axis_angle_to_matrix(np.array([0.0, 0.0, 1.0]), np.deg2rad(sign * roll_deg))
+                  for sign in (1.0, -1.0)]
+    if not turns:
         return []
     surface = reference_surface(reference, max_points=None)  # back-projected once for all views
-    views = []
-    for k in range(count):
-        phi = 2.0 * np.pi * k / count
-        axis = np.array([np.cos(phi), np.sin(phi), 0.0])  # in the reference camera's image plane
-        views.append(_turned(reference, surface,
-                             axis_angle_to_matrix(axis, np.deg2rad(angle_deg))))
-    return views
+    return [_turned(reference, surface, R) for R in turns]

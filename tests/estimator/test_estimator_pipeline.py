@@ -88,13 +88,13 @@ def test_virtual_views_add_hypotheses_for_a_single_reference_only(views):
     from coordar.virtual_views import virtual_references
 
     refs, query, T_gt = views
-    turned = virtual_references(refs[0], 2, angle_deg=40)
+    turned = virtual_references(refs[0], 2, angle_deg=40, roll_deg=90)  # 2 turned, 2 rolled
     net = GroundTruthRocNet(resolution=64)
     net.set_ground_truth(T_gt, [refs[0].T_cam_obj] + [v.T_cam_obj for v in turned])
     est = PoseEstimator(net).with_config(refine_icp=False, virtual_views=2, virtual_angle_deg=40,
-                                         symmetry_flips=False)
+                                         virtual_roll_deg=90, symmetry_flips=False)
     out = est.estimate(query, refs[0], selector="fused+color")
-    assert sorted(h.view for h in out.hypotheses) == [0, 1, 2]
+    assert sorted(h.view for h in out.hypotheses) == [0, 1, 2, 3, 4]
     assert all(h.reference_index == 0 for h in out.hypotheses) and not out.skipped
     # every view's exact ROC map gives the pose: the virtual views are posed consistently
     for h in out.hypotheses:

@@ -54,4 +54,28 @@ def test_virtual_references_spread_around_the_viewing_direction(reference):
         virtual_references(reference, -1)
     with pytest.raises(InputError, match="angle_deg"):
         virtual_references(reference, 2, angle_deg=0)
+    with pytest.raises(InputError, match="roll_deg"):
+        virtual_references(reference, 2, roll_deg=180)
+
+
+def test_rolled_views_turn_the_image_about_the_viewing_direction(reference):
+    turned_and_rolled = virtual_references(reference, 2, angle_deg=40, roll_deg=90)
+    assert len(turned_and_rolled) == 4
+    rolled = virtual_references(reference, 0, roll_deg=90)
+    assert len(rolled) == 2
+    unturned = turned_view(reference, np.eye(3))  # the same splat, which grows the outline
+    for view, sign in zip(rolled, (1.0, -1.0)):
+        # T_vcam_cam = T_vcam_obj T_cam_obj^-1 is a rotation by +/-90 deg about the optical axis
+        R_vcam_cam = view.T_cam_obj[:3, :3] @ reference.T_cam_obj[:3, :3].T
+        np.testing.assert_allclose(R_vcam_cam, axis_angle_to_matrix([0, 0, 1], sign * np.pi / 2),
+                                   atol=1e-9)
+        np.testing.assert_allclose(view.T_cam_obj[:3, :3], turned_and_rolled[2 + (sign < 0)]
+                                   .T_cam_obj[:3, :3], atol=1e-12)
+        # nothing the reference saw is hidden after a roll: the silhouette keeps its area,
+        # turned a quarter round its centre
+        assert view.mask.sum() == pytest.approx(unturned.mask.sum(), rel=0.03)
+        ys, xs = np.nonzero(unturned.mask)
+        vy, vx = np.nonzero(view.mask)
+        assert np.ptp(vx) == pytest.approx(np.ptp(ys), abs=4)
+        assert np.ptp(vy) == pytest.approx(np.ptp(xs), abs=4)
 
