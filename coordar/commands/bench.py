@@ -41,8 +41,9 @@ import sys
 METHODS = ("coordar", "coordar+icp", "coordar+views", "coordar+flips", "o3d", "tokenizer-oracle",
            "gt-roc")
 #: ``coordar`` and ``coordar+icp`` are the network alone (no virtual views, no symmetry flips);
-#: ``coordar+views`` adds virtual views of the single reference (coordar.virtual_views), its
-#: hypotheses chosen by the default selector; ``coordar+flips`` is the estimator's default
+#: ``coordar+views`` adds virtual views of the single reference (coordar.virtual_views: by
+#: default four turned by 75 degrees and two rolled by +/-90), its hypotheses chosen by the
+#: default selector; ``coordar+flips`` is the estimator's default
 #: single-reference pipeline: coordar+views plus the symmetry flips of every hypothesis
 #: (coordar.pose.flips)
 DEFAULT_METHODS = ",".join(METHODS)
