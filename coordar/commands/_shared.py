@@ -24,8 +24,20 @@ def int_at_least(minimum: int) -> Callable[[str], int]:
 positive_int = int_at_least(1)
 
 
+def roll_angle(text: str) -> float:
+    """argparse type: an angle in degrees in [0, 180) (0 = off)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an angle in degrees, got {text!r}") from None
+    if not 0.0 <= value < 180.0:
+        raise argparse.ArgumentTypeError(f"expected an angle in [0, 180) degrees, got {value:g}")
+    return value
+
+
 def add_estimator_arguments(parser: argparse.ArgumentParser) -> None:
-    """``--checkpoint``, ``--steps``, ``--virtual-views`` and ``--no-symmetry-flips``, as every
+    """``--checkpoint``, ``--steps``, ``--virtual-views``, ``--virtual-roll-deg`` and
+    ``--no-symmetry-flips``, as every
     command that runs the estimator takes them; :func:`estimator_overrides` turns them into
     ``PoseEstimator.from_pretrained`` arguments."""
     parser.add_argument("--checkpoint", default=None,
@@ -36,6 +48,10 @@ def add_estimator_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--virtual-views", type=int_at_least(0), default=None,
                         help="virtual views per reference when there is a single reference "
                              "(default: the estimator's; 0 = off)")
+    parser.add_argument("--virtual-roll-deg", type=roll_angle, default=None,
+                        help="with a single reference, two more virtual views rolled by +/- this "
+                             "angle about its viewing direction (default: the estimator's, 90; "
+                             "0 = off, about a quarter faster)")
     parser.add_argument("--no-symmetry-flips", dest="symmetry_flips", action="store_false",
                         default=None,
                         help="do not add the half-turned hypotheses (faster, less accurate)")
@@ -44,7 +60,7 @@ def add_estimator_arguments(parser: argparse.ArgumentParser) -> None:
 def estimator_overrides(args: argparse.Namespace) -> dict:
     """The ``EstimatorConfig`` overrides named on the command line (none for defaults)."""
     names = {"steps": args.steps, "virtual_views": args.virtual_views,
-             "symmetry_flips": args.symmetry_flips}
+             "virtual_roll_deg": args.virtual_roll_deg, "symmetry_flips": args.symmetry_flips}
     return {k: v for k, v in names.items() if v is not None}
 
 
