@@ -23,7 +23,10 @@ from typing import Callable, Iterable, Sequence
 import numpy as np
 
 from coordar.errors import InputError
-from coordar.metrics import BOP19_VSD_TAUS, PoseErrors, summarize
+from coordar.metrics import (
+    ADD_RECALL_FRACTION, BOP19_VSD_TAUS, CONFIDENCE_BIN_EDGES, PoseErrors, accuracy_by_confidence,
+    auroc, summarize,
+)
 
 #: (name, lo, hi) in degrees.
 ROTATION_BINS: tuple[tuple[str, float, float], ...] = (
@@ -132,7 +135,7 @@ def write_json(path: str | os.PathLike, config: dict, rows: list[dict]) -> None:
 
 
 def _f(x, digits: int = 1) -> str:
-    return "-" if x is None else f"{x:.{digits}f}"
+    return "-" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{x:.{digits}f}"
 
 
 def _label(row: dict) -> str:
@@ -142,8 +145,37 @@ def _label(row: dict) -> str:
     return f"{row['method']} ({steps})"
 
 
-def markdown(config: dict, rows: list[dict]) -> str:
-    """The tables of ``results.md``: single reference, K references, ADD by rotation bin."""
+def confidence_rows(records: Iterable[dict]) -> list[dict]:
+    """Per method/steps/refs/selector (the oracle selector left out): how well the estimate's
+    ``confidence`` tells right (ADD(-S) < 0.1 d) from wrong, over the cases with an estimate.
+
+    Each row: ``method``, ``steps``, ``refs``, ``selector``, ``n``, ``correct`` (percent),
+    ``auroc`` (:func:`coordar.metrics.auroc`, NaN when all are right or all wrong) and ``bins``,
+    ``(low, high, n, percent correct)`` per bin of :data:`CONFIDENCE_BIN_EDGES`.
+    """
+    groups: dict[tuple, list[dict]] = {}
+    for r in latest_records(records):
+        if r["ok"] and r["selector"] != "oracle" and r.get("confidence") is not None \
+                and math.isfinite(r["confidence"]):
+            groups.setdefault(variant_key(r), []).append(r)
+    rows = []
+    for key, recs in groups.items():
+        scores = [min(max(float(r["confidence"]), 0.0), 1.0) for r in recs]
+        errors = [errors_from_record(r) for r in recs]
+        correct = [e.add_or_adds_m < ADD_RECALL_FRACTION * e.diameter_m for e in errors]
+        rows.append({
+            "method": key[0], "steps": key[1], "refs": key[2], "selector": key[3],
+            "n": len(recs), "correct": 100.0 * float(np.mean(correct)),
+            "auroc": auroc(scores, correct),
+            "bins": [(lo, hi, n, 100.0 * acc) for lo, hi, n, acc in
+                     accuracy_by_confidence(scores, correct, CONFIDENCE_BIN_EDGES)]})
+    return rows
+
+
+def markdown(config: dict, rows: list[dict], records: Iterable[dict] | None = None) -> str:
+    """The tables of ``results.md``: single reference, K references, ADD by rotation bin, and
+    with ``records`` how far each variant's confidence can be trusted (:func:`confidence_rows`).
+    """
     lines = ["# coordar bench", ""]
     shown = {k: config[k] for k in ("objects", "pairs", "refs", "seed", "noise",
                                     "occlusion_rate", "image_size") if k in config}
@@ -186,6 +218,21 @@ def markdown(config: dict, rows: list[dict]) -> str:
                                f"{_f(r['by_rotation_bin'][b]['adds_01d'])}"
                                for b, _, _ in ROTATION_BINS)
             lines.append(f"| {_label(r)} | {r['refs']} | {r['selector']} | {cells} |")
+        lines.append("")
+    conf = confidence_rows(records) if records is not None else []
+    if conf:
+        edges = CONFIDENCE_BIN_EDGES
+        head = " | ".join(f"conf {lo:g}-{hi:g}" for lo, hi in zip(edges[:-1], edges[1:]))
+        lines += ["## Confidence against correctness", "",
+                  "AUROC of the estimate's confidence as a test of ADD(-S) < 0.1 d (1: every "
+                  "right estimate above every wrong one, 0.5: no information), and the percent "
+                  "right (of n) in each confidence bin.", "",
+                  f"| Method | Refs | Selector | right % | AUROC | {head} |",
+                  "|---|---:|---|---:|---:" + "|---:" * (len(edges) - 1) + "|"]
+        for c in conf:
+            cells = " | ".join(f"{_f(acc, 0)} ({n})" if n else "- (0)" for _, _, n, acc in c["bins"])
+            lines.append(f"| {_label(c)} | {c['refs']} | {c['selector']} | {_f(c['correct'])} | "
+                         f"{_f(c['auroc'], 3)} | {cells} |")
         lines.append("")
     return "\n".join(lines)
 
@@ -386,7 +433,7 @@ def write_report(out_dir: str | os.PathLike, config: dict, records: list[dict],
     rows = aggregate(records)
     write_json(os.path.join(out_dir, "results.json"), config, rows)
     with open(os.path.join(out_dir, "results.md"), "w") as f:
-        f.write(markdown(config, rows))
+        f.write(markdown(config, rows, records))
     if rows:
         plot_recall_curves(records, rows, os.path.join(out_dir, "recall_vs_threshold.png"))
         plot_rotation_bins(rows, os.path.join(out_dir, "accuracy_by_rotation.png"))

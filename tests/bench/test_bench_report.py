@@ -126,3 +126,26 @@ def test_json_is_strict_and_markdown_has_the_tables(tmp_path):
     assert "| m | miou |" in md and "0-30 deg (n=1)" in md
     with pytest.raises(ValueError):
         write_json(path, {"x": float("nan")}, rows)
+
+
+def test_confidence_rows_and_their_table():
+    from coordar.bench.report import confidence_rows
+
+    # four right (1 mm) and two wrong (2 cm) estimates of one variant, with known confidences
+    recs = []
+    for i, (add_m, conf) in enumerate([(0.001, 0.9), (0.001, 0.8), (0.001, 0.6), (0.001, 0.3),
+                                       (0.02, 0.4), (0.02, 0.1)]):
+        recs.append(dict(record(i, add_m), confidence=conf))
+    recs.append(dict(record(6, None), confidence=None))              # no estimate: left out
+    recs.append(dict(record(0, 0.02, selector="oracle", refs=4), confidence=0.9))  # oracle: out
+    (row,) = confidence_rows(recs)
+    assert (row["method"], row["refs"], row["selector"], row["n"]) == ("m", 1, "single", 6)
+    assert row["correct"] == pytest.approx(100 * 4 / 6)
+    # 4 x 2 pairs, the right 0.3 below the wrong 0.4 once: 7/8
+    assert row["auroc"] == pytest.approx(7 / 8)
+    assert [(n, acc) for _, _, n, acc in row["bins"]] == [
+        (1, 0.0), (2, 50.0), (1, 100.0), (2, 100.0)]
+    md = markdown({"pairs": 6}, aggregate(recs), recs)
+    assert "## Confidence against correctness" in md
+    assert "| m | 1 | single | 66.7 | 0.875 | 0 (1) | 50 (2) | 100 (1) | 100 (2) |" in md
+    assert "Confidence" not in markdown({"pairs": 6}, aggregate(recs))
