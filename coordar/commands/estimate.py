@@ -31,8 +31,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", default=None, help="write the result as JSON here")
 
 
+#: Below this confidence an estimate is doubtful: on the benchmark's test split 30 % of the
+#: single-reference estimates below it were right, against 93-100 % above it (README, "How sure
+#: it is"; 57 % below it on a texture-less development set).
+DOUBTFUL_CONFIDENCE = 0.5
+
+
 def run(args: argparse.Namespace) -> int:
     import json
+    import sys
 
     import numpy as np
 
@@ -56,6 +63,10 @@ def run(args: argparse.Namespace) -> int:
     }
     text = json.dumps(report, indent=2)
     print(text)
+    if result.confidence < DOUBTFUL_CONFIDENCE:
+        print(f"note: confidence {result.confidence:.2f} is below {DOUBTFUL_CONFIDENCE}: such "
+              "estimates were right well under half the time on the benchmark; take another "
+              "view or add references before acting on it", file=sys.stderr)
     if args.out:
         with open(args.out, "w") as f:
             f.write(text + "\n")

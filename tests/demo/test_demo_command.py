@@ -142,3 +142,35 @@ def test_estimator_flags_map_onto_config_overrides():
         "steps": 4, "virtual_views": 0, "symmetry_flips": False}
     assert estimator_overrides(parser.parse_args(["--virtual-roll-deg", "0"])) == {
         "virtual_roll_deg": 0.0}
+
+
+def test_estimate_command_writes_the_pose_and_flags_a_doubtful_one(tiny_checkpoint, tmp_path,
+                                                                    monkeypatch, capsys):
+    import dataclasses
+
+    from coordar.commands.estimate import DOUBTFUL_CONFIDENCE
+    from coordar.estimator import PoseEstimator
+    from tests.synthetic import asymmetric_object, camera_pose_on_sphere, render_view
+
+    mesh = asymmetric_object()
+    render_view(mesh, camera_pose_on_sphere(0, 35), shape=(120, 160)).save(tmp_path / "r.npz")
+    query = render_view(mesh, camera_pose_on_sphere(20, 40, 0.45), shape=(120, 160))
+    dataclasses.replace(query, T_cam_obj=None).save(tmp_path / "q.npz")
+    estimate, confidences = PoseEstimator.estimate, iter([0.9, 0.2])
+
+    def with_confidence(self, *args, **kwargs):
+        result = estimate(self, *args, **kwargs)
+        result.confidence = next(confidences)
+        return result
+
+    monkeypatch.setattr(PoseEstimator, "estimate", with_confidence)
+    argv = ["estimate", "--query", str(tmp_path / "q.npz"), "--refs", str(tmp_path / "r.npz"),
+            "--checkpoint", tiny_checkpoint, "--virtual-views", "0", "--no-symmetry-flips"]
+    assert main(argv + ["--out", str(tmp_path / "pose.json")]) == 0
+    out = capsys.readouterr()
+    report = json.loads((tmp_path / "pose.json").read_text())
+    assert np.asarray(report["T_cam_obj"]).shape == (4, 4) and report["confidence"] == 0.9
+    assert json.loads(out.out) == report and "note:" not in out.err
+    assert main(argv) == 0
+    err = capsys.readouterr().err
+    assert f"confidence 0.20 is below {DOUBTFUL_CONFIDENCE}" in err
