@@ -12,7 +12,7 @@ Open3D's RANSAC runs its iterations on a thread pool whose split varies from run
 several threads the same inputs and seed can give different registrations (earlier benchmark runs
 read 59 and 61 on identical cases). ``threads`` (default 1) pins Open3D to that many threads for
 the call and restores the previous setting afterwards. On the 2-core build machine that made
-120 development-set registrations repeat exactly, and costs time: the benchmark's 62 -> 89 ms
+120 development-set registrations repeat exactly, and costs time: the benchmark's 62 -> 88 ms
 per single-reference query, 476 -> 687 ms with eight references. ``threads=None`` gives the
 speed back and the repeatability up.
 """
