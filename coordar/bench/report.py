@@ -83,15 +83,21 @@ def _recalls(records: list[dict]) -> dict:
             "ar_mssd": s.get("ar_mssd"), "ar_mspd": s.get("ar_mspd")}
 
 
+def _by_variant(records: Iterable[dict]) -> dict[tuple, list[dict]]:
+    """The records grouped by :func:`variant_key`, in order of first appearance."""
+    groups: dict[tuple, list[dict]] = {}
+    for r in records:
+        groups.setdefault(variant_key(r), []).append(r)
+    return groups
+
+
 def aggregate(records: Iterable[dict]) -> list[dict]:
     """Rows (dicts with :data:`ROW_KEYS`) of the records, grouped by method/steps/refs/selector.
 
     Row order: methods in order of first appearance, then steps, references and selector.
     """
     records = latest_records(records)
-    groups: dict[tuple, list[dict]] = {}
-    for r in records:
-        groups.setdefault(variant_key(r), []).append(r)
+    groups = _by_variant(records)
     first = {}
     for r in records:
         first.setdefault(r["method"], len(first))
@@ -153,13 +159,11 @@ def confidence_rows(records: Iterable[dict]) -> list[dict]:
     ``auroc`` (:func:`coordar.metrics.auroc`, NaN when all are right or all wrong) and ``bins``,
     ``(low, high, n, percent correct)`` per bin of :data:`CONFIDENCE_BIN_EDGES`.
     """
-    groups: dict[tuple, list[dict]] = {}
-    for r in latest_records(records):
-        if r["ok"] and r["selector"] != "oracle" and r.get("confidence") is not None \
-                and math.isfinite(r["confidence"]):
-            groups.setdefault(variant_key(r), []).append(r)
+    scored = [r for r in latest_records(records)
+              if r["ok"] and r["selector"] != "oracle" and r.get("confidence") is not None
+              and math.isfinite(r["confidence"])]
     rows = []
-    for key, recs in groups.items():
+    for key, recs in _by_variant(scored).items():
         scores = [min(max(float(r["confidence"]), 0.0), 1.0) for r in recs]
         errors = [errors_from_record(r) for r in recs]
         correct = [e.add_or_adds_m < ADD_RECALL_FRACTION * e.diameter_m for e in errors]
@@ -230,7 +234,7 @@ def markdown(config: dict, rows: list[dict], records: Iterable[dict] | None = No
                   f"| Method | Refs | Selector | right % | AUROC | {head} |",
                   "|---|---:|---|---:|---:" + "|---:" * (len(edges) - 1) + "|"]
         for c in conf:
-            cells = " | ".join(f"{_f(acc, 0)} ({n})" if n else "- (0)" for _, _, n, acc in c["bins"])
+            cells = " | ".join(f"{_f(acc, 0)} ({n})" for _, _, n, acc in c["bins"])  # NaN: "-"
             lines.append(f"| {_label(c)} | {c['refs']} | {c['selector']} | {_f(c['correct'])} | "
                          f"{_f(c['auroc'], 3)} | {cells} |")
         lines.append("")
