@@ -19,7 +19,7 @@ import numpy as np
 from coordar.errors import EstimationError, InputError
 from coordar.geometry.roc import RocFrame, estimate_diameter
 from coordar.geometry.transforms import transform_points
-from coordar.pose.flips import distinct_poses, flipped_poses, principal_flips
+from coordar.pose.flips import FLIP_AXES, distinct_poses, flipped_poses, principal_flips
 from coordar.pose.icp import surface_normals
 from coordar.pose.ransac import RansacConfig
 from coordar.pose.roc_solver import RocSolution, refine_solution_icp, solve_pose_from_roc
@@ -65,9 +65,13 @@ class EstimatorConfig:
         virtual_roll_deg: with a single usable reference (and ``virtual_views`` > 0), two more
             virtual views of it rolled by +/- this angle about its viewing direction; 0 = off.
         symmetry_flips: with a selector of ``FLIP_SELECTORS``, every hypothesis also goes to
-            the selector turned half-way round each principal axis of the references' surface
-            and ICP-refined (``coordar.pose.flips``): near-symmetric objects are often predicted
+            the selector turned half-way round axes through the references' surface and
+            ICP-refined (``coordar.pose.flips``): near-symmetric objects are often predicted
             the wrong way round, and the colour-aware selector sees which side faces the camera.
+        flip_axes: the axes of those half turns, a name of ``coordar.pose.flips.FLIP_AXES``:
+            ``cube`` (13: the principal axes of the references' surface and the ten diagonals
+            of a cube aligned with them) or ``principal`` (those 3 alone, sessions 5-8; about
+            a third faster with one reference).
     """
 
     padding: float = 1.4
@@ -84,6 +88,12 @@ class EstimatorConfig:
     virtual_angle_deg: float = 75.0
     virtual_roll_deg: float = 90.0
     symmetry_flips: bool = True
+    flip_axes: str = "cube"
+
+    def __post_init__(self) -> None:
+        if self.flip_axes not in FLIP_AXES:
+            raise InputError(f"flip_axes: unknown {self.flip_axes!r}, choose one of "
+                             f"{tuple(FLIP_AXES)}")
 
 
 @dataclass
@@ -204,15 +214,17 @@ class PoseEstimator:
 
     def _flips(self, hypotheses: list[Hypothesis], query: RGBDView, cloud_obj: np.ndarray,
                max_points: int = 2000) -> list[Hypothesis]:
-        """Each distinct hypothesis turned about the principal axes of the references' fused
-        surface ``cloud_obj`` and ICP-refined on the query's points (``coordar.pose.flips``)."""
+        """Each distinct hypothesis turned about the ``config.flip_axes`` of the references'
+        fused surface ``cloud_obj`` and ICP-refined on the query's points
+        (``coordar.pose.flips``)."""
         # at most max_points for the ICP's cost; the selector scores the full query anyway
         points = query_points(query, max_points, self.config.seed)
         if len(points) < 3 or len(cloud_obj) < 3:  # nothing to fit or no axes to turn about
             return []
         diameter = estimate_diameter(query.depth, query.mask, query.K)
         # the axes and the normals depend on the cloud alone: once for every hypothesis
-        flips, normals = principal_flips(cloud_obj), surface_normals(cloud_obj, diameter)
+        flips = principal_flips(cloud_obj, self.config.flip_axes)
+        normals = surface_normals(cloud_obj, diameter)
         chosen = [hypotheses[i] for i in
                   distinct_poses([h.T_cam_obj for h in hypotheses], diameter)]
         return [replace(h, T_cam_obj=T, flip=k, score=float("nan"))

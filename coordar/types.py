@@ -95,8 +95,9 @@ class Hypothesis:
         roc_map: the predicted query ROC map (R x R x 3, crop resolution) or None.
         view: 0 when made from the reference itself, k >= 1 from its k-th virtual view
             (``coordar.virtual_views``).
-        flip: 0 as solved, k >= 1 turned half-way round the k-th principal axis of the
-            references' surface and ICP-refined (``coordar.pose.flips``).
+        flip: 0 as solved, k >= 1 turned half-way round the k-th axis of
+            ``coordar.pose.flips.FLIP_AXES`` (1-3: the principal axes of the references'
+            surface) and ICP-refined (``coordar.pose.flips``).
     """
 
     T_cam_obj: np.ndarray

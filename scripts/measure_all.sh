@@ -4,7 +4,7 @@
 #   bash scripts/measure_all.sh                      # all: bench latency trials track demo
 #   WHAT="bench" CKPT=runs/estimator2/model OUT=bench_out/v2 bash scripts/measure_all.sh
 #   WHAT=dev bash scripts/measure_all.sh             # the three development sets (tuning only)
-# About 45 minutes on 2 cores (estimated); the bench's rendered cases are cached in OUT/cases.
+# About an hour on 2 cores (estimated); the bench's rendered cases are cached in OUT/cases.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 WHAT=${WHAT:-"bench latency trials track demo"}

@@ -36,8 +36,8 @@ def roll_angle(text: str) -> float:
 
 
 def add_estimator_arguments(parser: argparse.ArgumentParser) -> None:
-    """``--checkpoint``, ``--steps``, ``--virtual-views``, ``--virtual-roll-deg`` and
-    ``--no-symmetry-flips``, as every
+    """``--checkpoint``, ``--steps``, ``--virtual-views``, ``--virtual-roll-deg``,
+    ``--no-symmetry-flips`` and ``--flip-axes``, as every
     command that runs the estimator takes them; :func:`estimator_overrides` turns them into
     ``PoseEstimator.from_pretrained`` arguments."""
     parser.add_argument("--checkpoint", default=None,
@@ -55,12 +55,16 @@ def add_estimator_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-symmetry-flips", dest="symmetry_flips", action="store_false",
                         default=None,
                         help="do not add the half-turned hypotheses (faster, less accurate)")
+    parser.add_argument("--flip-axes", choices=("cube", "principal"), default=None,
+                        help="axes of the half turns (default: the estimator's, cube: 13 axes; "
+                             "principal: the 3 principal axes, faster)")
 
 
 def estimator_overrides(args: argparse.Namespace) -> dict:
     """The ``EstimatorConfig`` overrides named on the command line (none for defaults)."""
     names = {"steps": args.steps, "virtual_views": args.virtual_views,
-             "virtual_roll_deg": args.virtual_roll_deg, "symmetry_flips": args.symmetry_flips}
+             "virtual_roll_deg": args.virtual_roll_deg, "symmetry_flips": args.symmetry_flips,
+             "flip_axes": args.flip_axes}
     return {k: v for k, v in names.items() if v is not None}
 
 

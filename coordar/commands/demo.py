@@ -299,7 +299,7 @@ def _selection_report(estimate, error, T_gt, points, record, selector: str) -> d
 
 def _hypothesis_label(h: dict) -> str:
     """``3`` for reference 3's own hypothesis, ``3v2`` its 2nd virtual view, ``3f1`` flipped
-    about the 1st principal axis (``3v2f1`` both)."""
+    about the 1st flip axis (``3v2f1`` both)."""
     return (f"{h['reference_index']}" + (f"v{h['view']}" if h.get("view") else "")
             + (f"f{h['flip']}" if h.get("flip") else ""))
 
@@ -329,6 +329,10 @@ def _grasp_line(grasp: dict) -> str:
     return f"grasp failed: {grasp['failure']}" + (" (picked)" if grasp["picked"] else "")
 
 
+#: How many of the best-scored hypotheses the report line names (report.json keeps them all).
+SHOWN_HYPOTHESES = 5
+
+
 def _print_report(r: dict) -> None:
     pose, sel, g = r["pose"], r["selection"], r["grasp"]
     print("\nResult")
@@ -339,8 +343,12 @@ def _print_report(r: dict) -> None:
         print(f"  pose:      rotation error {pose['rot_err_deg']:.1f} deg, translation error "
               f"{pose['trans_err_mm']:.1f} mm, ADD {pose['add_over_diameter']:.3f} d "
               f"({1e3 * pose['add_m']:.1f} mm) -> {verdict} at 0.1 d")
-        scores = ", ".join(f"{_hypothesis_label(h)}: {h['score']:.3f}" for h in sel["hypotheses"])
-        print(f"  selection: reference {sel['reference_index']} of {r['refs']} ({sel['selector']} scores "
+        # the hypotheses run to a hundred with the flips: the best few say what was chosen
+        ranked = sorted(sel["hypotheses"], key=lambda h: -h["score"])
+        scores = ", ".join(f"{_hypothesis_label(h)}: {h['score']:.3f}"
+                           for h in ranked[:SHOWN_HYPOTHESES])
+        print(f"  selection: reference {sel['reference_index']} of {r['refs']} ({sel['selector']}, "
+              f"best {min(SHOWN_HYPOTHESES, len(ranked))} of {len(ranked)} hypotheses: "
               f"{scores}); confidence {sel['confidence']:.2f}; the best in hindsight was "
               f"reference {sel['oracle_reference_index']}")
     print(f"  grasp:     {_grasp_line(g)}")

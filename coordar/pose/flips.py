@@ -8,14 +8,22 @@ rotation error of 98-180 degrees). The half-turned pose, polished by ICP, puts t
 geometry in the same place with the other side facing the camera, and the colour-aware selector
 (``coordar.selection``) tells the two apart by where the texture lands.
 
-The axes are the principal axes of the references' fused surface in the object frame, through
-its centroid: only the references are known, never a model of the object.
+The axes go through the centroid of the references' fused surface in the object frame and are
+laid out in its principal frame: only the references are known, never a model of the object.
+``principal`` turns about the three principal axes alone. ``cube`` adds ten more directions of
+that frame, the diagonals of a cube whose faces face the principal axes (six through its edges,
+four through its corners): one reference shows one side of the object, so the principal axes of
+what it saw are often not the object's own (development sets, single-reference misses: the
+error's half-turn axis was 16-26 degrees from every one of them on five objects, and within
+1-12 degrees of a principal axis of the full model). Every axis lies within 27.6 degrees of
+one of the 13 directions (within 55 of one of the 3), close enough for ICP to finish the turn.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from coordar.errors import InputError
 from coordar.geometry.transforms import (
     axis_angle_to_matrix, invert, make_transform, rotation_angle,
 )
@@ -23,22 +31,43 @@ from coordar.pose.icp import icp_refine, surface_normals
 from coordar.validation import check_points, check_transform
 
 
-def principal_flips(points_obj: np.ndarray) -> np.ndarray:
-    """The three half turns about the principal axes of a point cloud, through its centroid.
+def _unit_rows(rows) -> np.ndarray:
+    rows = np.asarray(rows, np.float64)
+    return rows / np.linalg.norm(rows, axis=1, keepdims=True)
+
+
+#: Half-turn directions in the principal frame (x, y, z = the principal axes by ascending
+#: variance), one (K, 3) array of unit rows per name of ``EstimatorConfig.flip_axes``; both sets
+#: begin with the three principal axes.
+FLIP_AXES = {
+    "principal": np.eye(3),
+    "cube": _unit_rows([(1, 0, 0), (0, 1, 0), (0, 0, 1),
+                        (1, 1, 0), (1, -1, 0), (1, 0, 1), (1, 0, -1), (0, 1, 1), (0, 1, -1),
+                        (1, 1, 1), (1, 1, -1), (1, -1, 1), (-1, 1, 1)]),
+}
+
+
+def principal_flips(points_obj: np.ndarray, axes: str = "principal") -> np.ndarray:
+    """Half turns about axes laid out in a point cloud's principal frame, through its centroid.
 
     Args:
         points_obj: (N, 3) points in the object frame (metres), N >= 3.
+        axes: a name of :data:`FLIP_AXES`: ``principal`` (the three principal axes) or
+            ``cube`` (those and the ten diagonals of a cube aligned with them).
 
     Returns:
-        (3, 4, 4) transforms ``T_obj_obj'``, one per principal axis (ascending variance):
-        ``p -> R (p - c) + c`` with ``R`` the half turn about the axis and ``c`` the centroid.
+        (K, 4, 4) transforms ``T_obj_obj'``, one per axis, the principal axes first (ascending
+        variance): ``p -> R (p - c) + c`` with ``R`` the half turn about the axis and ``c``
+        the centroid. K is 3 for ``principal``, 13 for ``cube``.
     """
+    if axes not in FLIP_AXES:
+        raise InputError(f"axes: unknown {axes!r}, choose one of {tuple(FLIP_AXES)}")
     points_obj = check_points(points_obj, "points_obj", min_count=3)
     center = points_obj.mean(axis=0)
-    _, axes = np.linalg.eigh(np.cov((points_obj - center).T))  # columns, ascending variance
+    _, frame = np.linalg.eigh(np.cov((points_obj - center).T))  # columns, ascending variance
     flips = []
-    for k in range(3):
-        R = axis_angle_to_matrix(axes[:, k], np.pi)
+    for direction in FLIP_AXES[axes]:
+        R = axis_angle_to_matrix(frame @ direction, np.pi)
         flips.append(make_transform(R, center - R @ center))
     return np.stack(flips)
 
@@ -46,7 +75,7 @@ def principal_flips(points_obj: np.ndarray) -> np.ndarray:
 def flipped_poses(T_cam_obj: np.ndarray, points_obj: np.ndarray, query_points_cam: np.ndarray,
                   diameter: float, normals_obj: np.ndarray | None = None,
                   flips: np.ndarray | None = None) -> list[np.ndarray]:
-    """``T_cam_obj`` turned about each principal axis of ``points_obj``, each refined by ICP.
+    """``T_cam_obj`` turned about each axis of ``flips``, each refined by ICP.
 
     Args:
         T_cam_obj: 4x4 pose hypothesis of the object in the query camera.
@@ -55,12 +84,13 @@ def flipped_poses(T_cam_obj: np.ndarray, points_obj: np.ndarray, query_points_ca
         diameter: object diameter (metres), scales the ICP correspondence distance.
         normals_obj: (N, 3) normals of ``points_obj`` (``coordar.pose.icp.surface_normals``)
             when the caller has them; None estimates them once here.
-        flips: the (3, 4, 4) :func:`principal_flips` of ``points_obj`` when the caller has them
-            (they depend on the cloud alone); None computes them here.
+        flips: (K, 4, 4) half turns, e.g. :func:`principal_flips` of ``points_obj`` (they
+            depend on the cloud alone, so callers compute them once); None takes the three
+            principal ones.
 
     Returns:
-        Three 4x4 poses ``T_cam_obj``: ``T_cam_obj @ flip`` for each of
-        :func:`principal_flips`, then point-to-plane ICP of the query points onto ``points_obj``.
+        K 4x4 poses ``T_cam_obj``: ``T_cam_obj @ flip`` for each flip, then point-to-plane ICP
+        of the query points onto ``points_obj``.
     """
     T_cam_obj = check_transform(T_cam_obj, "T_cam_obj")
     if normals_obj is None:

@@ -121,6 +121,7 @@ def test_demo_unknown_object(tmp_path, capsys):
      "expected an integer >= 0"),
     (["track", "--virtual-roll-deg", "180"], "expected an angle in [0, 180) degrees, got 180"),
     (["demo", "--virtual-roll-deg", "quarter"], "expected an angle in degrees"),
+    (["demo", "--flip-axes", "icosahedron"], "invalid choice: 'icosahedron'"),
 ])
 def test_commands_refuse_bad_counts(argv, message, capsys):
     with pytest.raises(SystemExit) as exc:
@@ -142,6 +143,8 @@ def test_estimator_flags_map_onto_config_overrides():
         "steps": 4, "virtual_views": 0, "symmetry_flips": False}
     assert estimator_overrides(parser.parse_args(["--virtual-roll-deg", "0"])) == {
         "virtual_roll_deg": 0.0}
+    assert estimator_overrides(parser.parse_args(["--flip-axes", "principal"])) == {
+        "flip_axes": "principal"}
 
 
 def test_estimate_command_writes_the_pose_and_flags_a_doubtful_one(tiny_checkpoint, tmp_path,

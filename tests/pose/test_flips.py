@@ -5,12 +5,12 @@ import open3d as o3d
 import pytest
 
 from coordar.errors import InputError
-from coordar.estimator import PoseEstimator
+from coordar.estimator import EstimatorConfig, PoseEstimator
 from coordar.geometry.transforms import (
     axis_angle_to_matrix, make_transform, rotation_angle, transform_points,
 )
 from coordar.oracles import GroundTruthRocNet
-from coordar.pose.flips import distinct_poses, flipped_poses, principal_flips
+from coordar.pose.flips import FLIP_AXES, distinct_poses, flipped_poses, principal_flips
 from tests.synthetic import camera_pose_on_sphere, render_view
 
 SIZE = np.array([0.12, 0.06, 0.035])  # a box: symmetric under a half turn about each axis
@@ -47,9 +47,56 @@ def test_principal_flips_are_half_turns_about_the_axes_through_the_centroid():
         assert np.all(np.abs(moved) <= 0.5 * SIZE + 1e-9)
 
 
-def test_principal_flips_refuses_too_few_points():
+def test_cube_flips_add_the_ten_diagonals_of_the_principal_frame():
+    points = box_points()
+    principal, cube = principal_flips(points), principal_flips(points, "cube")
+    assert cube.shape == (13, 4, 4)
+    assert np.allclose(cube[:3], principal)  # the principal axes come first
+    center = points.mean(axis=0)
+    short, middle, long = np.eye(3)[[2, 1, 0]]  # the principal axes, ascending variance
+    expected = [short + middle, short - middle, short + long, short - long, middle + long,
+                middle - long, short + middle + long, short + middle - long,
+                short - middle + long, -short + middle + long]
+    # the eigenvectors' signs are arbitrary, so the diagonals come in some order: match them
+    unmatched = list(cube[3:])
+    for axis in expected:
+        axis = axis / np.linalg.norm(axis)
+        k = next(k for k, flip in enumerate(unmatched)
+                 if np.allclose(flip[:3, :3] @ axis, axis, atol=1e-9))
+        flip = unmatched.pop(k)
+        assert np.isclose(np.degrees(rotation_angle(flip[:3, :3])), 180.0, atol=1e-6)
+        assert np.allclose(transform_points(flip, center[None])[0], center, atol=1e-12)
+    assert not unmatched
+    # 13 distinct axes, none a duplicate of another up to sign
+    directions = FLIP_AXES["cube"]
+    assert np.allclose(np.linalg.norm(directions, axis=1), 1.0)
+    cosines = np.abs(directions @ directions.T) - np.eye(13)
+    assert cosines.max() < 0.82  # the closest pairs are 35 degrees apart
+
+
+def test_principal_flips_refuses_too_few_points_and_unknown_axes():
     with pytest.raises(InputError, match="points_obj"):
         principal_flips(np.zeros((2, 3)))
+    with pytest.raises(InputError, match="axes"):
+        principal_flips(box_points(), "icosahedron")
+    with pytest.raises(InputError, match="flip_axes"):
+        EstimatorConfig(flip_axes="icosahedron")
+
+
+def test_only_the_cube_axes_undo_a_half_turn_about_a_diagonal():
+    points = box_points()
+    T_cam_obj = make_transform(axis_angle_to_matrix(np.array([0.2, 1.0, 0.3]), 0.7),
+                               [0.02, -0.01, 0.5])
+    query = transform_points(T_cam_obj, box_points(200, seed=1))
+    cube = principal_flips(points, "cube")
+    wrong = T_cam_obj @ cube[5]  # turned about the diagonal between the short and long axes
+    diameter = float(np.linalg.norm(SIZE))
+    best_principal = min(np.degrees(rotation_angle(T, T_cam_obj))
+                         for T in flipped_poses(wrong, points, query, diameter))
+    assert best_principal > 20.0
+    poses = flipped_poses(wrong, points, query, diameter, flips=cube)
+    errors = [np.degrees(rotation_angle(T, T_cam_obj)) for T in poses]
+    assert len(poses) == 13 and min(errors) < 1.0 and errors.index(min(errors)) == 5
 
 
 def test_flipped_poses_recover_the_pose_a_half_turn_away():
@@ -94,8 +141,10 @@ def test_estimator_turns_a_flipped_prediction_the_right_way_round(axis):
     flipped = est.estimate(query, reference)
     assert np.degrees(rotation_angle(flipped.T_cam_obj, T_gt)) < 3.0
     assert np.linalg.norm(flipped.T_cam_obj[:3, 3] - T_gt[:3, 3]) < 3e-3
-    assert len(flipped.hypotheses) == 4 and sorted(h.flip for h in flipped.hypotheses) == [
-        0, 1, 2, 3]
+    assert sorted(h.flip for h in flipped.hypotheses) == list(range(14))  # 13 cube axes
+    principal = est.with_config(flip_axes="principal").estimate(query, reference)
+    assert sorted(h.flip for h in principal.hypotheses) == [0, 1, 2, 3]
+    assert np.degrees(rotation_angle(principal.T_cam_obj, T_gt)) < 3.0
     best = max(flipped.hypotheses, key=lambda h: h.score)
     assert best.flip != 0 and np.allclose(best.T_cam_obj, flipped.T_cam_obj)
 
