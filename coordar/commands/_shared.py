@@ -55,7 +55,9 @@ def add_estimator_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-symmetry-flips", dest="symmetry_flips", action="store_false",
                         default=None,
                         help="do not add the half-turned hypotheses (faster, less accurate)")
-    parser.add_argument("--flip-axes", choices=("cube", "principal"), default=None,
+    from coordar.pose.flips import FLIP_AXES
+
+    parser.add_argument("--flip-axes", choices=tuple(FLIP_AXES), default=None,
                         help="axes of the half turns (default: the estimator's, cube: 13 axes; "
                              "principal: the 3 principal axes, faster)")
 

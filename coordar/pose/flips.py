@@ -11,9 +11,9 @@ geometry in the same place with the other side facing the camera, and the colour
 The axes go through the centroid of the references' fused surface in the object frame and are
 laid out in its principal frame: only the references are known, never a model of the object.
 ``principal`` turns about the three principal axes alone. ``cube`` adds ten more directions of
-that frame, the diagonals of a cube whose faces face the principal axes (six through its edges,
+that frame, the diagonals of a cube aligned with the principal axes (six through its edges,
 four through its corners): one reference shows one side of the object, so the principal axes of
-what it saw are often not the object's own (development sets, single-reference misses: the
+what it saw can be far from the object's own (development sets, single-reference misses: the
 error's half-turn axis was 16-26 degrees from every one of them on five objects, and within
 1-12 degrees of a principal axis of the full model). Every axis lies within 27.6 degrees of
 one of the 13 directions (within 55 of one of the 3), close enough for ICP to finish the turn.
