@@ -386,12 +386,14 @@ def run(args: argparse.Namespace) -> int:
     import json
     import os
     import time
+    from dataclasses import asdict
 
     from tqdm import tqdm
 
     from coordar.bench.report import latest_records, write_report
     from coordar.bench.runner import CaseEvaluator, run_cases
     from coordar.errors import CoordARError
+    from coordar.estimator import EstimatorConfig
     from sim_scenes.objects import library
 
     t_start = time.perf_counter()
@@ -419,6 +421,9 @@ def run(args: argparse.Namespace) -> int:
         "methods": args.methods, "steps": args.steps,
         "checkpoint": None if args.checkpoint is None else os.path.abspath(args.checkpoint),
         "ablations": {n: os.path.abspath(p) for n, p in args.ablation},
+        # the settings the CoordAR methods start from (each turns off what it does not use), so
+        # that runs of different estimator defaults can be told apart and are not resumed
+        "estimator": asdict(EstimatorConfig(seed=args.seed)),
         "cases_hash": _hash(options), "case_options": options,
         "rotation_bins_deg": ["0-30", "30-60", "60-90", "90-180"],
         "rotation_of": "the single reference (case.single_ref_index)",

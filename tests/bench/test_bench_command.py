@@ -28,6 +28,10 @@ def test_results_json_is_well_formed_with_every_key(clean_run):
     out, _ = clean_run
     data = json.loads((out / "results.json").read_text())
     assert data["config"]["pairs"] == 2 and data["config"]["refs"] == 2
+    # the estimator's defaults are recorded, with the run's seed
+    estimator = data["config"]["estimator"]
+    assert estimator["seed"] == 3 and estimator["flip_axes"] == "cube"
+    assert estimator["selector"] == "fused+color" and estimator["ransac"]["iterations"] == 256
     rows = data["rows"]
     got = {(r["method"], r["refs"], r["selector"]) for r in rows}
     selectors = ("miou", "fused", "fused+color", "confidence", "miou+confidence", "oracle")
