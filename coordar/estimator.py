@@ -19,7 +19,9 @@ import numpy as np
 from coordar.errors import EstimationError, InputError
 from coordar.geometry.roc import RocFrame, estimate_diameter
 from coordar.geometry.transforms import transform_points
-from coordar.pose.flips import FLIP_AXES, distinct_poses, flipped_poses, principal_flips
+from coordar.pose.flips import (
+    check_flip_axes, distinct_poses, flipped_poses, principal_flips,
+)
 from coordar.pose.icp import surface_normals
 from coordar.pose.ransac import RansacConfig
 from coordar.pose.roc_solver import RocSolution, refine_solution_icp, solve_pose_from_roc
@@ -91,9 +93,7 @@ class EstimatorConfig:
     flip_axes: str = "cube"
 
     def __post_init__(self) -> None:
-        if self.flip_axes not in FLIP_AXES:
-            raise InputError(f"flip_axes: unknown {self.flip_axes!r}, choose one of "
-                             f"{tuple(FLIP_AXES)}")
+        check_flip_axes(self.flip_axes, "flip_axes")
 
 
 @dataclass

@@ -47,6 +47,13 @@ FLIP_AXES = {
 }
 
 
+def check_flip_axes(axes: str, name: str = "axes") -> str:
+    """``axes`` if it names a set of :data:`FLIP_AXES`, else InputError naming ``name``."""
+    if axes not in FLIP_AXES:
+        raise InputError(f"{name}: unknown {axes!r}, choose one of {tuple(FLIP_AXES)}")
+    return axes
+
+
 def principal_flips(points_obj: np.ndarray, axes: str = "principal") -> np.ndarray:
     """Half turns about axes laid out in a point cloud's principal frame, through its centroid.
 
@@ -60,8 +67,7 @@ def principal_flips(points_obj: np.ndarray, axes: str = "principal") -> np.ndarr
         variance): ``p -> R (p - c) + c`` with ``R`` the half turn about the axis and ``c``
         the centroid. K is 3 for ``principal``, 13 for ``cube``.
     """
-    if axes not in FLIP_AXES:
-        raise InputError(f"axes: unknown {axes!r}, choose one of {tuple(FLIP_AXES)}")
+    check_flip_axes(axes)
     points_obj = check_points(points_obj, "points_obj", min_count=3)
     center = points_obj.mean(axis=0)
     _, frame = np.linalg.eigh(np.cov((points_obj - center).T))  # columns, ascending variance
