@@ -227,10 +227,10 @@ class PoseEstimator:
         normals = surface_normals(cloud_obj, diameter)
         chosen = [hypotheses[i] for i in
                   distinct_poses([h.T_cam_obj for h in hypotheses], diameter)]
-        return [replace(h, T_cam_obj=T, flip=k, score=float("nan"))
-                for h in chosen
-                for k, T in enumerate(
-                    flipped_poses(h.T_cam_obj, cloud_obj, points, diameter, normals, flips), 1)]
+        poses = flipped_poses(np.array([h.T_cam_obj for h in chosen]), cloud_obj, points,
+                              diameter, normals, flips)
+        return [replace(h, T_cam_obj=poses[i * len(flips) + k], flip=k + 1, score=float("nan"))
+                for i, h in enumerate(chosen) for k in range(len(flips))]
 
     # --- step 5: several references -------------------------------------------------------
     def estimate(self, query: RGBDView, references: RGBDView | list[RGBDView],

@@ -27,7 +27,7 @@ from coordar.errors import InputError
 from coordar.geometry.transforms import (
     axis_angle_to_matrix, invert, make_transform, rotation_angle,
 )
-from coordar.pose.icp import icp_refine, surface_normals
+from coordar.pose.icp import icp_refine_batch, surface_normals
 from coordar.validation import check_points, check_transform
 
 
@@ -45,6 +45,12 @@ FLIP_AXES = {
                         (1, 1, 0), (1, -1, 0), (1, 0, 1), (1, 0, -1), (0, 1, 1), (0, 1, -1),
                         (1, 1, 1), (1, 1, -1), (1, -1, 1), (-1, 1, 1)]),
 }
+
+
+#: Gauss-Newton steps of the flips' ICP. From a half-turned start the pose still moves after 30
+#: (the 30 of the single-pose ICP); 50 kept every development-set figure and raised the pool's
+#: oracle (session 10).
+FLIP_ICP_ITERATIONS = 50
 
 
 def check_flip_axes(axes: str, name: str = "axes") -> str:
@@ -84,7 +90,7 @@ def flipped_poses(T_cam_obj: np.ndarray, points_obj: np.ndarray, query_points_ca
     """``T_cam_obj`` turned about each axis of ``flips``, each refined by ICP.
 
     Args:
-        T_cam_obj: 4x4 pose hypothesis of the object in the query camera.
+        T_cam_obj: 4x4 pose hypothesis of the object in the query camera, or (P, 4, 4) several.
         points_obj: (N, 3) the references' surface in the object frame (metres).
         query_points_cam: (M, 3) the query's back-projected object points (metres).
         diameter: object diameter (metres), scales the ICP correspondence distance.
@@ -95,18 +101,19 @@ def flipped_poses(T_cam_obj: np.ndarray, points_obj: np.ndarray, query_points_ca
             principal ones.
 
     Returns:
-        K 4x4 poses ``T_cam_obj``: ``T_cam_obj @ flip`` for each flip, then point-to-plane ICP
-        of the query points onto ``points_obj``.
+        K 4x4 poses ``T_cam_obj @ flip`` for each flip (P * K, pose-major, for P poses), each
+        refined by point-to-plane ICP of the query points onto ``points_obj``, all starts in one
+        :func:`~coordar.pose.icp.icp_refine_batch` of :data:`FLIP_ICP_ITERATIONS` steps.
     """
-    T_cam_obj = check_transform(T_cam_obj, "T_cam_obj")
+    poses = np.asarray(T_cam_obj, np.float64)
+    poses = [check_transform(T, "T_cam_obj") for T in (poses[None] if poses.ndim == 2 else poses)]
     if normals_obj is None:
         normals_obj = surface_normals(points_obj, diameter)
-    out = []
-    for flip in principal_flips(points_obj) if flips is None else flips:
-        T_obj_cam, _, _ = icp_refine(query_points_cam, points_obj, invert(T_cam_obj @ flip),
-                                     diameter, dst_normals=normals_obj)
-        out.append(invert(T_obj_cam))
-    return out
+    flips = principal_flips(points_obj) if flips is None else flips
+    starts = np.array([invert(T @ flip) for T in poses for flip in flips])  # T_obj_cam
+    refined = icp_refine_batch(query_points_cam, points_obj, normals_obj, starts, diameter,
+                               iterations=FLIP_ICP_ITERATIONS)
+    return [invert(T_obj_cam) for T_obj_cam in refined]
 
 
 def distinct_poses(poses: list[np.ndarray], diameter: float, min_angle_deg: float = 5.0,

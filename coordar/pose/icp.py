@@ -1,4 +1,10 @@
-"""Point-to-plane ICP refinement through Open3D."""
+"""Point-to-plane ICP: one pose through Open3D, or many poses of one cloud at once in NumPy.
+
+:func:`icp_refine` refines one pose (the ICP gate after RANSAC). :func:`icp_refine_batch`
+refines many starting poses of the same two clouds together (the symmetry flips: about 80
+starts per query), looking correspondences up in a shared :class:`NearestPointGrid` instead of
+searching a KD-tree per pose and iteration.
+"""
 
 from __future__ import annotations
 
@@ -63,3 +69,115 @@ def icp_refine(src: np.ndarray, dst: np.ndarray, T_dst_src_init: np.ndarray, dia
         o3d.pipelines.registration.ICPConvergenceCriteria(max_iteration=iterations),
     )
     return np.asarray(result.transformation).copy(), float(result.fitness), float(result.inlier_rmse)
+
+
+class NearestPointGrid:
+    """The nearest point of a fixed cloud for any query point, looked up in a voxel grid.
+
+    Every cell of a grid over the cloud's bounds (plus ``margin_m``) stores the index of the
+    cloud point nearest to its centre, so a lookup is one array index per query point, and many
+    poses can share one table: what makes :func:`icp_refine_batch` cheap. The point found is
+    the one nearest the cell's centre, at most one cell diagonal farther from the query point
+    than its true nearest; points outside the grid find none.
+
+    Args:
+        points: (M, 3) the cloud, metres. cell_m: cell side, metres. margin_m: how far beyond
+            the cloud's bounds the grid reaches (the ICP's correspondence distance).
+    """
+
+    def __init__(self, points: np.ndarray, cell_m: float, margin_m: float):
+        from scipy.spatial import cKDTree
+
+        self.points = check_points(points, "points", min_count=1)
+        self.cell_m = check_positive(cell_m, "cell_m")
+        self.origin = self.points.min(axis=0) - margin_m
+        self.shape = np.ceil((self.points.max(axis=0) + margin_m - self.origin)
+                             / self.cell_m).astype(np.int64) + 1
+        axes = [self.origin[i] + self.cell_m * (np.arange(self.shape[i]) + 0.5) for i in range(3)]
+        centres = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+        self.nearest = cKDTree(self.points).query(centres, workers=-1)[1].astype(np.int32)
+
+    def lookup(self, query: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Nearest cloud point of each query point (..., 3) metres.
+
+        Returns:
+            index: (...) int index into the cloud (0 where outside). inside: (...) bool.
+        """
+        cell = np.floor((query - self.origin) / self.cell_m).astype(np.int64)
+        inside = np.all((cell >= 0) & (cell < self.shape), axis=-1)
+        cell = np.where(inside[..., None], cell, 0)
+        flat = (cell[..., 0] * self.shape[1] + cell[..., 1]) * self.shape[2] + cell[..., 2]
+        return np.where(inside, self.nearest[flat], 0), inside
+
+
+def _small_motion(x: np.ndarray) -> np.ndarray:
+    """(B, 4, 4) rigid transforms of (B, 6) Gauss-Newton updates ``(rx, ry, rz, tx, ty, tz)``:
+    the rotation by the axis-angle ``(rx, ry, rz)`` (Rodrigues, exact), then the translation."""
+    B = len(x)
+    angle = np.linalg.norm(x[:, :3], axis=1)
+    axis = x[:, :3] / np.maximum(angle, 1e-12)[:, None]
+    Kx = np.zeros((B, 3, 3))
+    Kx[:, 0, 1], Kx[:, 0, 2], Kx[:, 1, 2] = -axis[:, 2], axis[:, 1], -axis[:, 0]
+    Kx -= Kx.transpose(0, 2, 1)
+    s, c = np.sin(angle)[:, None, None], np.cos(angle)[:, None, None]
+    T = np.tile(np.eye(4), (B, 1, 1))
+    T[:, :3, :3] += s * Kx + (1 - c) * Kx @ Kx
+    T[:, :3, 3] = x[:, 3:]
+    return T
+
+
+def icp_refine_batch(src: np.ndarray, dst: np.ndarray, dst_normals: np.ndarray,
+                     T_dst_src_inits: np.ndarray, diameter: float,
+                     max_distance_fraction: float = 0.05, iterations: int = 30,
+                     grid: NearestPointGrid | None = None, cell_fraction: float = 0.02,
+                     tolerance: float = 1e-6
+                     ) -> np.ndarray:
+    """Point-to-plane ICP of one cloud ``src`` onto ``dst`` from many starting poses at once.
+
+    The same objective as :func:`icp_refine` (Gauss-Newton on the point-to-plane distances of
+    the correspondences closer than ``max_distance_fraction`` x ``diameter``), every start in
+    one array, with the correspondences looked up in a :class:`NearestPointGrid` of ``dst``
+    (cells of ``cell_fraction`` x ``diameter``) instead of a KD-tree search per pose. A start
+    stops once its update is below ``tolerance`` (radians and metres); one with fewer than six
+    correspondences does not move.
+
+    Args:
+        src: (N, 3) source points, metres. dst: (M, 3) target points, metres.
+        dst_normals: (M, 3) unit normals of ``dst`` (:func:`surface_normals`).
+        T_dst_src_inits: (B, 4, 4) starting transforms.
+        diameter: object diameter, metres. iterations: Gauss-Newton steps at most.
+        grid: a :class:`NearestPointGrid` of ``dst`` when the caller has one.
+
+    Returns:
+        (B, 4, 4) refined ``T_dst_src``.
+    """
+    src = check_points(src, "src", min_count=3)
+    dst = check_points(dst, "dst", min_count=3)
+    if np.shape(dst_normals) != dst.shape:
+        raise InputError(f"dst_normals: expected shape {dst.shape}, got {np.shape(dst_normals)}")
+    T = np.array([check_transform(T, "T_dst_src_inits") for T in np.asarray(T_dst_src_inits)])
+    if T.ndim != 3:
+        raise InputError(f"T_dst_src_inits: expected (B, 4, 4), got {np.shape(T_dst_src_inits)}")
+    max_distance = max_distance_fraction * check_positive(diameter, "diameter")
+    if grid is None:
+        grid = NearestPointGrid(dst, cell_fraction * diameter, max_distance)
+    normals = np.asarray(dst_normals, np.float64)
+    active = np.ones(len(T), bool)
+    for _ in range(int(iterations)):
+        idx = np.nonzero(active)[0]
+        if len(idx) == 0:
+            break
+        R, t = T[idx, :3, :3], T[idx, None, :3, 3]
+        moved = src @ R.transpose(0, 2, 1) + t                                    # (b, N, 3)
+        nearest, inside = grid.lookup(moved)
+        offset, n = moved - dst[nearest], normals[nearest]
+        use = inside & (np.einsum("bni,bni->bn", offset, offset) < max_distance ** 2)  # (b, N)
+        residual = np.einsum("bni,bni->bn", offset, n) * use
+        A = np.concatenate([np.cross(moved, n), n], axis=-1) * use[..., None]        # (b, N, 6)
+        At = A.transpose(0, 2, 1)
+        H = At @ A + 1e-9 * np.eye(6)
+        x = -np.linalg.solve(H, At @ residual[..., None])[..., 0]
+        x[use.sum(axis=1) < 6] = 0.0  # too few correspondences to move
+        T[idx] = _small_motion(x) @ T[idx]
+        active[idx[np.abs(x).max(axis=1) < tolerance]] = False
+    return T

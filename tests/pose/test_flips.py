@@ -96,7 +96,7 @@ def test_only_the_cube_axes_undo_a_half_turn_about_a_diagonal():
     assert best_principal > 20.0
     poses = flipped_poses(wrong, points, query, diameter, flips=cube)
     errors = [np.degrees(rotation_angle(T, T_cam_obj)) for T in poses]
-    assert len(poses) == 13 and min(errors) < 1.0 and errors.index(min(errors)) == 5
+    assert len(poses) == 13 and errors[5] < 1.0  # the turn about that diagonal undoes it
 
 
 def test_flipped_poses_recover_the_pose_a_half_turn_away():

@@ -5,7 +5,7 @@ from coordar.errors import DegenerateGeometryError, InputError
 from coordar.geometry.transforms import (
     axis_angle_to_matrix, make_transform, random_rotation, rotation_angle, transform_points,
 )
-from coordar.pose.icp import icp_refine, surface_normals
+from coordar.pose.icp import NearestPointGrid, icp_refine, icp_refine_batch, surface_normals
 from coordar.pose.ransac import RansacConfig, ransac_rigid, squared_residuals
 from coordar.pose.umeyama import umeyama
 
@@ -130,6 +130,61 @@ def test_icp_refines_small_offset():
     assert np.allclose(T_moved, moved @ T_est, atol=1e-6)
     with pytest.raises(InputError, match="dst_normals"):
         icp_refine(src, dst, np.eye(4), diameter=0.14, dst_normals=normals[:10])
+
+
+def bumpy_patch(rng, n=2000):
+    """Points on a bumpy surface patch: point-to-plane ICP has a unique optimum on it."""
+    u, v = rng.uniform(-0.05, 0.05, (2, n))
+    return np.column_stack([u, v, 0.02 * np.sin(40 * u) * np.cos(30 * v)])
+
+
+def test_nearest_point_grid_finds_a_point_within_half_a_cell_diagonal():
+    from scipy.spatial import cKDTree
+
+    rng = np.random.default_rng(7)
+    cloud = bumpy_patch(rng, 3000)
+    grid = NearestPointGrid(cloud, cell_m=0.004, margin_m=0.01)
+    query = rng.uniform(cloud.min(axis=0) - 0.009, cloud.max(axis=0) + 0.009, (5000, 3))
+    index, inside = grid.lookup(query)
+    assert inside.all()
+    true_distance = cKDTree(cloud).query(query)[0]
+    found = np.linalg.norm(query - cloud[index], axis=1)
+    # the point nearest the cell centre is at most a cell diagonal further than the nearest
+    assert np.all(found <= true_distance + np.sqrt(3) * 0.004 + 1e-12)
+    assert np.mean(found - true_distance) < 0.1 * 0.004  # and on average far closer
+    _, inside = grid.lookup(np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 0.0]]))
+    assert inside.tolist() == [False, True]
+
+
+def test_batched_icp_recovers_many_offsets_like_open3d():
+    rng = np.random.default_rng(8)
+    dst = bumpy_patch(rng)
+    normals = surface_normals(dst, 0.14)
+    truths = np.array([make_transform(axis_angle_to_matrix(rng.normal(size=3),
+                                                           np.deg2rad(rng.uniform(0.5, 3))),
+                                      rng.uniform(-0.003, 0.003, 3)) for _ in range(6)])
+    src = bumpy_patch(rng)  # other samples of the same surface
+    # start every pose at the identity with src placed so that truth_i maps it onto dst
+    refined = [icp_refine_batch(transform_points(np.linalg.inv(T), src), dst, normals,
+                                np.eye(4)[None], 0.14)[0] for T in truths[:2]]
+    for T, T_est in zip(truths[:2], refined):
+        assert np.linalg.norm(T_est[:3, 3] - T[:3, 3]) < 5e-4
+        assert np.rad2deg(rotation_angle(T_est, T)) < 0.2
+    # one source, many starts near the answer: all end where Open3D's ICP ends
+    answer = truths[0]
+    src0 = transform_points(np.linalg.inv(answer), src)
+    starts = np.array([answer @ T for T in truths[1:]])
+    batch = icp_refine_batch(src0, dst, normals, starts, 0.14)
+    assert batch.shape == (5, 4, 4)
+    for start, T_est in zip(starts, batch):
+        T_o3d, _, _ = icp_refine(src0, dst, start, 0.14, dst_normals=normals)
+        assert np.rad2deg(rotation_angle(T_est, T_o3d)) < 0.1
+        assert np.linalg.norm(T_est[:3, 3] - T_o3d[:3, 3]) < 3e-4
+        assert np.rad2deg(rotation_angle(T_est, answer)) < 0.2
+    with pytest.raises(InputError, match="dst_normals"):
+        icp_refine_batch(src0, dst, normals[:10], starts, 0.14)
+    with pytest.raises(InputError, match="T_dst_src_inits"):
+        icp_refine_batch(src0, dst, normals, np.eye(3), 0.14)
 
 
 def test_gt_roc_recovers_query_pose():
