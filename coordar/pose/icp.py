@@ -83,16 +83,23 @@ class NearestPointGrid:
     Args:
         points: (M, 3) the cloud, metres. cell_m: cell side, metres. margin_m: how far beyond
             the cloud's bounds the grid reaches (the ICP's correspondence distance).
+        max_cells: a cloud so spread out (stray points far from the object) that the grid would
+            need more cells than this gets coarser cells instead (``cell_m`` then reads the
+            side used), so memory stays bounded.
     """
 
-    def __init__(self, points: np.ndarray, cell_m: float, margin_m: float):
+    def __init__(self, points: np.ndarray, cell_m: float, margin_m: float,
+                 max_cells: int = 2_000_000):
         from scipy.spatial import cKDTree
 
         self.points = check_points(points, "points", min_count=1)
         self.cell_m = check_positive(cell_m, "cell_m")
         self.origin = self.points.min(axis=0) - margin_m
-        self.shape = np.ceil((self.points.max(axis=0) + margin_m - self.origin)
-                             / self.cell_m).astype(np.int64) + 1
+        extent = self.points.max(axis=0) + margin_m - self.origin
+        self.shape = np.ceil(extent / self.cell_m).astype(np.int64) + 1
+        while np.prod(self.shape) > max_cells:
+            self.cell_m *= 1.05 * float(np.cbrt(np.prod(self.shape) / max_cells))
+            self.shape = np.ceil(extent / self.cell_m).astype(np.int64) + 1
         axes = [self.origin[i] + self.cell_m * (np.arange(self.shape[i]) + 0.5) for i in range(3)]
         centres = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
         self.nearest = cKDTree(self.points).query(centres, workers=-1)[1].astype(np.int32)
@@ -155,6 +162,8 @@ def icp_refine_batch(src: np.ndarray, dst: np.ndarray, dst_normals: np.ndarray,
     dst = check_points(dst, "dst", min_count=3)
     if np.shape(dst_normals) != dst.shape:
         raise InputError(f"dst_normals: expected shape {dst.shape}, got {np.shape(dst_normals)}")
+    if np.shape(T_dst_src_inits)[:1] == (0,):
+        return np.zeros((0, 4, 4))
     T = np.array([check_transform(T, "T_dst_src_inits") for T in np.asarray(T_dst_src_inits)])
     if T.ndim != 3:
         raise InputError(f"T_dst_src_inits: expected (B, 4, 4), got {np.shape(T_dst_src_inits)}")

@@ -154,6 +154,14 @@ def test_nearest_point_grid_finds_a_point_within_half_a_cell_diagonal():
     assert np.mean(found - true_distance) < 0.1 * 0.004  # and on average far closer
     _, inside = grid.lookup(np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 0.0]]))
     assert inside.tolist() == [False, True]
+    # a stray point a metre away coarsens the cells instead of filling the memory
+    stray = NearestPointGrid(np.vstack([cloud, [[1.0, 0.8, 0.5]]]), cell_m=0.004, margin_m=0.01,
+                             max_cells=100_000)
+    assert np.prod(stray.shape) <= 100_000 and stray.cell_m > 0.004
+    index, inside = stray.lookup(query)
+    assert inside.all()
+    found = np.linalg.norm(query - stray.points[index], axis=1)
+    assert np.all(found <= true_distance + np.sqrt(3) * stray.cell_m + 1e-12)
 
 
 def test_batched_icp_recovers_many_offsets_like_open3d():
@@ -185,6 +193,7 @@ def test_batched_icp_recovers_many_offsets_like_open3d():
         icp_refine_batch(src0, dst, normals[:10], starts, 0.14)
     with pytest.raises(InputError, match="T_dst_src_inits"):
         icp_refine_batch(src0, dst, normals, np.eye(3), 0.14)
+    assert icp_refine_batch(src0, dst, normals, np.zeros((0, 4, 4)), 0.14).shape == (0, 4, 4)
 
 
 def test_gt_roc_recovers_query_pose():
