@@ -73,7 +73,7 @@ class EstimatorConfig:
         flip_axes: the axes of those half turns, a name of ``coordar.pose.flips.FLIP_AXES``:
             ``cube`` (13: the principal axes of the references' surface and the ten diagonals
             of a cube aligned with them) or ``principal`` (those 3 alone, sessions 5-8; with
-            one reference less than half the time, 1.3 against 2.8 s in the latency bench).
+            one reference less than half the time, 1.25 against 2.6 s in the latency bench).
     """
 
     padding: float = 1.4

@@ -265,7 +265,8 @@ def surface_fit(surface_tree: cKDTree, T_cam_obj: np.ndarray, query_points_cam: 
     """
     if len(query_points_cam) == 0:
         return 0.0
-    distance, _ = surface_tree.query(transform_points(invert(T_cam_obj), query_points_cam))
+    distance, _ = surface_tree.query(transform_points(invert(T_cam_obj), query_points_cam),
+                                     workers=-1)
     return float(np.mean(distance < tol_m))
 
 

@@ -112,8 +112,7 @@ class NearestPointGrid:
         """
         cell = np.floor((query - self.origin) / self.cell_m).astype(np.int64)
         inside = np.all((cell >= 0) & (cell < self.shape), axis=-1)
-        cell = np.where(inside[..., None], cell, 0)
-        flat = (cell[..., 0] * self.shape[1] + cell[..., 1]) * self.shape[2] + cell[..., 2]
+        flat = np.ravel_multi_index(np.moveaxis(cell, -1, 0), self.shape, mode="clip")
         return np.where(inside, self.nearest[flat], 0), inside
 
 
