@@ -183,7 +183,7 @@ def icp_refine_batch(src: np.ndarray, dst: np.ndarray, dst_normals: np.ndarray,
         residual = np.einsum("bni,bni->bn", offset, n) * use
         A = np.concatenate([np.cross(moved, n), n], axis=-1) * use[..., None]        # (b, N, 6)
         At = A.transpose(0, 2, 1)
-        H = At @ A + 1e-9 * np.eye(6)
+        H = At @ A + 1e-9 * np.eye(6)  # solvable when the matches pin fewer than six axes
         x = -np.linalg.solve(H, At @ residual[..., None])[..., 0]
         x[use.sum(axis=1) < 6] = 0.0  # too few correspondences to move
         T[idx] = _small_motion(x) @ T[idx]
