@@ -60,13 +60,29 @@ def translation_distance(T_a: np.ndarray, T_b: np.ndarray) -> float:
 
 def axis_angle_to_matrix(axis: np.ndarray, angle: float) -> np.ndarray:
     """Rodrigues' formula: rotation by ``angle`` radians about the (normalised) ``axis``."""
-    axis = np.asarray(axis, dtype=np.float64).reshape(3)
-    norm = np.linalg.norm(axis)
-    if norm < 1e-12:
-        return np.eye(3)
-    x, y, z = axis / norm
-    Kx = np.array([[0, -z, y], [z, 0, -x], [-y, x, 0]])
-    return np.eye(3) + np.sin(angle) * Kx + (1 - np.cos(angle)) * (Kx @ Kx)
+    return axis_angles_to_matrices(np.asarray(axis, dtype=np.float64).reshape(1, 3),
+                                   np.array([angle], dtype=np.float64))[0]
+
+
+def axis_angles_to_matrices(axes: np.ndarray, angles: np.ndarray) -> np.ndarray:
+    """Rodrigues' formula for many rotations: (B, 3, 3), row b the rotation by ``angles[b]``
+    radians about the (normalised) ``axes[b]``; an axis of zero length gives the identity.
+
+    Args:
+        axes: (B, 3) rotation axes, any length. angles: (B,) radians.
+    """
+    axes = np.asarray(axes, dtype=np.float64).reshape(-1, 3)
+    angles = np.asarray(angles, dtype=np.float64).reshape(len(axes))
+    norm = np.linalg.norm(axes, axis=1)
+    zero = norm < 1e-12
+    x, y, z = (axes / np.where(zero, 1.0, norm)[:, None]).T
+    Kx = np.zeros((len(axes), 3, 3))
+    Kx[:, 0, 1], Kx[:, 0, 2], Kx[:, 1, 0] = -z, y, z
+    Kx[:, 1, 2], Kx[:, 2, 0], Kx[:, 2, 1] = -x, -y, x
+    R = (np.eye(3) + np.sin(angles)[:, None, None] * Kx
+         + (1 - np.cos(angles))[:, None, None] * (Kx @ Kx))
+    R[zero] = np.eye(3)
+    return R
 
 
 def random_rotation(rng: np.random.Generator) -> np.ndarray:

@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from coordar.errors import InputError
+from coordar.geometry.transforms import axis_angles_to_matrices
 from coordar.validation import check_points, check_positive, check_transform
 
 
@@ -119,15 +120,8 @@ class NearestPointGrid:
 def _small_motion(x: np.ndarray) -> np.ndarray:
     """(B, 4, 4) rigid transforms of (B, 6) Gauss-Newton updates ``(rx, ry, rz, tx, ty, tz)``:
     the rotation by the axis-angle ``(rx, ry, rz)`` (Rodrigues, exact), then the translation."""
-    B = len(x)
-    angle = np.linalg.norm(x[:, :3], axis=1)
-    axis = x[:, :3] / np.maximum(angle, 1e-12)[:, None]
-    Kx = np.zeros((B, 3, 3))
-    Kx[:, 0, 1], Kx[:, 0, 2], Kx[:, 1, 2] = -axis[:, 2], axis[:, 1], -axis[:, 0]
-    Kx -= Kx.transpose(0, 2, 1)
-    s, c = np.sin(angle)[:, None, None], np.cos(angle)[:, None, None]
-    T = np.tile(np.eye(4), (B, 1, 1))
-    T[:, :3, :3] += s * Kx + (1 - c) * Kx @ Kx
+    T = np.tile(np.eye(4), (len(x), 1, 1))
+    T[:, :3, :3] = axis_angles_to_matrices(x[:, :3], np.linalg.norm(x[:, :3], axis=1))
     T[:, :3, 3] = x[:, 3:]
     return T
 
@@ -135,9 +129,7 @@ def _small_motion(x: np.ndarray) -> np.ndarray:
 def icp_refine_batch(src: np.ndarray, dst: np.ndarray, dst_normals: np.ndarray,
                      T_dst_src_inits: np.ndarray, diameter: float,
                      max_distance_fraction: float = 0.05, iterations: int = 30,
-                     grid: NearestPointGrid | None = None, cell_fraction: float = 0.02,
-                     tolerance: float = 1e-6
-                     ) -> np.ndarray:
+                     cell_fraction: float = 0.02, tolerance: float = 1e-6) -> np.ndarray:
     """Point-to-plane ICP of one cloud ``src`` onto ``dst`` from many starting poses at once.
 
     The same objective as :func:`icp_refine` (Gauss-Newton on the point-to-plane distances of
@@ -152,7 +144,6 @@ def icp_refine_batch(src: np.ndarray, dst: np.ndarray, dst_normals: np.ndarray,
         dst_normals: (M, 3) unit normals of ``dst`` (:func:`surface_normals`).
         T_dst_src_inits: (B, 4, 4) starting transforms.
         diameter: object diameter, metres. iterations: Gauss-Newton steps at most.
-        grid: a :class:`NearestPointGrid` of ``dst`` when the caller has one.
 
     Returns:
         (B, 4, 4) refined ``T_dst_src``.
@@ -167,8 +158,7 @@ def icp_refine_batch(src: np.ndarray, dst: np.ndarray, dst_normals: np.ndarray,
     if T.ndim != 3:
         raise InputError(f"T_dst_src_inits: expected (B, 4, 4), got {np.shape(T_dst_src_inits)}")
     max_distance = max_distance_fraction * check_positive(diameter, "diameter")
-    if grid is None:
-        grid = NearestPointGrid(dst, cell_fraction * diameter, max_distance)
+    grid = NearestPointGrid(dst, cell_fraction * diameter, max_distance)
     normals = np.asarray(dst_normals, np.float64)
     active = np.ones(len(T), bool)
     for _ in range(int(iterations)):
