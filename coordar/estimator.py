@@ -28,6 +28,7 @@ from coordar.pose.roc_solver import RocSolution, refine_solution_icp, solve_pose
 from coordar.preprocess import CroppedView, zoom_in
 from coordar.selection import (
     fused_reference_cloud, fused_reference_surface, fused_scores, query_points, select,
+    selection_margin,
 )
 from coordar.types import Hypothesis, PoseEstimate, RGBDView
 
@@ -308,8 +309,12 @@ class PoseEstimator:
         # cloud rendered through it: silhouette IoU x depth agreement, in [0, 1])
         confidence = (h.score if selector == "fused"
                       else float(fused_scores([h], query, posed, cloud=cloud_obj)[0]))
+        # margin: how clearly it beats the best different answer (the oracle's scores are
+        # minus errors, not scores a margin can be read from)
+        margin = float("nan") if selector == "oracle" else selection_margin(
+            hypotheses, best, cloud_obj, estimate_diameter(query.depth, query.mask, query.K))
         return PoseEstimate(
             T_cam_obj=h.T_cam_obj, reference_index=h.reference_index,
-            confidence=float(np.clip(confidence, 0.0, 1.0)),
+            confidence=float(np.clip(confidence, 0.0, 1.0)), margin=margin,
             inlier_ratio=h.inlier_ratio, roc_map=h.roc_map, timing_ms=timing,
             hypotheses=hypotheses, skipped=skipped)

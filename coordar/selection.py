@@ -427,6 +427,52 @@ def oracle_scores(hypotheses: list[Hypothesis], T_cam_obj_gt: np.ndarray,
                                      axis=1).mean() for h in hypotheses])
 
 
+#: Another hypothesis is a different answer when its pose moves the references' points by more
+#: than this fraction of the diameter on average from where the chosen pose puts them: the
+#: ADD criterion at 0.1 d, measured on what the estimator has instead of the model.
+MARGIN_ADD_FRACTION = 0.1
+
+
+def selection_margin(hypotheses: list[Hypothesis], best: int, points_obj: np.ndarray,
+                     diameter: float, add_fraction: float = MARGIN_ADD_FRACTION) -> float:
+    """How clearly the chosen hypothesis beats every different answer, in [0, 1].
+
+    ``1 - s_alt / s_best``: ``s_best`` is the chosen hypothesis's selection score and
+    ``s_alt`` the best score among the hypotheses whose pose is a different answer (it moves
+    ``points_obj`` more than ``add_fraction`` x ``diameter`` on average from where the chosen
+    pose puts them). 1 when there is no different answer; near 0 when one explains the views
+    as well, which is how a near-symmetric object seen from a side that does not tell its way
+    round shows. Most wrong estimates are such close calls, so the estimate's confidence times
+    this margin tells right from wrong far better than the confidence alone (development sets,
+    260 cases: AUROC 0.74 -> 0.84 with one reference, 0.59 -> 0.81 with eight).
+
+    Args:
+        hypotheses: the scored hypotheses (``Hypothesis.score`` set by :func:`select` with a
+            selector whose scores are non-negative, higher better: not ``oracle``).
+        best: index of the chosen one. points_obj: (N, 3) object-frame points, metres (the
+            references' fused surface). diameter: object diameter, metres.
+    """
+    from coordar.metrics.pose_error import add
+
+    if not 0 <= best < len(hypotheses):
+        raise InputError(f"best: index {best} is outside the {len(hypotheses)} hypotheses")
+    scores = np.array([h.score for h in hypotheses], np.float64)
+    if not np.all(np.isfinite(scores)) or np.any(scores < 0):
+        raise InputError("hypotheses: the margin needs finite, non-negative selection scores "
+                         "(score them with select() first; the oracle's are not such scores)")
+    if len(points_obj) == 0 or scores[best] <= 0:
+        return 0.0
+    # a mean distance over 1,000 of the points tells 0.1 d as well as over all of them
+    points_obj = np.asarray(points_obj)[::max(1, len(points_obj) // 1000)]
+    T_best = hypotheses[best].T_cam_obj
+    different = [s for h, s in zip(hypotheses, scores)
+                 if add(h.T_cam_obj[:3, :3], h.T_cam_obj[:3, 3], T_best[:3, :3], T_best[:3, 3],
+                        points_obj) > add_fraction * diameter]
+    if not different:
+        return 1.0
+    return float(np.clip(1.0 - max(different) / scores[best], 0.0, 1.0))
+
+
 def select(hypotheses: list[Hypothesis], query: RGBDView, references: list[RGBDView],
            selector: str = "miou", ground_truth: tuple[np.ndarray, np.ndarray] | None = None,
            surface: tuple[np.ndarray, np.ndarray] | None = None) -> int:

@@ -121,6 +121,11 @@ class PoseEstimate:
             points rendered through it, silhouette IoU with the query mask x the fraction of
             overlapping pixels whose depth agrees (see ``coordar.selection.consistency_score``).
         inlier_ratio: RANSAC inlier fraction of the chosen hypothesis.
+        margin: in [0, 1], how clearly the chosen pose beats the best-scored hypothesis that
+            is a different answer (``coordar.selection.selection_margin``): near 0 when a pose
+            turned another way explains the views as well (a near-symmetric object); 1 when no
+            other answer was on offer; NaN for the evaluation-only ``oracle`` selector.
+            ``confidence * margin`` tells right from wrong better than the confidence alone.
         roc_map: predicted query ROC map of the chosen hypothesis (crop resolution), or None.
         timing_ms: wall time per stage in milliseconds.
         hypotheses: every hypothesis with its selection score (one per usable reference, and
@@ -132,6 +137,7 @@ class PoseEstimate:
     reference_index: int
     confidence: float
     inlier_ratio: float
+    margin: float = 1.0
     roc_map: np.ndarray | None = None
     timing_ms: dict[str, float] = field(default_factory=dict)
     hypotheses: list[Hypothesis] = field(default_factory=list)

@@ -28,7 +28,7 @@ from coordar.errors import EstimationError
 from coordar.geometry.camera import backproject
 from coordar.geometry.roc import estimate_diameter
 from coordar.geometry.transforms import invert
-from coordar.selection import select
+from coordar.selection import fused_reference_cloud, select, selection_margin
 from coordar.types import Hypothesis, PoseEstimate, RGBDView
 
 
@@ -143,13 +143,18 @@ class O3DRegistration:
             fitnesses.append(fitness)
         if not hypotheses:
             raise EstimationError(f"o3d: no reference gave a hypothesis: {skipped}")
+        used = [refs[h.reference_index] for h in hypotheses]
         if selector == "fitness" or len(hypotheses) == 1:
-            best = hypotheses[int(np.argmax(fitnesses))]
+            index = int(np.argmax(fitnesses))
         else:
-            used = [refs[h.reference_index] for h in hypotheses]
-            best = hypotheses[select(hypotheses, query, used, selector, ground_truth)]
+            index = select(hypotheses, query, used, selector, ground_truth)
+        best = hypotheses[index]
+        margin = float("nan") if selector == "oracle" else selection_margin(
+            hypotheses, index, fused_reference_cloud(used),
+            estimate_diameter(query.depth, query.mask, query.K))
         return PoseEstimate(
             T_cam_obj=best.T_cam_obj, reference_index=best.reference_index,
             confidence=float(best.inlier_ratio), inlier_ratio=float(best.inlier_ratio),
+            margin=margin,
             timing_ms={"total": (time.perf_counter() - t0) * 1e3}, hypotheses=hypotheses,
             skipped=skipped)

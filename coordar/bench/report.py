@@ -156,7 +156,9 @@ def confidence_rows(records: Iterable[dict]) -> list[dict]:
     ``confidence`` tells right (ADD(-S) < 0.1 d) from wrong, over the cases with an estimate.
 
     Each row: ``method``, ``steps``, ``refs``, ``selector``, ``n``, ``correct`` (percent),
-    ``auroc`` (:func:`coordar.metrics.auroc`, NaN when all are right or all wrong) and ``bins``,
+    ``auroc`` (:func:`coordar.metrics.auroc`, NaN when all are right or all wrong),
+    ``auroc_margin``, the AUROC of the confidence times the estimate's ``margin``
+    (:func:`coordar.selection.selection_margin`; NaN when a record has none), and ``bins``,
     ``(low, high, n, percent correct)`` per bin of :data:`CONFIDENCE_BIN_EDGES`.
     """
     scored = [r for r in latest_records(records)
@@ -167,10 +169,14 @@ def confidence_rows(records: Iterable[dict]) -> list[dict]:
         scores = [min(max(float(r["confidence"]), 0.0), 1.0) for r in recs]
         errors = [errors_from_record(r) for r in recs]
         correct = [e.add_or_adds_m < ADD_RECALL_FRACTION * e.diameter_m for e in errors]
+        margins = [r.get("margin") for r in recs]
+        with_margin = (auroc([s * m for s, m in zip(scores, margins)], correct)
+                       if all(m is not None and math.isfinite(m) for m in margins)
+                       else float("nan"))
         rows.append({
             "method": key[0], "steps": key[1], "refs": key[2], "selector": key[3],
             "n": len(recs), "correct": 100.0 * float(np.mean(correct)),
-            "auroc": auroc(scores, correct),
+            "auroc": auroc(scores, correct), "auroc_margin": with_margin,
             "bins": [(lo, hi, n, 100.0 * acc) for lo, hi, n, acc in
                      accuracy_by_confidence(scores, correct, CONFIDENCE_BIN_EDGES)]})
     return rows
@@ -229,14 +235,15 @@ def markdown(config: dict, rows: list[dict], records: Iterable[dict] | None = No
         head = " | ".join(f"conf {lo:g}-{hi:g}" for lo, hi in zip(edges[:-1], edges[1:]))
         lines += ["## Confidence against correctness", "",
                   "AUROC of the estimate's confidence as a test of ADD(-S) < 0.1 d (1: every "
-                  "right estimate above every wrong one, 0.5: no information), and the percent "
-                  "right (of n) in each confidence bin.", "",
-                  f"| Method | Refs | Selector | right % | AUROC | {head} |",
-                  "|---|---:|---|---:|---:" + "|---:" * (len(edges) - 1) + "|"]
+                  "right estimate above every wrong one, 0.5: no information), the same of the "
+                  "confidence times the estimate's margin over the best different answer, and "
+                  "the percent right (of n) in each confidence bin.", "",
+                  f"| Method | Refs | Selector | right % | AUROC | AUROC x margin | {head} |",
+                  "|---|---:|---|---:|---:|---:" + "|---:" * (len(edges) - 1) + "|"]
         for c in conf:
             cells = " | ".join(f"{_f(acc, 0)} ({n})" for _, _, n, acc in c["bins"])  # NaN: "-"
             lines.append(f"| {_label(c)} | {c['refs']} | {c['selector']} | {_f(c['correct'])} | "
-                         f"{_f(c['auroc'], 3)} | {cells} |")
+                         f"{_f(c['auroc'], 3)} | {_f(c['auroc_margin'], 3)} | {cells} |")
         lines.append("")
     return "\n".join(lines)
 

@@ -31,9 +31,10 @@ import numpy as np
 
 from coordar.bench.cases import BenchCase
 from coordar.errors import InputError
+from coordar.geometry.roc import estimate_diameter
 from coordar.geometry.transforms import transform_points
 from coordar.metrics import BOP19_VSD_TAUS, MeshDepthRenderer, PoseErrors, evaluate_pose, vsd
-from coordar.selection import select
+from coordar.selection import fused_reference_cloud, select, selection_margin
 
 #: Selectors of the K-reference rows, in row order (``fitness`` only for o3d).
 COORDAR_SELECTORS = ("miou", "fused", "fused+color", "confidence", "miou+confidence", "oracle")
@@ -64,6 +65,7 @@ class Outcome:
     ms: float
     reference_index: int | None = None
     confidence: float | None = None
+    margin: float | None = None
     error: str | None = None
 
 
@@ -123,7 +125,8 @@ class MethodRunner:
         except ValueError as exc:  # EstimationError / InputError: a miss, with its reason
             return Outcome(None, (time.perf_counter() - t0) * 1e3, error=_reason(exc))
         return Outcome(est.T_cam_obj, (time.perf_counter() - t0) * 1e3,
-                       reference_index=case.single_ref_index, confidence=est.confidence)
+                       reference_index=case.single_ref_index, confidence=est.confidence,
+                       margin=_finite_or_none(est.margin))
 
     def _multi(self, case: BenchCase) -> list[tuple[Variant, Outcome]]:
         refs = list(case.references)
@@ -135,6 +138,9 @@ class MethodRunner:
             ms = (time.perf_counter() - t0) * 1e3
             return [(v, Outcome(None, ms, error=_reason(exc))) for v in variants]
         base_ms = (time.perf_counter() - t0) * 1e3
+        # what the margin measures "a different answer" on: the references' fused points
+        cloud = fused_reference_cloud(refs)
+        diameter = estimate_diameter(case.query.depth, case.query.mask, case.query.K)
         out = []
         for v in variants:
             t1 = time.perf_counter()
@@ -146,9 +152,11 @@ class MethodRunner:
                 out.append((v, Outcome(None, base_ms, error=_reason(exc))))
                 continue
             h = hyps[best]
+            margin = None if v.selector == "oracle" else selection_margin(
+                hyps, best, cloud, diameter)
             out.append((v, Outcome(h.T_cam_obj, base_ms + (time.perf_counter() - t1) * 1e3,
                                    reference_index=h.reference_index,
-                                   confidence=_finite_or_none(h.score))))
+                                   confidence=_finite_or_none(h.score), margin=margin)))
         return out
 
 
@@ -254,6 +262,7 @@ def make_record(case: BenchCase, variant: Variant, outcome: Outcome, errors: Pos
         "symmetric": bool(case.symmetric), "image_width": int(case.query.shape[1]),
         "ok": outcome.T_est is not None, "error": outcome.error, "ms": float(outcome.ms),
         "reference_index": outcome.reference_index, "confidence": outcome.confidence,
+        "margin": outcome.margin,
         "add_m": _finite_or_none(errors.add_m), "adds_m": _finite_or_none(errors.adds_m),
         "mssd_m": _finite_or_none(errors.mssd_m), "mspd_px": _finite_or_none(errors.mspd_px),
         "vsd": [float(v) for v in errors.vsd] if errors.vsd is not None else None,

@@ -177,7 +177,7 @@ def run(args: argparse.Namespace) -> int:
             est_error = exc
         prog.done("no pose: " + str(est_error) if estimate is None else
                   f"reference {estimate.reference_index} selected, confidence "
-                  f"{estimate.confidence:.2f}")
+                  f"{estimate.confidence:.2f}, margin {estimate.margin:.2f}")
 
         prog.start("grasp", "planning and executing the pick-and-place")
         kin = PandaKinematics()
@@ -280,7 +280,7 @@ def _selection_report(estimate, error, T_gt, points, record, selector: str) -> d
 
     if estimate is None:
         return {"selector": selector, "reference_index": None, "confidence": None,
-                "hypotheses": [], "skipped": {}, "error": str(error)}
+                "margin": None, "hypotheses": [], "skipped": {}, "error": str(error)}
     hyps = []
     for h in estimate.hypotheses:
         a = add(h.T_cam_obj[:3, :3], h.T_cam_obj[:3, 3], T_gt[:3, :3], T_gt[:3, 3], points)
@@ -293,6 +293,7 @@ def _selection_report(estimate, error, T_gt, points, record, selector: str) -> d
     best = min(hyps, key=lambda h: h["add_over_diameter"])["reference_index"] if hyps else None
     return {"selector": selector, "reference_index": estimate.reference_index,
             "confidence": round(float(estimate.confidence), 4),
+            "margin": round(float(estimate.margin), 4),
             "oracle_reference_index": best, "hypotheses": hyps,
             "skipped": {str(k): v for k, v in estimate.skipped.items()}, "error": None}
 

@@ -36,6 +36,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 #: it is"; 57 % below it on a texture-less development set).
 DOUBTFUL_CONFIDENCE = 0.5
 
+#: Below this margin the chosen pose barely beats a pose turned another way (a near-symmetric
+#: object, or one seen from a side that does not tell its way round): on the development sets
+#: such estimates were right little more than half the time (README, "How sure it is").
+CLOSE_CALL_MARGIN = 0.1
+
 
 def run(args: argparse.Namespace) -> int:
     import json
@@ -55,6 +60,7 @@ def run(args: argparse.Namespace) -> int:
         "T_cam_obj": np.round(result.T_cam_obj, 6).tolist(),
         "reference_index": result.reference_index,
         "confidence": round(result.confidence, 4),
+        "margin": round(result.margin, 4),
         "inlier_ratio": round(result.inlier_ratio, 4),
         "hypotheses": [{"reference_index": h.reference_index, "score": round(h.score, 4),
                         "inlier_ratio": round(h.inlier_ratio, 4)} for h in result.hypotheses],
@@ -67,6 +73,10 @@ def run(args: argparse.Namespace) -> int:
         print(f"note: confidence {result.confidence:.2f} is below {DOUBTFUL_CONFIDENCE}: such "
               "estimates were right well under half the time on the benchmark; take another "
               "view or add references before acting on it", file=sys.stderr)
+    if result.margin < CLOSE_CALL_MARGIN:
+        print(f"note: margin {result.margin:.2f} is below {CLOSE_CALL_MARGIN}: a pose turned "
+              "another way explains the views almost as well; the object's position is likely "
+              "right, its way round may not be", file=sys.stderr)
     if args.out:
         with open(args.out, "w") as f:
             f.write(text + "\n")

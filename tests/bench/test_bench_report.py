@@ -1,6 +1,7 @@
 """Aggregation of per-case records into rows, checked on hand-made records with known answers."""
 
 import json
+import math
 
 import numpy as np
 import pytest
@@ -147,5 +148,14 @@ def test_confidence_rows_and_their_table():
         (1, 0.0), (2, 50.0), (1, 100.0), (2, 100.0)]
     md = markdown({"pairs": 6}, aggregate(recs), recs)
     assert "## Confidence against correctness" in md
-    assert "| m | 1 | single | 66.7 | 0.875 | 0 (1) | 50 (2) | 100 (1) | 100 (2) |" in md
+    assert "| m | 1 | single | 66.7 | 0.875 | - | 0 (1) | 50 (2) | 100 (1) | 100 (2) |" in md
+    assert math.isnan(row["auroc_margin"])  # the records carry no margin
+    # with margins: the wrong two were close calls (margin 0.1), the right ones clear, so the
+    # right 0.3 x 1 is above the wrong 0.4 x 0.1 and the product ranks every pair right
+    for r, m in zip(recs, [1.0, 1.0, 1.0, 1.0, 0.1, 0.1]):
+        r["margin"] = m
+    (row,) = confidence_rows(recs)
+    assert row["auroc"] == pytest.approx(7 / 8) and row["auroc_margin"] == pytest.approx(1.0)
+    assert "| m | 1 | single | 66.7 | 0.875 | 1.000 |" in markdown({"pairs": 6}, aggregate(recs),
+                                                                  recs)
     assert "Confidence" not in markdown({"pairs": 6}, aggregate(recs))

@@ -151,7 +151,7 @@ def test_estimate_command_writes_the_pose_and_flags_a_doubtful_one(tiny_checkpoi
                                                                     monkeypatch, capsys):
     import dataclasses
 
-    from coordar.commands.estimate import DOUBTFUL_CONFIDENCE
+    from coordar.commands.estimate import CLOSE_CALL_MARGIN, DOUBTFUL_CONFIDENCE
     from coordar.estimator import PoseEstimator
     from tests.synthetic import asymmetric_object, camera_pose_on_sphere, render_view
 
@@ -159,11 +159,12 @@ def test_estimate_command_writes_the_pose_and_flags_a_doubtful_one(tiny_checkpoi
     render_view(mesh, camera_pose_on_sphere(0, 35), shape=(120, 160)).save(tmp_path / "r.npz")
     query = render_view(mesh, camera_pose_on_sphere(20, 40, 0.45), shape=(120, 160))
     dataclasses.replace(query, T_cam_obj=None).save(tmp_path / "q.npz")
-    estimate, confidences = PoseEstimator.estimate, iter([0.9, 0.2])
+    estimate, confidences = PoseEstimator.estimate, iter([(0.9, 1.0), (0.2, 0.05)])
 
     def with_confidence(self, *args, **kwargs):
         result = estimate(self, *args, **kwargs)
-        result.confidence = next(confidences)
+        assert result.margin == 1.0  # one hypothesis: no other answer on offer
+        result.confidence, result.margin = next(confidences)
         return result
 
     monkeypatch.setattr(PoseEstimator, "estimate", with_confidence)
@@ -173,7 +174,9 @@ def test_estimate_command_writes_the_pose_and_flags_a_doubtful_one(tiny_checkpoi
     out = capsys.readouterr()
     report = json.loads((tmp_path / "pose.json").read_text())
     assert np.asarray(report["T_cam_obj"]).shape == (4, 4) and report["confidence"] == 0.9
+    assert report["margin"] == 1.0
     assert json.loads(out.out) == report and "note:" not in out.err
     assert main(argv) == 0
     err = capsys.readouterr().err
     assert f"confidence 0.20 is below {DOUBTFUL_CONFIDENCE}" in err
+    assert f"margin 0.05 is below {CLOSE_CALL_MARGIN}" in err

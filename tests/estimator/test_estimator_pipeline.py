@@ -30,6 +30,8 @@ def test_gt_roc_network_recovers_pose_through_crops(views):
     assert len(est.hypotheses) == 3 and all(np.isfinite(h.score) for h in est.hypotheses)
     assert est.roc_map.shape == (64, 64, 3)
     assert 0.0 <= est.confidence <= 1.0
+    # the three references' exact hypotheses are one answer: nothing different on offer
+    assert est.margin == 1.0
     assert set(est.timing_ms) >= {"network", "pose", "select", "total"}
 
 
@@ -103,3 +105,19 @@ def test_virtual_views_add_hypotheses_for_a_single_reference_only(views):
     # several references: no virtual views
     net.set_ground_truth(T_gt, [r.T_cam_obj for r in refs[:2]])
     assert [h.view for h in est.estimate(query, refs[:2]).hypotheses] == [0, 0]
+
+
+def test_margin_over_the_flips_of_an_exact_pose(views):
+    refs, query, T_gt = views
+    net = GroundTruthRocNet(resolution=64)
+    net.set_ground_truth(T_gt, [r.T_cam_obj for r in refs])
+    est = PoseEstimator(net).estimate(query, refs)  # the default: flips, fused+color
+    assert np.rad2deg(rotation_angle(est.T_cam_obj, T_gt)) < 1.0
+    assert any(h.flip for h in est.hypotheses)
+    # the half-turned poses are different answers, and on this asymmetric object they explain
+    # the views clearly worse than the true pose (0.70 here)
+    assert 0.4 < est.margin < 1.0
+    points = np.asarray(asymmetric_object().vertices)
+    oracle = PoseEstimator(net).estimate(query, refs, selector="oracle",
+                                         ground_truth=(T_gt, points))
+    assert np.isnan(oracle.margin)  # minus errors are no scores to read a margin from

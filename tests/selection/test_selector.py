@@ -250,3 +250,33 @@ def test_render_points_equals_drawing_every_square(splat):
     np.testing.assert_array_equal(depth > 0, drawn)
     np.testing.assert_allclose(depth[drawn], best[drawn], rtol=1e-6)
     np.testing.assert_allclose(image[drawn], want[drawn], rtol=1e-6)
+
+
+def test_selection_margin_against_the_best_different_answer():
+    from coordar.selection import selection_margin
+
+    # a 10 cm bar along x: a half turn about z moves its points 2.5 cm on average (a different
+    # answer at 0.1 d), a 1 mm shift does not
+    points = np.stack([np.linspace(-0.05, 0.05, 101), np.zeros(101), np.zeros(101)], axis=1)
+    T = make_transform(np.eye(3), [0.0, 0.0, 0.5])
+    turned = T @ make_transform(axis_angle_to_matrix([0, 0, 1], np.pi), [0, 0, 0])
+    shifted = T @ make_transform(np.eye(3), [0.001, 0.0, 0.0])
+
+    def hyps(scores, poses):
+        return [Hypothesis(P, 0, 1.0, 1.0, score=s) for P, s in zip(poses, scores)]
+
+    # the look-alike close by does not count; the turned one at 0.6 against 0.8 leaves 1/4
+    assert selection_margin(hyps([0.8, 0.79, 0.6], [T, shifted, turned]), 0, points, 0.1) \
+        == pytest.approx(0.25)
+    assert selection_margin(hyps([0.8, 0.79], [T, shifted]), 0, points, 0.1) == 1.0
+    # a different answer that scores as high leaves no margin; one scoring higher neither
+    assert selection_margin(hyps([0.8, 0.8], [T, turned]), 0, points, 0.1) == 0.0
+    assert selection_margin(hyps([0.5, 0.9], [T, turned]), 0, points, 0.1) == 0.0
+    # at a larger diameter the turn is no longer a different answer
+    assert selection_margin(hyps([0.8, 0.6], [T, turned]), 0, points, 1.0) == 1.0
+    with pytest.raises(InputError, match="non-negative"):
+        selection_margin(hyps([-0.01, -0.02], [T, turned]), 0, points, 0.1)
+    with pytest.raises(InputError, match="non-negative"):
+        selection_margin([Hypothesis(T, 0, 1.0, 1.0)], 0, points, 0.1)  # unscored: NaN
+    with pytest.raises(InputError, match="best"):
+        selection_margin(hyps([0.8], [T]), 1, points, 0.1)
