@@ -34,11 +34,10 @@ from coordar.bench.cases import BenchCase
 from coordar.errors import EstimationError
 from coordar.estimator import PoseEstimator
 from coordar.geometry.roc import estimate_diameter
-from coordar.geometry.transforms import invert, transform_points
 from coordar.metrics import evaluate_pose
 from coordar.selection import (
     FUSED_COLOR_TERMS, fused_color_terms, fused_reference_surface, fused_scores, miou_scores,
-    query_points,
+    query_points, surface_fit,
 )
 
 #: Candidate signals beside the factors: the ``fused`` score (silhouette IoU x depth
@@ -69,9 +68,7 @@ def pool_signals(est: PoseEstimator, case: BenchCase, refs: list) -> dict | None
     points = query_points(case.query, 3000)
     tol = 0.02 * estimate_diameter(case.query.depth, case.query.mask, case.query.K)
     tree = cKDTree(surface[0])
-    signals["fit2"] = np.array([
-        np.mean(tree.query(transform_points(invert(h.T_cam_obj), points), workers=-1)[0] < tol)
-        for h in hypotheses])
+    signals["fit2"] = np.array([surface_fit(tree, h.T_cam_obj, points, tol) for h in hypotheses])
     signals["inlier"] = np.array([h.inlier_ratio for h in hypotheses])
     signals["tokconf"] = np.array([h.token_confidence for h in hypotheses])
     return {"signals": signals, "err": err / d}
