@@ -278,7 +278,8 @@ class PoseEstimator:
         t1 = time.perf_counter()
         hypotheses, failures = [], {}
         posed = [refs[i] for i in usable]
-        surface = fused_reference_surface(posed)  # points (object frame) and their colours
+        # points (object frame) and their colours, each view's shading divided out
+        surface = fused_reference_surface(posed)
         cloud_obj = surface[0]
         for (i, k, view), pred in zip(sources, preds):
             try:

@@ -23,8 +23,11 @@ in [0, 1] and multiplied:
 - the colours: where fused points land on the query's observed surface (within 5 % of the
   diameter), their colours in the references are correlated with the query's there, since on an
   object that looks alike in shape from two sides a hypothesis turned the wrong way round still
-  puts the texture in the wrong place. The term counts by how textured the references are
-  (:func:`texture_weight`): on a texture-less object the correlation only measures shading;
+  puts the texture in the wrong place. Every view's shading is divided out of its colours
+  first (``coordar.shading``: each view has its own lights, and a raw correlation rewarded
+  putting the references' bright faces on the query's bright faces). The term counts by how
+  textured the references are (:func:`texture_weight`): on a texture-less object the
+  correlation only measures what is left of the shading;
 - the surface fit: the fraction of the query's points within 5 % of the diameter of the fused
   surface, the one term that rewards covering the query's surface. One reference shows one
   side of the object, so at a large rotation much of what the query sees is surface it never
@@ -51,6 +54,7 @@ from scipy.spatial import cKDTree
 from coordar.errors import InputError
 from coordar.geometry.camera import backproject, project
 from coordar.geometry.transforms import invert, transform_points
+from coordar.shading import shading_free_rgb
 from coordar.types import Hypothesis, RGBDView
 
 SELECTORS = ("miou", "fused", "fused+color", "confidence", "miou+confidence", "oracle")
@@ -119,19 +123,28 @@ def render_points(points_cam: np.ndarray, K: np.ndarray, shape: tuple[int, int],
     return depth, image
 
 
-def reference_surface(reference: RGBDView, max_points: int | None = 4000, seed: int = 0
-                      ) -> tuple[np.ndarray, np.ndarray]:
+def reference_surface(reference: RGBDView, max_points: int | None = 4000, seed: int = 0,
+                      shading_free: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """The reference's visible surface in the object frame, subsampled (seeded; None = every
     valid pixel).
 
+    Args:
+        shading_free: the colours with the view's shading divided out
+            (:func:`coordar.shading.shading_free_rgb`) instead of its RGB; the points are the
+            same either way.
+
     Returns:
         points: (N, 3) metres in the object frame.
-        colors: (N, 3) float32 RGB in [0, 1] of those points in the reference image.
+        colors: (N, 3) float32 RGB in [0, 1] of those points in the reference image (shading
+        free: about 1 for mid-grey, unbounded).
     """
     if reference.T_cam_obj is None:
         raise InputError("reference.T_cam_obj: a reference view needs its known object pose")
     points, pixels = backproject(reference.depth, reference.K, reference.mask)
-    colors = reference.rgb[pixels[:, 1], pixels[:, 0]].astype(np.float32) / 255.0
+    if shading_free:
+        colors = shading_free_rgb(reference)[pixels[:, 1], pixels[:, 0]].astype(np.float32)
+    else:
+        colors = reference.rgb[pixels[:, 1], pixels[:, 0]].astype(np.float32) / 255.0
     if max_points is not None and len(points) > max_points:
         keep = np.random.default_rng(seed).choice(len(points), max_points, False)
         points, colors = points[keep], colors[keep]
@@ -193,11 +206,13 @@ def miou_scores(hypotheses: list[Hypothesis], query: RGBDView, references: list[
     return scores
 
 
-def fused_reference_surface(references: list[RGBDView], max_points: int = 8000
-                            ) -> tuple[np.ndarray, np.ndarray]:
-    """Object-frame points (N, 3) of every reference together and their colours (N, 3) in
-    [0, 1] (subsampled, seeded)."""
-    parts = [reference_surface(r, max_points) for r in references]
+def fused_reference_surface(references: list[RGBDView], max_points: int = 8000,
+                            shading_free: bool = True) -> tuple[np.ndarray, np.ndarray]:
+    """Object-frame points (N, 3) of every reference together (subsampled, seeded) and their
+    colours (N, 3): each view's shading divided out by default, as the colour term of
+    ``fused+color`` compares them (``shading_free`` as in :func:`reference_surface`; the same
+    points either way)."""
+    parts = [reference_surface(r, max_points, shading_free=shading_free) for r in references]
     cloud = np.concatenate([p for p, _ in parts])
     colors = np.concatenate([c for _, c in parts])
     if len(cloud) > max_points:
@@ -208,7 +223,7 @@ def fused_reference_surface(references: list[RGBDView], max_points: int = 8000
 
 def fused_reference_cloud(references: list[RGBDView], max_points: int = 8000) -> np.ndarray:
     """(N, 3) object-frame points of every reference together (subsampled, seeded)."""
-    return fused_reference_surface(references, max_points)[0]
+    return fused_reference_surface(references, max_points, shading_free=False)[0]
 
 
 def color_agreement(colors_a: np.ndarray, colors_b: np.ndarray, min_count: int = 30) -> float:
@@ -363,7 +378,8 @@ def fused_color_terms(hypotheses: list[Hypothesis], query: RGBDView,
 
     Args:
         hypotheses: the poses to score. query: the query view. references: the posed views.
-        surface: the :func:`fused_reference_surface` of ``references`` when the caller has it.
+        surface: the :func:`fused_reference_surface` of ``references`` when the caller has it
+            (its colours with the shading divided out, as the query's are here).
         max_query_points: the query's points used (seeded subsample).
 
     Returns:
@@ -375,6 +391,7 @@ def fused_color_terms(hypotheses: list[Hypothesis], query: RGBDView,
     from coordar.geometry.roc import estimate_diameter
 
     cloud, colors = fused_reference_surface(references) if surface is None else surface
+    query_colors = shading_free_rgb(query)
     tol = 0.05 * estimate_diameter(query.depth, query.mask, query.K)
     weight = texture_weight(colors)
     query_near = nearest_depth(query, 3)
@@ -392,7 +409,7 @@ def fused_color_terms(hypotheses: list[Hypothesis], query: RGBDView,
         observed = np.where(inside, query.depth[v, u], 0.0)
         on_surface = inside & query.mask[v, u] & (observed > 0) & (np.abs(z - observed) < tol)
         terms["color"][i] = color_agreement(
-            colors[on_surface], query.rgb[v[on_surface], u[on_surface]]) ** weight
+            colors[on_surface], query_colors[v[on_surface], u[on_surface]]) ** weight
         points_obj = transform_points(invert(h.T_cam_obj), points)
         carved = np.zeros(len(points_obj), bool)
         for r, near in zip(references, reference_near):

@@ -29,6 +29,19 @@ def depth_to_xyz_map(depth: np.ndarray, K: np.ndarray) -> np.ndarray:
     return np.stack([x, y, z], axis=-1)
 
 
+def _valid_pixels(depth: np.ndarray, mask: np.ndarray | None
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """The checked depth and its HxW bool valid pixels (depth > 0, inside ``mask`` if given)."""
+    depth = check_depth(depth, require_valid=False)
+    valid = depth > 0
+    if mask is not None:
+        mask = np.asarray(mask, dtype=bool)
+        if mask.shape != depth.shape:
+            raise InputError(f"mask: shape {mask.shape} does not match depth shape {depth.shape}")
+        valid &= mask
+    return depth, valid
+
+
 def backproject(
     depth: np.ndarray, K: np.ndarray, mask: np.ndarray | None = None
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -43,13 +56,7 @@ def backproject(
         points: (N, 3) float64 metres in the camera frame.
         pixels: (N, 2) int64 ``(u, v)`` pixel coordinates of those points (row-major order).
     """
-    depth = check_depth(depth, require_valid=False)
-    valid = depth > 0
-    if mask is not None:
-        mask = np.asarray(mask, dtype=bool)
-        if mask.shape != depth.shape:
-            raise InputError(f"mask: shape {mask.shape} does not match depth shape {depth.shape}")
-        valid &= mask
+    depth, valid = _valid_pixels(depth, mask)
     v, u = np.nonzero(valid)
     xyz = depth_to_xyz_map(depth, K)
     return xyz[v, u], np.stack([u, v], axis=1).astype(np.int64)
@@ -78,3 +85,42 @@ def intrinsics_from_fov(width: int, height: int, fov_y_deg: float) -> np.ndarray
     """
     fy = height / (2.0 * np.tan(np.deg2rad(fov_y_deg) / 2.0))
     return np.array([[fy, 0.0, (width - 1) / 2.0], [0.0, fy, (height - 1) / 2.0], [0.0, 0.0, 1.0]])
+
+
+def normal_map(depth: np.ndarray, K: np.ndarray, mask: np.ndarray | None = None,
+               window_px: int = 5) -> np.ndarray:
+    """Unit surface normals of a depth image, facing the camera: HxW depth (m) -> HxWx3.
+
+    The camera-frame points are first averaged over the valid pixels of a ``window_px`` square
+    (a normalised convolution, so the edge of the valid region does not drag them towards the
+    camera centre), which smooths sensor noise at the scale of the window; the normal is then
+    the cross product of the averaged points' central differences along ``u`` and ``v``,
+    turned to face the camera (``n . p < 0``).
+
+    Args:
+        depth: HxW z-depth in metres, 0 = invalid.
+        K: 3x3 intrinsics in pixels.
+        mask: optional HxW bool; only its valid pixels are used and given a normal.
+        window_px: side of the averaging window in pixels (>= 1; 1 = no smoothing).
+
+    Returns:
+        HxWx3 float64 unit normals in the camera frame, 0 at invalid pixels or where the
+        surface is degenerate (a single pixel, a depth step seen edge-on).
+    """
+    from scipy.ndimage import uniform_filter
+
+    depth, valid = _valid_pixels(depth, mask)
+    if int(window_px) < 1:
+        raise InputError(f"window_px: must be >= 1, got {window_px}")
+    xyz = depth_to_xyz_map(np.where(valid, depth, 0.0), K)
+    weight = uniform_filter(valid.astype(np.float64), int(window_px), mode="constant")
+    smooth = np.stack([uniform_filter(xyz[..., c], int(window_px), mode="constant")
+                       for c in range(3)], axis=-1) / np.maximum(weight, 1e-12)[..., None]
+    d_du = np.gradient(smooth, axis=1)
+    d_dv = np.gradient(smooth, axis=0)
+    normals = np.cross(d_du, d_dv)
+    length = np.linalg.norm(normals, axis=-1, keepdims=True)
+    ok = valid & (length[..., 0] > 1e-12)
+    normals = np.where(ok[..., None], normals / np.maximum(length, 1e-12), 0.0)
+    facing_away = (normals * smooth).sum(axis=-1) > 0
+    return np.where(facing_away[..., None], -normals, normals)

@@ -57,3 +57,39 @@ def test_bad_inputs():
         backproject(np.full((8, 8), np.nan, np.float32), K)
     with pytest.raises(InputError, match="mask"):
         backproject(np.ones((8, 8), np.float32), K, np.ones((4, 4), bool))
+
+
+def test_normal_map_of_planes_faces_the_camera():
+    from coordar.geometry.camera import normal_map
+
+    K = np.array([[100.0, 0, 31.5], [0, 100.0, 23.5], [0, 0, 1]])
+    wall = np.full((48, 64), 0.8, np.float32)
+    n = normal_map(wall, K, window_px=5)
+    np.testing.assert_allclose(n[5:-5, 5:-5], np.broadcast_to([0, 0, -1.0], (38, 54, 3)),
+                               atol=1e-9)
+    # a plane through (0, 0, 1) with unit normal n0: z = (n0 . p0) / (n0 . ray)
+    n0 = np.array([0.3, -0.4, -1.0])
+    n0 /= np.linalg.norm(n0)
+    v, u = np.mgrid[0:48, 0:64].astype(np.float64)
+    rays = np.stack([(u - K[0, 2]) / K[0, 0], (v - K[1, 2]) / K[1, 1], np.ones_like(u)], -1)
+    depth = (n0 @ [0, 0, 1.0]) / (rays @ n0)
+    mask = np.zeros(depth.shape, bool)
+    mask[10:40, 8:60] = True
+    n = normal_map(depth.astype(np.float64), K, mask, window_px=3)
+    inner = np.zeros_like(mask)
+    inner[12:38, 10:58] = True
+    np.testing.assert_allclose(n[inner], np.broadcast_to(n0, (inner.sum(), 3)), atol=1e-5)
+    # the edge of the mask is averaged inside it only: still the plane's normal
+    assert np.degrees(np.arccos(np.clip(n[mask] @ n0, -1, 1))).max() < 1.0
+    assert not n[~mask].any()
+
+
+def test_normal_map_refuses_bad_inputs():
+    from coordar.geometry.camera import normal_map
+
+    K = np.array([[100.0, 0, 7.5], [0, 100.0, 5.5], [0, 0, 1]])
+    depth = np.ones((12, 16), np.float32)
+    with pytest.raises(InputError, match="window_px"):
+        normal_map(depth, K, window_px=0)
+    with pytest.raises(InputError, match="mask"):
+        normal_map(depth, K, np.ones((4, 4), bool))
