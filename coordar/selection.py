@@ -136,7 +136,7 @@ def reference_surface(reference: RGBDView, max_points: int | None = 4000, seed: 
     Returns:
         points: (N, 3) metres in the object frame.
         colors: (N, 3) float32 RGB in [0, 1] of those points in the reference image (shading
-        free: about 1 for mid-grey, unbounded).
+        free: about 1 where the albedo is the object's mean, unbounded).
     """
     if reference.T_cam_obj is None:
         raise InputError("reference.T_cam_obj: a reference view needs its known object pose")
@@ -258,7 +258,8 @@ def texture_weight(colors: np.ndarray, chroma_floor: float = 0.004) -> float:
     near 1.
 
     Args:
-        colors: (N, 3) float RGB in [0, 1] of the references' points.
+        colors: (N, 3) float RGB of the references' points, in [0, 1] or shading-free (a
+            common factor per point leaves the chromaticity as it is).
     """
     colors = np.asarray(colors, np.float64)
     if len(colors) < 2:

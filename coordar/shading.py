@@ -8,8 +8,9 @@ selector on textured objects the true pose's colour correlation was 0.25-0.56 ag
 for the chosen wrong pose (session 12).
 
 The model is the simplest that explains most of the shading of a rendered object: the luminance
-of each object pixel is ``albedo x (a + b . n)``, an ambient level plus one distant light, with
-``n`` the surface normal from the view's own depth. ``a`` and ``b`` are fitted by least squares
+of each object pixel is ``albedo x (a + b . n)``, an ambient level plus a light linear in the
+surface normal ``n`` (the first-order spherical-harmonic approximation of distant lighting),
+with ``n`` from the view's own depth. ``a`` and ``b`` are fitted by least squares
 over the object's pixels, the texture acting as noise, and the colours are divided by the fitted
 shading. Colours compared this way ignore a gain per view (as the correlation already did) and
 how each face is lit.

@@ -99,3 +99,16 @@ def test_shading_free_colours_let_the_texture_decide_under_different_lights():
     terms = fused_color_terms(hyps, query, refs)
     assert terms["color"][1] > terms["color"][0] + 0.2
     assert terms["color"][1] == pytest.approx(colour_correlation(T_gt, True), abs=0.05)
+
+
+def test_too_few_object_pixels_leave_the_colours_as_they_are():
+    from coordar.types import RGBDView
+
+    rng = np.random.default_rng(0)
+    rgb = rng.integers(0, 256, (20, 30, 3), dtype=np.uint8)
+    depth = np.full((20, 30), 0.5, np.float32)
+    mask = np.zeros((20, 30), bool)
+    mask[5:8, 5:8] = True  # 9 pixels: too few to fit four coefficients to noise
+    view = RGBDView(rgb, depth, mask, np.array([[50.0, 0, 14.5], [0, 50.0, 9.5], [0, 0, 1]]))
+    assert (lambertian_shading(view) == 1).all()
+    np.testing.assert_array_equal(shading_free_rgb(view), rgb / 255.0)
