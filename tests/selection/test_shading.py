@@ -106,9 +106,10 @@ def test_too_few_object_pixels_leave_the_colours_as_they_are():
 
     rng = np.random.default_rng(0)
     rgb = rng.integers(0, 256, (20, 30, 3), dtype=np.uint8)
-    depth = np.full((20, 30), 0.5, np.float32)
+    depth = np.zeros((20, 30), np.float32)
+    depth[5:8, 5:8] = 0.5  # 9 pixels with depth: too few to fit four coefficients to noise
     mask = np.zeros((20, 30), bool)
-    mask[5:8, 5:8] = True  # 9 pixels: too few to fit four coefficients to noise
+    mask[4:9, 4:9] = True
     view = RGBDView(rgb, depth, mask, np.array([[50.0, 0, 14.5], [0, 50.0, 9.5], [0, 0, 1]]))
     assert (lambertian_shading(view) == 1).all()
     np.testing.assert_array_equal(shading_free_rgb(view), rgb / 255.0)
