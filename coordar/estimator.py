@@ -278,8 +278,9 @@ class PoseEstimator:
         t1 = time.perf_counter()
         hypotheses, failures = [], {}
         posed = [refs[i] for i in usable]
-        # points (object frame) and their colours, each view's shading divided out
-        surface = fused_reference_surface(posed)
+        # points (object frame) and their colours, each view's shading divided out for the
+        # one selector that compares colours (the fit is ~20 ms a view; the rest use points)
+        surface = fused_reference_surface(posed, shading_free=selector == "fused+color")
         cloud_obj = surface[0]
         for (i, k, view), pred in zip(sources, preds):
             try:
