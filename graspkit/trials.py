@@ -126,13 +126,8 @@ def render_references(record, k: int, size_px: tuple[int, int], seed: int,
     from sim_scenes.station import capture_references
 
     width, height = size_px
-    sessions = max(1, min(sessions, k))
-    views: list[RGBDView] = []
-    for s in range(sessions):
-        n = k // sessions + (1 if s < k % sessions else 0)
-        views += capture_references(record, k=n, seed=seed + 7919 * s, width=width,
-                                    height=height)
-    return views
+    return capture_references(record, k=k, seed=seed, width=width, height=height,
+                              sessions=max(1, sessions))
 
 
 # ----------------------------------------------------------------------------------- scene

@@ -1,13 +1,14 @@
 #!/usr/bin/env bash
 # Re-measures every figure of the README's Results section, with the shipped checkpoint (or
 # CKPT=path/to/checkpoint for the benchmark and latency). Pick the parts with WHAT.
-#   bash scripts/measure_all.sh                      # all: bench latency trials track demo
+#   bash scripts/measure_all.sh                      # all: bench sessions latency trials track demo
 #   WHAT="bench" CKPT=runs/estimator2/model OUT=bench_out/v2 bash scripts/measure_all.sh
 #   WHAT=dev bash scripts/measure_all.sh             # the three development sets (tuning only)
-# About an hour on 2 cores (estimated); the bench's rendered cases are cached in OUT/cases.
+# About 80 minutes on 2 cores (estimated; the two-session run adds about 20); the bench's
+# rendered cases are cached in OUT/cases.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-WHAT=${WHAT:-"bench latency trials track demo"}
+WHAT=${WHAT:-"bench sessions latency trials track demo"}
 OUT=${OUT:-bench_out/main}
 C=.venv/bin/coordar
 ckpt_flag=${CKPT:+--checkpoint $CKPT}
@@ -17,6 +18,8 @@ for part in $WHAT; do
     bench) $C bench --objects test --pairs 100 --refs 8 --seed 0 \
              --methods coordar,coordar+icp,coordar+views,coordar+flips,o3d,tokenizer-oracle,gt-roc \
              --steps 1 $ckpt_flag --out "$OUT" ;;
+    sessions) $C bench --objects test --pairs 100 --refs 8 --station-sessions 2 --seed 0 \
+               --methods coordar+flips,o3d $ckpt_flag --out "$OUT-two-sessions" ;;
     steps) $C bench --objects test --pairs 40 --refs 1 --seed 0 --methods coordar --steps 1,4,16 \
              $ckpt_flag --out "$OUT-steps" ;;
     latency) .venv/bin/python benchmarks/bench_latency.py $ckpt_flag ;;

@@ -38,12 +38,17 @@ def hemisphere_viewpoints(k: int, elevation_deg: tuple[float, float] = (20.0, 70
 def capture_references(record: ObjectRecord, k: int = 8, seed: int = 0, width: int = 640,
                        height: int = 480, fov_y_deg: float = 45.0,
                        elevation_deg: tuple[float, float] = (20.0, 70.0), fill: float = 0.45,
-                       noise: DepthNoise | None = None, client: int | None = None
-                       ) -> list[RGBDView]:
+                       noise: DepthNoise | None = None, client: int | None = None,
+                       sessions: int = 1) -> list[RGBDView]:
     """``k`` reference views of ``record`` alone at the registration station.
 
     Args:
         record: the object. k: number of views. seed: resting pose and azimuth offset.
+        sessions: the views split over this many station sessions (at most ``k``), each with
+            the object dropped in a new resting pose (session ``s`` seeded ``seed + 7919 s``;
+            the first ``k % sessions`` get one view more), as when an object is turned over
+            and registered again: the side it rested on in one session is seen in another.
+            Every view carries its own ``T_cam_obj``, so they serve together as references.
         width, height, fov_y_deg: the camera (intrinsics ``intrinsics_from_fov``, exact).
         elevation_deg: elevation band of the viewpoints (degrees).
         fill: object diameter / image height at the camera distance.
@@ -53,6 +58,18 @@ def capture_references(record: ObjectRecord, k: int = 8, seed: int = 0, width: i
     Returns:
         k views (rgb, z-depth, visible mask, K, T_cam_obj, T_world_cam).
     """
+    if k < 1:
+        raise ValueError(f"k: must be >= 1, got {k}")
+    if sessions < 1:
+        raise ValueError(f"sessions: must be >= 1, got {sessions}")
+    sessions = min(sessions, k)
+    if sessions > 1:
+        views: list[RGBDView] = []
+        for s in range(sessions):
+            views += capture_references(
+                record, k // sessions + (1 if s < k % sessions else 0), seed + 7919 * s, width,
+                height, fov_y_deg, elevation_deg, fill, noise, client)
+        return views
     rng = np.random.default_rng(seed)
     K = intrinsics_from_fov(width, height, fov_y_deg)
     distance = record.diameter_m * K[1, 1] / (fill * height)
