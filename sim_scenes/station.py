@@ -44,16 +44,16 @@ def capture_references(record: ObjectRecord, k: int = 8, seed: int = 0, width: i
 
     Args:
         record: the object. k: number of views. seed: resting pose and azimuth offset.
-        sessions: the views split over this many station sessions (at most ``k``), each with
-            the object dropped in a new resting pose (session ``s`` seeded ``seed + 7919 s``;
-            the first ``k % sessions`` get one view more), as when an object is turned over
-            and registered again: the side it rested on in one session is seen in another.
-            Every view carries its own ``T_cam_obj``, so they serve together as references.
         width, height, fov_y_deg: the camera (intrinsics ``intrinsics_from_fov``, exact).
         elevation_deg: elevation band of the viewpoints (degrees).
         fill: object diameter / image height at the camera distance.
         noise: optional depth noise model.
         client: an existing PyBullet client to use (default a private one).
+        sessions: the views split over this many station sessions (at most ``k``), each with
+            the object dropped in a new resting pose (session ``s`` seeded ``seed + 7919 s``;
+            the first ``k % sessions`` get one view more), as when an object is turned over
+            and registered again: the side it rested on in one session can be seen in another.
+            Every view carries its own ``T_cam_obj``, so they serve together as references.
 
     Returns:
         k views (rgb, z-depth, visible mask, K, T_cam_obj, T_world_cam).

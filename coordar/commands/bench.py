@@ -106,8 +106,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "selector)")
     parser.add_argument("--station-sessions", type=positive_int, default=1,
                         help="the K references split over this many registration-station "
-                             "sessions, the object resting on another face in each (default 1: "
-                             "one resting pose, so no reference sees the face it rests on)")
+                             "sessions, the object dropped anew in each, so the face it rested "
+                             "on in one can be seen in another (default 1: one resting pose)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the cases and estimators")
     parser.add_argument("--methods", type=_csv, default=_csv(DEFAULT_METHODS),
                         help=f"comma-separated, from {', '.join(METHODS)} (default all)")
