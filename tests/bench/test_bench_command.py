@@ -83,19 +83,23 @@ def test_cases_are_recorded_cached_and_resumable(clean_run):
     assert [r["add_01d"] for r in after] == [r["add_01d"] for r in before]
 
 
-def test_case_rendering_is_deterministic_by_seed(clean_run):
+def _render_case(argv: list[str], case_id: int) -> BenchCase:
+    """Case ``case_id`` of the bench command line ``argv``, rendered afresh (no cache)."""
     from coordar.commands.bench import CaseBuilder, case_options
     from coordar.cli import build_parser
     from sim_scenes.objects import library
 
-    out, argv = clean_run
-    args = build_parser().parse_args(argv)
     objects = library("test").objects
-    builder = CaseBuilder(objects, objects, case_options(args, "test"))
+    builder = CaseBuilder(objects, objects, case_options(build_parser().parse_args(argv), "test"))
     try:
-        fresh = builder.build(1)
+        return builder.build(case_id)
     finally:
         builder.close()
+
+
+def test_case_rendering_is_deterministic_by_seed(clean_run):
+    out, argv = clean_run
+    fresh = _render_case(argv, 1)
     cached = BenchCase.load(next((out / "cases").glob("*/case_00001.npz")))
     assert fresh.object_name == cached.object_name
     np.testing.assert_array_equal(fresh.query.depth, cached.query.depth)
@@ -103,10 +107,9 @@ def test_case_rendering_is_deterministic_by_seed(clean_run):
 
 
 def test_station_sessions_split_the_references_and_keep_one_session_caches(clean_run):
-    from coordar.commands.bench import CaseBuilder, _hash, case_options
+    from coordar.commands.bench import _hash, case_options
     from coordar.cli import build_parser
     from coordar.geometry.transforms import rotation_angle
-    from sim_scenes.objects import library
 
     out, argv = clean_run
     one = build_parser().parse_args(argv)
@@ -115,12 +118,7 @@ def test_station_sessions_split_the_references_and_keep_one_session_caches(clean
     assert "station_sessions" not in case_options(one, "test")
     assert (out / "cases" / _hash(case_options(one, "test"))).is_dir()
     assert case_options(two, "test")["station_sessions"] == 2
-    objects = library("test").objects
-    builder = CaseBuilder(objects, objects, case_options(two, "test"))
-    try:
-        case = builder.build(0)
-    finally:
-        builder.close()
+    case = _render_case(argv + ["--station-sessions", "2"], 0)
     T_world_obj = [r.T_world_cam @ r.T_cam_obj for r in case.references]
     assert len(T_world_obj) == 2  # --refs 2: one view in each session
     assert np.degrees(rotation_angle(T_world_obj[0], T_world_obj[1])) > 10.0
