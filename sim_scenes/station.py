@@ -58,8 +58,6 @@ def capture_references(record: ObjectRecord, k: int = 8, seed: int = 0, width: i
     Returns:
         k views (rgb, z-depth, visible mask, K, T_cam_obj, T_world_cam).
     """
-    if k < 1:
-        raise ValueError(f"k: must be >= 1, got {k}")
     if sessions < 1:
         raise ValueError(f"sessions: must be >= 1, got {sessions}")
     sessions = min(sessions, k)
@@ -67,8 +65,9 @@ def capture_references(record: ObjectRecord, k: int = 8, seed: int = 0, width: i
         views: list[RGBDView] = []
         for s in range(sessions):
             views += capture_references(
-                record, k // sessions + (1 if s < k % sessions else 0), seed + 7919 * s, width,
-                height, fov_y_deg, elevation_deg, fill, noise, client)
+                record, k=k // sessions + (1 if s < k % sessions else 0), seed=seed + 7919 * s,
+                width=width, height=height, fov_y_deg=fov_y_deg, elevation_deg=elevation_deg,
+                fill=fill, noise=noise, client=client)
         return views
     rng = np.random.default_rng(seed)
     K = intrinsics_from_fov(width, height, fov_y_deg)

@@ -424,9 +424,8 @@ def run(args: argparse.Namespace) -> int:
     source = lib.source  # the built-in names as given, a folder as its absolute path
     options = case_options(args, source)
     run_config = {
-        **{k: options[k] for k in ("objects", "refs", "seed", "noise", "occlusion_rate",
-                                   "min_visib_fract")},
-        **({"station_sessions": args.station_sessions} if args.station_sessions > 1 else {}),
+        **{k: options[k] for k in ("objects", "refs", "station_sessions", "seed", "noise",
+                                   "occlusion_rate", "min_visib_fract") if k in options},
         "pairs": args.pairs, "image_size": [args.width, args.height], "fov_y_deg": args.fov,
         "methods": args.methods, "steps": args.steps,
         "checkpoint": None if args.checkpoint is None else os.path.abspath(args.checkpoint),
