@@ -90,11 +90,12 @@ def main() -> int:
         renderer = MeshDepthRenderer(case.mesh_vertices, case.mesh_triangles)
         tol = args.tol * case.diameter_m
         scores = [depth_explained(renderer, T, query, tol) for T in poses]
-        model = case.model_points
+        model, points = case.model_points, query_points(query, 3000)
+        normals = surface_normals(model, d)
         starts = np.array([invert(T) for T in poses])
         for fraction in ICP_STAGES:
-            starts = icp_refine_batch(query_points(query, 3000), model, surface_normals(model, d),
-                                      starts, d, max_distance_fraction=fraction)
+            starts = icp_refine_batch(points, model, normals, starts, d,
+                                      max_distance_fraction=fraction)
         refined = [invert(T) for T in starts]
         refined_scores = [depth_explained(renderer, T, query, tol) for T in refined]
         rows.setdefault("shipped fused+color", []).append(ok[0])
