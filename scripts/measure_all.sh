@@ -5,6 +5,7 @@
 #   WHAT="bench" CKPT=runs/estimator2/model OUT=bench_out/v2 bash scripts/measure_all.sh
 #   WHAT=dev bash scripts/measure_all.sh             # the three development sets (tuning only)
 #   WHAT=ceiling bash scripts/measure_all.sh         # after bench: the true-mesh selector ceiling
+#   WHAT=climb bash scripts/measure_all.sh           # after dev: the score-climb study (not shipped)
 # About 100 minutes on 2 cores (estimated; the two-session run and the second draw add about 25
 # each, the ceiling study 15); the bench's rendered cases are cached in OUT/cases.
 set -euo pipefail
@@ -40,6 +41,9 @@ for part in $WHAT; do
              --config symmetry_flips=True $ckpt_flag
            .venv/bin/python benchmarks/study_selector_terms.py "$d"/cases/* --refs 8 $ckpt_flag
          done ;;
+    climb) for d in bench_out/dev-train-seed1 bench_out/dev-train-seed2 bench_out/dev-train-uniform-seed3; do
+             .venv/bin/python benchmarks/study_score_climb.py "$d"/cases/* --refs 8 $ckpt_flag
+           done ;;
     *) echo "unknown part $part" >&2; exit 2 ;;
   esac
 done
