@@ -29,3 +29,12 @@ def case_paths(args: argparse.Namespace) -> list[str]:
         print(f"error: no case_*.npz in {args.cases}", file=sys.stderr)
         sys.exit(2)
     return paths
+
+
+def error_d(case, T_cam_obj) -> float:
+    """ADD(-S) of a pose against the bench case's ground truth, as a fraction of its diameter
+    (under 0.1 is right)."""
+    from coordar.metrics import evaluate_pose
+
+    return evaluate_pose(T_cam_obj, case.T_cam_obj_gt, case.model_points, case.diameter_m,
+                         symmetric=case.symmetric).add_or_adds_m / case.diameter_m

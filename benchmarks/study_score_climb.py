@@ -21,7 +21,7 @@ import math
 import sys
 
 import numpy as np
-from _study import case_paths, study_parser
+from _study import case_paths, error_d, study_parser
 from tqdm import tqdm
 
 from coordar.bench.cases import BenchCase
@@ -29,7 +29,6 @@ from coordar.errors import EstimationError
 from coordar.estimator import PoseEstimator
 from coordar.geometry.roc import estimate_diameter
 from coordar.geometry.transforms import axis_angle_to_matrix
-from coordar.metrics import evaluate_pose
 from coordar.metrics.pose_error import add
 from coordar.selection import fused_color_scores, fused_reference_surface
 from coordar.types import Hypothesis
@@ -84,10 +83,6 @@ def main() -> int:
         case = BenchCase.load(p)
         query, refs = case.query, list(case.references[:args.refs])
 
-        def error(T: np.ndarray) -> float:
-            return evaluate_pose(T, case.T_cam_obj_gt, case.model_points, case.diameter_m,
-                                 symmetric=case.symmetric).add_or_adds_m / case.diameter_m
-
         try:
             result = est.estimate(query, refs)
         except EstimationError:
@@ -112,8 +107,8 @@ def main() -> int:
             if len(starts) == CANDIDATES:
                 break
         climbed = [climb(T, score, surface[0].mean(axis=0), d) for T in starts]
-        errors_before = [error(T) for T in starts]
-        errors_after = [error(T) for T, _ in climbed]
+        errors_before = [error_d(case, T) for T in starts]
+        errors_after = [error_d(case, T) for T, _ in climbed]
         truth_score = float(score([case.T_cam_obj_gt])[0])
         for (_, s), e0, e1 in zip(climbed, errors_before, errors_after):
             if e0 < 0.1:
@@ -123,7 +118,7 @@ def main() -> int:
         chosen = int(np.argmax([s for _, s in climbed]))
         rows.setdefault("shipped fused+color", []).append(errors_before[0] < 0.1)
         rows.setdefault("climbed", []).append(errors_after[chosen] < 0.1)
-        rows.setdefault("oracle", []).append(any(error(h.T_cam_obj) < 0.1
+        rows.setdefault("oracle", []).append(any(error_d(case, h.T_cam_obj) < 0.1
                                                  for h in result.hypotheses))
         rows.setdefault("oracle with climbed", []).append(
             rows["oracle"][-1] or min(errors_after) < 0.1)

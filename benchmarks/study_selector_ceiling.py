@@ -23,7 +23,7 @@ from __future__ import annotations
 import sys
 
 import numpy as np
-from _study import case_paths, study_parser
+from _study import case_paths, error_d, study_parser
 from tqdm import tqdm
 
 from coordar.bench.cases import BenchCase
@@ -31,7 +31,6 @@ from coordar.errors import EstimationError
 from coordar.estimator import PoseEstimator
 from coordar.geometry.roc import estimate_diameter
 from coordar.geometry.transforms import invert
-from coordar.metrics import evaluate_pose
 from coordar.metrics.render import MeshDepthRenderer
 from coordar.pose.flips import distinct_poses
 from coordar.pose.icp import icp_refine_batch, surface_normals
@@ -74,8 +73,7 @@ def main() -> int:
         query, refs = case.query, list(case.references[:args.refs])
 
         def right(T: np.ndarray) -> bool:
-            return evaluate_pose(T, case.T_cam_obj_gt, case.model_points, case.diameter_m,
-                                 symmetric=case.symmetric).add_or_adds_m < 0.1 * case.diameter_m
+            return error_d(case, T) < 0.1
 
         try:
             result = est.estimate(query, refs)
