@@ -38,3 +38,28 @@ def error_d(case, T_cam_obj) -> float:
 
     return evaluate_pose(T_cam_obj, case.T_cam_obj_gt, case.model_points, case.diameter_m,
                          symmetric=case.symmetric).add_or_adds_m / case.diameter_m
+
+
+def distinct_pool(estimator, case, refs: int):
+    """The estimator's distinct hypotheses for a bench case with its first ``refs`` references,
+    best shipped score first (``poses[0]`` is the shipped choice).
+
+    Returns ``(poses, scores, diameter)``: a list of 4x4 ``T_cam_obj``, their selection scores
+    (array), and the diameter estimated from the query (m) that told them apart; ``None`` when
+    the estimator refused the case.
+    """
+    import numpy as np
+
+    from coordar.errors import EstimationError
+    from coordar.geometry.roc import estimate_diameter
+    from coordar.pose.flips import distinct_poses
+
+    query = case.query
+    try:
+        result = estimator.estimate(query, list(case.references[:refs]))
+    except EstimationError:
+        return None
+    ranked = sorted(result.hypotheses, key=lambda h: -h.score)
+    d = estimate_diameter(query.depth, query.mask, query.K)
+    keep = distinct_poses([h.T_cam_obj for h in ranked], d)
+    return [ranked[i].T_cam_obj for i in keep], np.array([ranked[i].score for i in keep]), d

@@ -23,16 +23,13 @@ from __future__ import annotations
 import sys
 
 import numpy as np
-from _study import case_paths, error_d, study_parser
+from _study import case_paths, distinct_pool, error_d, study_parser
 from tqdm import tqdm
 
 from coordar.bench.cases import BenchCase
-from coordar.errors import EstimationError
 from coordar.estimator import PoseEstimator
-from coordar.geometry.roc import estimate_diameter
 from coordar.geometry.transforms import invert
 from coordar.metrics.render import MeshDepthRenderer
-from coordar.pose.flips import distinct_poses
 from coordar.pose.icp import icp_refine_batch, surface_normals
 from coordar.selection import query_points
 from coordar.types import RGBDView
@@ -61,6 +58,18 @@ def depth_explained(renderer: MeshDepthRenderer, T_cam_obj: np.ndarray, query: R
     return (inliers.sum() / max(observed_object.sum(), 1)) * (1 - seen_past.sum() / max(hit.sum(), 1))
 
 
+def refine_onto(model_points: np.ndarray, poses: list[np.ndarray], query: RGBDView,
+                d: float) -> list[np.ndarray]:
+    """Each pose refined by point-to-plane ICP of 3,000 query points onto ``model_points``
+    (object frame, m), at ``ICP_STAGES`` of the diameter ``d`` (m) in turn."""
+    points, normals = query_points(query, 3000), surface_normals(model_points, d)
+    starts = np.array([invert(T) for T in poses])
+    for fraction in ICP_STAGES:
+        starts = icp_refine_batch(points, model_points, normals, starts, d,
+                                  max_distance_fraction=fraction)
+    return [invert(T) for T in starts]
+
+
 def main() -> int:
     parser = study_parser(__doc__)
     parser.add_argument("--tol", type=float, default=0.05, help="depth tolerance, x diameter")
@@ -70,31 +79,22 @@ def main() -> int:
     told_apart: list[bool] = []
     for p in tqdm(case_paths(args), desc="cases"):
         case = BenchCase.load(p)
-        query, refs = case.query, list(case.references[:args.refs])
+        query = case.query
 
         def right(T: np.ndarray) -> bool:
             return error_d(case, T) < 0.1
 
-        try:
-            result = est.estimate(query, refs)
-        except EstimationError:
+        pool = distinct_pool(est, case, args.refs)
+        if pool is None:
             for name in ("shipped fused+color", "oracle", "true mesh", "true mesh + ICP"):
                 rows.setdefault(name, []).append(False)
             continue
-        poses = [h.T_cam_obj for h in sorted(result.hypotheses, key=lambda h: -h.score)]
-        d = estimate_diameter(query.depth, query.mask, query.K)
-        poses = [poses[i] for i in distinct_poses(poses, d)]  # poses[0]: the shipped choice
+        poses, _, d = pool  # poses[0]: the shipped choice
         ok = [right(T) for T in poses]
         renderer = MeshDepthRenderer(case.mesh_vertices, case.mesh_triangles)
         tol = args.tol * case.diameter_m
         scores = [depth_explained(renderer, T, query, tol) for T in poses]
-        model, points = case.model_points, query_points(query, 3000)
-        normals = surface_normals(model, d)
-        starts = np.array([invert(T) for T in poses])
-        for fraction in ICP_STAGES:
-            starts = icp_refine_batch(points, model, normals, starts, d,
-                                      max_distance_fraction=fraction)
-        refined = [invert(T) for T in starts]
+        refined = refine_onto(case.model_points, poses, query, d)
         refined_scores = [depth_explained(renderer, T, query, tol) for T in refined]
         rows.setdefault("shipped fused+color", []).append(ok[0])
         rows.setdefault("oracle", []).append(any(ok))
