@@ -63,3 +63,12 @@ def distinct_pool(estimator, case, refs: int):
     d = estimate_diameter(query.depth, query.mask, query.K)
     keep = distinct_poses([h.T_cam_obj for h in ranked], d)
     return [ranked[i].T_cam_obj for i in keep], np.array([ranked[i].score for i in keep]), d
+
+
+def print_recall_rows(rows: dict[str, list[bool]], header: str) -> None:
+    """A study's table: each row's recall in percent and its count of right cases."""
+    import numpy as np
+
+    print(f"{'selection':>22} {'ADD(-S)':>8}  ({header})")
+    for name, hits in rows.items():
+        print(f"{name:>22} {100 * np.mean(hits):8.1f}  ({sum(hits)})")

@@ -21,7 +21,7 @@ import math
 import sys
 
 import numpy as np
-from _study import case_paths, error_d, study_parser
+from _study import case_paths, error_d, print_recall_rows, study_parser
 from tqdm import tqdm
 
 from coordar.bench.cases import BenchCase
@@ -122,9 +122,7 @@ def main() -> int:
                                                  for h in result.hypotheses))
         rows.setdefault("oracle with climbed", []).append(
             rows["oracle"][-1] or min(errors_after) < 0.1)
-    print(f"{'selection':>22} {'ADD(-S)':>8}  ({len(rows['oracle'])} cases, {args.refs} refs)")
-    for name, hits in rows.items():
-        print(f"{name:>22} {100 * np.mean(hits):8.1f}")
+    print_recall_rows(rows, f"{len(rows['oracle'])} cases, {args.refs} refs")
     shipped, mine = np.array(rows["shipped fused+color"]), np.array(rows["climbed"])
     print(f"climbed against shipped: +{int(np.sum(mine & ~shipped))} "
           f"-{int(np.sum(shipped & ~mine))}")

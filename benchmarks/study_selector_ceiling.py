@@ -23,7 +23,7 @@ from __future__ import annotations
 import sys
 
 import numpy as np
-from _study import case_paths, distinct_pool, error_d, study_parser
+from _study import case_paths, distinct_pool, error_d, print_recall_rows, study_parser
 from tqdm import tqdm
 
 from coordar.bench.cases import BenchCase
@@ -102,9 +102,7 @@ def main() -> int:
         rows.setdefault("true mesh + ICP", []).append(right(refined[int(np.argmax(refined_scores))]))
         if any(ok) and not ok[0]:
             told_apart.append(depth_explained(renderer, case.T_cam_obj_gt, query, tol) > scores[0])
-    print(f"{'selection':>22} {'ADD(-S)':>8}  ({len(rows['oracle'])} cases, {args.refs} refs)")
-    for name, hits in rows.items():
-        print(f"{name:>22} {100 * np.mean(hits):8.1f}")
+    print_recall_rows(rows, f"{len(rows['oracle'])} cases, {args.refs} refs")
     print(f"shipped misses with a right pose on offer: {len(told_apart)}; the true pose scores "
           f"above the chosen one in {sum(told_apart)}")
     return 0

@@ -27,7 +27,7 @@ import sys
 
 import numpy as np
 import open3d as o3d
-from _study import case_paths, distinct_pool, error_d, study_parser
+from _study import case_paths, distinct_pool, error_d, print_recall_rows, study_parser
 from study_selector_ceiling import depth_explained, refine_onto
 from tqdm import tqdm
 
@@ -113,10 +113,8 @@ def main() -> int:
                        f"{scores[pick]:.3f} (error {error_d(case, poses[pick]):.2f} d)")
         if any(ok) and not ok[0]:
             truth_above.append(depth_explained(renderer, case.T_cam_obj_gt, query, tol) > scores[0])
-    print(f"{'selection':>22} {'ADD(-S)':>8}  ({len(rows['oracle'])} cases, {args.refs} refs, "
-          f"{args.voxels} voxels/d, trunc {args.trunc})")
-    for name, hits in rows.items():
-        print(f"{name:>22} {100 * np.mean(hits):8.1f}  ({sum(hits)})")
+    print_recall_rows(rows, f"{len(rows['oracle'])} cases, {args.refs} refs, "
+                            f"{args.voxels} voxels/d, trunc {args.trunc}")
     print(f"shipped misses with a right pose on offer: {len(truth_above)}; the true pose scores "
           f"above the chosen one on the TSDF mesh in {sum(truth_above)}")
     return 0
