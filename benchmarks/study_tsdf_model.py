@@ -6,17 +6,19 @@ and that neither the references' fused points nor a carved hull could stand in f
 study tries the stand-in that lead named: the references' depth integrated into a truncated
 signed distance volume in the object frame (Open3D's ``UniformTSDFVolume``, a cube 1.6 d wide
 about the references' points, each reference's masked depth at its known ``T_cam_obj``; the
-scalable volume returned empty meshes for these masked views) and meshed by marching cubes. The mesh then scores the
-distinct hypotheses with the ceiling study's ``depth_explained`` (share of masked query pixels
-within ``tol`` of the diameter, times one minus the share of rendered pixels the query saw
-past). Rows, ADD(-S) right at 0.1 d:
+scalable volume returned empty meshes for these masked views) and meshed by marching cubes.
+The mesh then scores the distinct hypotheses with the ceiling study's ``depth_explained``
+(share of masked query pixels within ``tol`` of the diameter, times one minus the share of
+rendered pixels the query saw past). Rows, ADD(-S) right at 0.1 d:
 
 - ``tsdf``: the best by that score alone;
 - ``tsdf x shipped``: the shipped ``fused+color`` score times it (one more factor);
 - ``tsdf+ICP`` and ``tsdf+ICP x shipped``: every distinct hypothesis first refined by
   point-to-plane ICP of the query's points onto the mesh's vertices (5 %, 2 %, 1 % of d).
 
-No ground truth is used to choose; the oracle row is the pool's ceiling::
+No pose ground truth is used to choose; the oracle row is the pool's ceiling. As in the ceiling
+study, the voxel size and the depth tolerance are scaled by the case's true diameter (a shipped
+selector would have to take it from the references' extent)::
 
     python benchmarks/study_tsdf_model.py bench_out/dev7/cases/<hash> --refs 8
 """
@@ -51,14 +53,15 @@ def tsdf_mesh(references: list[RGBDView], diameter_m: float, voxels_per_diameter
     volume = o3d.pipelines.integration.UniformTSDFVolume(
         length=length, resolution=int(round(1.6 * voxels_per_diameter)),
         sdf_trunc=trunc_voxels * voxel,
-        color_type=o3d.pipelines.integration.TSDFVolumeColorType.RGB8,
+        color_type=o3d.pipelines.integration.TSDFVolumeColorType.NoColor,
         origin=(centre - length / 2).reshape(3, 1))
     for ref in references:
         H, W = ref.shape
         depth = np.where(ref.mask, ref.depth, 0).astype(np.float32)
+        # Depth only: the volume keeps no colour, so the colour image is a placeholder.
         rgbd = o3d.geometry.RGBDImage.create_from_color_and_depth(
-            o3d.geometry.Image(np.ascontiguousarray(ref.rgb)), o3d.geometry.Image(depth),
-            depth_scale=1.0, depth_trunc=10.0, convert_rgb_to_intensity=False)
+            o3d.geometry.Image(np.zeros((H, W), np.uint8)), o3d.geometry.Image(depth),
+            depth_scale=1.0, depth_trunc=10.0)
         K = ref.K
         intrinsic = o3d.camera.PinholeCameraIntrinsic(W, H, K[0, 0], K[1, 1], K[0, 2], K[1, 2])
         volume.integrate(rgbd, intrinsic, ref.T_cam_obj)  # extrinsic: object (world) -> camera
@@ -99,14 +102,14 @@ def main() -> int:
         scores = np.array([depth_explained(renderer, T, query, tol) for T in poses])
         refined = refine_onto(vertices, poses, query, d)
         refined_scores = np.array([depth_explained(renderer, T, query, tol) for T in refined])
+        pick = int(np.argmax(scores))
         rows["shipped fused+color"].append(ok[0])
         rows["oracle"].append(any(ok))
-        rows["tsdf"].append(ok[int(np.argmax(scores))])
+        rows["tsdf"].append(ok[pick])
         rows["tsdf x shipped"].append(ok[int(np.argmax(scores * shipped))])
         rows["tsdf+ICP"].append(right(refined[int(np.argmax(refined_scores))]))
         rows["tsdf+ICP x shipped"].append(right(refined[int(np.argmax(refined_scores * shipped))]))
-        if args.verbose and ok[int(np.argmax(scores))] != ok[0]:
-            pick = int(np.argmax(scores))
+        if args.verbose and ok[pick] != ok[0]:
             truth = depth_explained(renderer, case.T_cam_obj_gt, query, tol)
             tqdm.write(f"{p}: shipped {'right' if ok[0] else 'wrong'}; TSDF score of the truth "
                        f"{truth:.3f}, of the shipped pick {scores[0]:.3f}, of its own pick "
