@@ -26,6 +26,8 @@ from coordar.train.config import (
 
 _LOOP_HELP = {
     "minutes": "wall-clock budget of this run in minutes; stops cleanly with a checkpoint",
+    "plan_minutes": "training minutes planned over all resumed runs; the cosine decays over "
+                    "them (0: past runs + --minutes)",
     "max_steps": "stop after this many steps in total (0: budget only)",
     "batch_size": "pairs per step per process",
     "lr": "peak learning rate (AdamW)",
@@ -34,6 +36,8 @@ _LOOP_HELP = {
     "weight_decay": "AdamW weight decay",
     "grad_clip": "gradient norm clip (0: off)",
     "checkpoint_minutes": "minutes between checkpoints",
+    "snapshot_minutes": "keep RUN/snapshots/stepN.* every this many training minutes, over all "
+                        "resumed runs (0: none)",
     "log_every": "steps between log lines",
     "threads": "torch.set_num_threads per process",
     "bf16": "bfloat16 autocast",

@@ -49,6 +49,10 @@ class LoopConfig:
     """What every training run shares: budget, optimiser, checkpointing, threads."""
 
     minutes: float = 60.0  # wall-clock budget of this invocation
+    # The whole campaign's training time over every resumed run: the cosine decays over it, so a
+    # run of `minutes` that stops early leaves the learning rate where the plan has it. 0: this
+    # run's end is the plan's end (past runs' time + `minutes`).
+    plan_minutes: float = 0.0
     max_steps: int = 0  # stop after this many steps in total (0 = no limit)
     batch_size: int = 32  # per process
     lr: float = 3e-4
@@ -57,6 +61,9 @@ class LoopConfig:
     weight_decay: float = 0.05
     grad_clip: float = 1.0
     checkpoint_minutes: float = 5.0
+    # Keep a copy of the shipping checkpoint every this many training minutes (over all runs)
+    # under run/snapshots/, for a learning curve; 0: none.
+    snapshot_minutes: float = 0.0
     log_every: int = 10
     threads: int = 2
     bf16: bool = True  # autocast to bfloat16 (CPU and CUDA)

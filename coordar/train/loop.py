@@ -244,10 +244,27 @@ class Trainer:
         save_checkpoint(self.run_dir / STATE_NAME, tensors, kind=f"{self.kind}-train-state",
                         config=self.run_config, meta=meta)
         w, c = self.export()
-        save_checkpoint(self.run_dir / MODEL_NAME, w, kind=self.kind, config=c,
-                        meta={"step": self.step, "elapsed_s": self.elapsed_s,
-                              "last": self.history[-1] if self.history else {}}, half=True)
+        meta = {"step": self.step, "elapsed_s": self.elapsed_s,
+                "last": self.history[-1] if self.history else {}}
+        save_checkpoint(self.run_dir / MODEL_NAME, w, kind=self.kind, config=c, meta=meta,
+                        half=True)
+        if self._snapshot_due():
+            save_checkpoint(self.run_dir / "snapshots" / f"step{self.step:06d}", w,
+                            kind=self.kind, config=c, meta=meta, half=True)
         plot_history(self.history, self.run_dir / "loss.png", f"{self.kind} training")
+
+    def _snapshot_due(self) -> bool:
+        """Whether a snapshot period (``loop.snapshot_minutes`` of training time, counted over
+        all runs) has ended since the last snapshot in ``run_dir/snapshots``."""
+        every_s = self.loop.snapshot_minutes * 60.0
+        if every_s <= 0:
+            return False
+        last_s = -1.0
+        for js in (self.run_dir / "snapshots").glob("step*.json"):
+            last_s = max(last_s, float(json.loads(js.read_text())["meta"]["elapsed_s"]))
+        if last_s < 0:
+            return True
+        return int(self.elapsed_s // every_s) > int(last_s // every_s)
 
     def load_state(self) -> None:
         """Resume from ``run_dir/state.*`` (raises CheckpointError if absent or mismatched)."""
@@ -309,7 +326,8 @@ class Trainer:
         loop = self.loop
         budget_s = loop.minutes * 60.0
         base_elapsed = self.elapsed_s
-        planned_s = base_elapsed + budget_s  # the cosine spans past and present runs
+        # the cosine spans past and present runs, or the whole planned campaign when longer
+        planned_s = max(base_elapsed + budget_s, loop.plan_minutes * 60.0)
         start = time.perf_counter()
         last_ckpt = start
         bar = None

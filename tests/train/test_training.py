@@ -202,3 +202,48 @@ def test_decoder_only_fine_tune_keeps_token_ids_and_writes_the_estimator(tokeniz
     est = CoordARNet.from_checkpoint(tmp_path / "dec" / "estimator")
     key = dec[0]
     assert torch.allclose(est.tokenizer.state_dict()[key].float(), w1[key].float(), atol=1e-3)
+
+
+def _toy_trainer(run_dir, loop):
+    from coordar.train.loop import Trainer
+
+    model = torch.nn.Linear(3, 1)
+    x = torch.randn(16, 3)
+
+    def step_fn(module, step):
+        return module(x).pow(2).mean(), {}
+
+    def export():
+        return dict(model.state_dict()), {"toy": True}
+
+    return Trainer(model, step_fn, loop, run_dir, kind="toy", export=export,
+                   device=torch.device("cpu"))
+
+
+def test_plan_minutes_spans_the_cosine_over_the_planned_campaign(tmp_path):
+    loop = replace(FAST, minutes=0.02, warmup_steps=1, lr=1e-3, min_lr_frac=0.1, log_every=1)
+    short = _toy_trainer(tmp_path / "short", loop)
+    short.prepare(resume=False)
+    end_short = short.fit()["lr"]
+    planned = _toy_trainer(tmp_path / "plan", replace(loop, plan_minutes=600.0))
+    planned.prepare(resume=False)
+    end_planned = planned.fit()["lr"]
+    # a 1.2 s run of a 10 h plan ends at the peak; the same run planned alone decays to the floor
+    assert end_planned == pytest.approx(1e-3, rel=1e-4)
+    assert end_short < 2e-4
+
+
+def test_snapshots_accumulate_over_resumed_runs(tmp_path):
+    loop = replace(FAST, max_steps=3, snapshot_minutes=1e-6)
+    first = _toy_trainer(tmp_path, loop)
+    first.prepare(resume=False)
+    first.fit()
+    again = _toy_trainer(tmp_path, replace(loop, max_steps=5))
+    again.prepare(resume=True)
+    again.fit()
+    snaps = sorted(p.name for p in (tmp_path / "snapshots").glob("*.safetensors"))
+    assert snaps == ["step000003.safetensors", "step000005.safetensors"]
+    none = _toy_trainer(tmp_path / "none", replace(loop, snapshot_minutes=0.0))
+    none.prepare(resume=False)
+    none.fit()
+    assert not (tmp_path / "none" / "snapshots").exists()
