@@ -22,7 +22,13 @@ ADD_RECALL_FRACTION = 0.1
 #: AUC of ADD / ADD-S: thresholds run from 0 to this many metres (10 cm).
 AUC_MAX_THRESHOLD_M = 0.1
 
-_BOP19_STEPS = np.arange(1, 11) * 0.05  # 0.05, 0.10, ..., 0.50
+# The published grid is 0.05 to 0.50 in steps of 0.05. The BOP toolkit builds it as
+# ``np.arange(0.05, 0.51, 0.05)``, whose doubles are the decimal literals except at 0.15 and 0.35
+# (one ulp above). Written out here, so that an error lying exactly on a grid point is scored as
+# the reference evaluation scores it (``np.arange(1, 11) * 0.05`` puts 0.3 one ulp above 0.3
+# and counts an error of exactly 0.3 as correct, which the reference does not).
+_BOP19_STEPS = np.array([0.05, 0.1, 0.15000000000000002, 0.2, 0.25, 0.3, 0.35000000000000003,
+                         0.4, 0.45, 0.5])
 
 #: VSD misalignment tolerance tau, as fractions of the object diameter.
 BOP19_VSD_TAUS = _BOP19_STEPS.copy()
@@ -33,7 +39,7 @@ BOP19_VSD_DELTA_M = 0.015
 #: MSSD correctness thresholds, as fractions of the object diameter.
 BOP19_MSSD_FRACTIONS = _BOP19_STEPS.copy()
 #: MSPD correctness thresholds in pixels for a 640-pixel-wide image.
-BOP19_MSPD_PX_AT_640 = np.arange(1, 11) * 5.0
+BOP19_MSPD_PX_AT_640 = np.arange(5, 51, 5).astype(np.float64)  # 5, 10, ..., 50: exact
 #: The image width the MSPD thresholds are quoted for.
 BOP19_MSPD_REFERENCE_WIDTH_PX = 640
 

@@ -11,13 +11,48 @@ from coordar.metrics.thresholds import (
 )
 
 
-def test_convention_bop19_grids():
-    steps = [0.05, 0.1, 0.15, 0.2, 0.25, 0.3, 0.35, 0.4, 0.45, 0.5]
+def _reference_grid() -> np.ndarray:
+    """The BOP toolkit's own construction of its 0.05..0.50 grids (eval_bop19_pose.py)."""
+    return np.arange(0.05, 0.51, 0.05)
+
+
+def test_convention_bop19_grids_are_the_reference_doubles():
+    """Bit for bit the reference evaluation's grid: the decimal literals 0.05, 0.1, ..., 0.5,
+    except 0.15 and 0.35, which the toolkit's construction puts one ulp above."""
+    expected = [0.05, 0.1, np.nextafter(0.15, 1.0), 0.2, 0.25, 0.3, np.nextafter(0.35, 1.0), 0.4,
+                0.45, 0.5]
     for grid in (BOP19_VSD_TAUS, BOP19_VSD_THETAS, BOP19_MSSD_FRACTIONS):
-        np.testing.assert_allclose(grid, steps, rtol=1e-12)
+        assert grid.dtype == np.float64 and grid.shape == (10,)
+        assert grid.tolist() == expected
+        assert grid.tolist() == _reference_grid().tolist()
+        assert grid[5] == 0.3  # not 0.30000000000000004, as np.arange(1, 11) * 0.05 gives
     assert BOP19_VSD_DELTA_M == 0.015
-    np.testing.assert_allclose(mspd_thresholds_px(640), np.arange(5, 55, 5))
-    np.testing.assert_allclose(mspd_thresholds_px(1280), np.arange(10, 110, 10))
+    assert mspd_thresholds_px(640).tolist() == [5.0, 10.0, 15.0, 20.0, 25.0, 30.0, 35.0, 40.0,
+                                                45.0, 50.0]
+    assert mspd_thresholds_px(1280).tolist() == list(np.arange(10.0, 101.0, 10.0))
+
+
+@pytest.mark.parametrize("k", range(10))
+def test_convention_an_error_on_a_grid_point_scores_as_the_reference(k):
+    """The reference counts an estimate correct when ``error < threshold`` (strict). An error
+    equal to the published value ``(k + 1) / 20`` passes exactly the thresholds the reference's
+    grid passes: at 0.3 it fails its own threshold, at 0.15 and 0.35 it passes (the toolkit's
+    thresholds there lie one ulp above the decimal)."""
+    error = (k + 1) / 20  # the nearest double to the published decimal
+    reference = _reference_grid()
+    expected = float(np.mean(error < reference))
+    assert average_recall([error], BOP19_VSD_THETAS) == expected
+    assert average_recall([error], BOP19_MSSD_FRACTIONS) == expected
+    # By hand: the thresholds above the error, plus its own where the toolkit's is one ulp above.
+    own = 1 if k in (2, 6) else 0
+    assert expected == (9 - k + own) / 10
+
+
+def test_an_error_of_exactly_03_is_not_within_03():
+    e = np.array([0.3])
+    assert not bool((e < BOP19_VSD_THETAS[5])[0])
+    assert average_recall(e, BOP19_VSD_THETAS) == 0.4  # 0.35, 0.4, 0.45, 0.5
+    assert average_recall([np.nextafter(0.3, 0.0)], BOP19_VSD_THETAS) == 0.5
 
 
 def test_convention_recall_threshold_is_strict():
