@@ -40,6 +40,7 @@ _LOOP_HELP = {
                         "resumed runs (0: none)",
     "log_every": "steps between log lines",
     "threads": "torch.set_num_threads per process",
+    "prefetch": "batches prepared ahead on a background thread (0: none)",
     "bf16": "bfloat16 autocast",
     "seed": "random seed",
     "device": "auto, cpu, cuda or cuda:N",

@@ -66,6 +66,8 @@ class LoopConfig:
     snapshot_minutes: float = 0.0
     log_every: int = 10
     threads: int = 2
+    # Batches made this many steps ahead on a background thread (0: on the training thread).
+    prefetch: int = 2
     bf16: bool = True  # autocast to bfloat16 (CPU and CUDA)
     seed: int = 0
     device: str = "auto"  # auto = cuda if available else cpu

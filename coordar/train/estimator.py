@@ -14,6 +14,7 @@ the query's own points; no RANSAC, so the real estimator does at least as well).
 from __future__ import annotations
 
 import json
+import threading
 from pathlib import Path
 
 import numpy as np
@@ -29,7 +30,9 @@ from coordar.nn.tokenizer import load_tokenizer
 from coordar.train.augment import prepare_batch
 from coordar.train.config import AugmentConfig, EstimatorTrainConfig, config_to_dict
 from coordar.train.data import PairTensors, split_indices
-from coordar.train.loop import Trainer, batch_generator, start_process
+from coordar.train.loop import (
+    Prefetcher, Trainer, batch_generator, locked_hooks, start_process,
+)
 
 
 def regression_loss(out: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
@@ -166,17 +169,31 @@ def train_estimator(arrays: dict, run_dir: str | Path, tokenizer_path: str | Non
     pairs = PairTensors(arrays)
     train_idx, val_idx = split_indices(len(pairs), val_count, seed=loop.seed)
     gen, gen_hooks = batch_generator(loop, dist_info)
+    gen_lock = threading.Lock()
+    gen_hooks = locked_hooks(gen_hooks, gen_lock)
 
-    def step_fn(module: nn.Module, step: int):
+    def make_batch():
+        """Every random draw of a step: pairs, augmentation, target tokens, token mask."""
         pick = train_idx[torch.randint(0, len(train_idx), (loop.batch_size,), generator=gen)]
         inputs, target = prepare_batch(pairs.batch(pick, device), cfg.augment, gen)
+        if head == "regression":
+            return inputs, target, None, None
+        with torch.no_grad():
+            ids = net.tokenizer.tokenize(target)  # (B, T) frozen tokenizer
+        masked = net.decoder.sample_mask(len(pick), gen, cfg.mask_ratio_min, cfg.mask_ratio_std,
+                                         device)  # (B, T)
+        return inputs, target, ids, masked
+
+    batches: list[Prefetcher] = []  # started at the first step, after a resume set the generator
+
+    def step_fn(module: nn.Module, step: int):
+        if not batches:
+            batches.append(Prefetcher(make_batch, loop.prefetch, gen_lock))
+        inputs, target, ids, masked = batches[0].next()
         args = (inputs.ref_rgb, inputs.ref_roc, inputs.qry_rgb, inputs.qry_geo)
         if head == "regression":
             out = module(*args)
             return regression_loss(out, target), {}
-        ids = net.tokenizer.tokenize(target)  # (B, T) frozen tokenizer
-        masked = net.decoder.sample_mask(len(pick), gen, cfg.mask_ratio_min, cfg.mask_ratio_std,
-                                         device)  # (B, T)
         logits = module(*args, ids, masked)  # (B, T, K)
         loss, acc = MaskedARDecoder.loss(logits, ids, masked, cfg.label_smoothing)
         return loss, {"token_acc": acc.item(), "mask_ratio": masked.float().mean().item()}
@@ -193,4 +210,8 @@ def train_estimator(arrays: dict, run_dir: str | Path, tokenizer_path: str | Non
         print(f"estimator: {net.trainable_parameters() / 1e6:.2f} M trainable parameters, "
               f"{len(train_idx)} training pairs, {len(val_idx)} held out, device {device}, "
               f"{dist_info.world_size} process(es)", flush=True)
-    return trainer.fit()
+    try:
+        return trainer.fit()
+    finally:
+        for b in batches:
+            b.close()

@@ -100,6 +100,90 @@ def batch_generator(loop: LoopConfig, dist_info: DistInfo
     return gen, (get_state, set_state)
 
 
+class Prefetcher:
+    """Makes batches ahead of the training step, on a background thread.
+
+    ``make()`` (augmentation, tokenising the targets, drawing the token mask: every use of the
+    batch generator) runs on one producer thread, ``depth`` batches ahead, while the training
+    thread runs forward and backward; PyTorch releases the GIL inside its operators, so on a CPU
+    with a spare core the two overlap. The batches arrive in the order ``make`` produced them, so
+    a run is as deterministic as without prefetching; the generator's state saved at a checkpoint
+    is ahead of the trained batches by the ones still queued (a resumed run skips those).
+    ``depth=0`` calls ``make`` on the caller's thread.
+
+    ``lock`` is held while ``make`` runs: hold it around anything else that touches the
+    generator (saving its state, :func:`locked_hooks`).
+    """
+
+    def __init__(self, make: Callable[[], object], depth: int = 2, lock=None):
+        import queue
+        import threading
+
+        if depth < 0:
+            raise ValueError(f"depth: must be >= 0, got {depth}")
+        self.make, self.depth = make, depth
+        self.lock = lock if lock is not None else threading.Lock()
+        self._error: BaseException | None = None
+        self._stop = threading.Event()
+        if depth:
+            self._queue: "queue.Queue" = queue.Queue(maxsize=depth)
+            self._thread = threading.Thread(target=self._produce, daemon=True,
+                                            name="batch-prefetch")
+            self._thread.start()
+
+    def _produce(self) -> None:
+        import queue
+
+        torch.set_grad_enabled(False)  # grad mode is per thread; batches need no graph
+        while not self._stop.is_set():
+            try:
+                with self.lock:
+                    item = self.make()
+            except BaseException as exc:  # handed to the consumer, raised there
+                self._error = exc
+                item = None
+            while not self._stop.is_set():
+                try:
+                    self._queue.put(item, timeout=0.5)
+                    break
+                except queue.Full:
+                    continue
+            if self._error is not None:
+                return
+
+    def next(self):
+        """The next batch (raises what ``make`` raised on the producer thread)."""
+        if not self.depth:
+            with self.lock:
+                return self.make()
+        item = self._queue.get()
+        if self._error is not None:
+            raise self._error
+        return item
+
+    def close(self) -> None:
+        if self.depth:
+            self._stop.set()
+            self._thread.join(timeout=10)
+
+
+def locked_hooks(hooks: tuple[Callable[[], dict], Callable[[dict], None]],
+                 lock) -> tuple[Callable[[], dict], Callable[[dict], None]]:
+    """``(get, set)`` state hooks that hold ``lock`` (the one a :class:`Prefetcher` holds while
+    it draws) while they run."""
+    get, put = hooks
+
+    def get_locked() -> dict:
+        with lock:
+            return get()
+
+    def put_locked(state: dict) -> None:
+        with lock:
+            put(state)
+
+    return get_locked, put_locked
+
+
 def resolve_device(name: str, local_rank: int = 0) -> torch.device:
     if name == "auto":
         name = "cuda" if torch.cuda.is_available() else "cpu"

@@ -247,3 +247,29 @@ def test_snapshots_accumulate_over_resumed_runs(tmp_path):
     none.prepare(resume=False)
     none.fit()
     assert not (tmp_path / "none" / "snapshots").exists()
+
+
+def test_prefetcher_keeps_the_order_and_raises_the_producers_error():
+    from coordar.train.loop import Prefetcher
+
+    for depth in (0, 1, 3):
+        gen = torch.Generator().manual_seed(5)
+        fetch = Prefetcher(lambda: torch.rand(2, generator=gen), depth)
+        got = torch.stack([fetch.next() for _ in range(6)])
+        fetch.close()
+        assert torch.equal(got, torch.rand(6, 2, generator=torch.Generator().manual_seed(5)))
+    calls = []
+
+    def failing():
+        calls.append(1)
+        if len(calls) == 3:
+            raise RuntimeError("bad batch")
+        return len(calls)
+
+    fetch = Prefetcher(failing, 2)
+    assert [fetch.next(), fetch.next()] == [1, 2]
+    with pytest.raises(RuntimeError, match="bad batch"):
+        fetch.next()
+    fetch.close()
+    with pytest.raises(ValueError, match="depth"):
+        Prefetcher(failing, -1)
