@@ -1,9 +1,9 @@
 """Example 2: several reference views, one pose hypothesis each, and the selector that keeps one.
 
-    python examples/02_multi_reference.py [--refs 8] [--sessions 1] [--checkpoint PATH] [--quick]
+    python examples/02_multi_reference.py [--refs 8] [--resting-poses 1] [--checkpoint PATH] [--quick]
 
 The references come from sim_scenes' registration station (the object alone on a plain surface,
-cameras spread over the upper hemisphere, poses known; with ``--sessions 2`` the views are split
+cameras spread over the upper hemisphere, poses known; with ``--resting-poses 2`` the views are split
 over two resting poses of the object, so the side it stood on can be seen too); the query is a
 cluttered table. The estimator makes one hypothesis per reference and scores each with a
 selector:
@@ -32,8 +32,8 @@ import numpy as np
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--refs", type=int, default=8, help="reference views (default 8)")
-    parser.add_argument("--sessions", type=int, default=1,
-                        help="station sessions (resting poses) the references are split over")
+    parser.add_argument("--resting-poses", type=int, default=1,
+                        help="resting poses of the object the references are split over")
     parser.add_argument("--object", default="mug", help="held-out object (default mug)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--checkpoint", default=None, help="default: the shipped checkpoint")
@@ -55,7 +55,7 @@ def main(argv: list[str] | None = None) -> int:
 
     # 1. register the object: k posed views at the station
     references = capture_references(record, k=k, seed=args.seed, width=320, height=240,
-                                    sessions=args.sessions)
+                                    resting_poses=args.resting_poses)
 
     # 2. the query: the object somewhere on a cluttered table, seen by another camera
     scene = build_scene(record, seed=args.seed, distractors=lib.objects)

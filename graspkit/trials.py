@@ -127,7 +127,7 @@ def render_references(record, k: int, size_px: tuple[int, int], seed: int,
 
     width, height = size_px
     return capture_references(record, k=k, seed=seed, width=width, height=height,
-                              sessions=max(1, sessions))
+                              resting_poses=max(1, sessions))
 
 
 # ----------------------------------------------------------------------------------- scene

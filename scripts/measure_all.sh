@@ -1,16 +1,16 @@
 #!/usr/bin/env bash
 # Re-measures every figure of the README's Results section, with the shipped checkpoint (or
 # CKPT=path/to/checkpoint for the benchmark and latency). Pick the parts with WHAT.
-#   bash scripts/measure_all.sh                      # all: bench sessions seed1 latency trials track demo
+#   bash scripts/measure_all.sh                      # all: bench resting-poses seed1 latency trials track demo
 #   WHAT="bench" CKPT=runs/estimator2/model OUT=bench_out/v2 bash scripts/measure_all.sh
 #   WHAT=dev bash scripts/measure_all.sh             # the three development sets (tuning only)
 #   WHAT=ceiling bash scripts/measure_all.sh         # after bench: the true-mesh selector ceiling
 #   WHAT=climb bash scripts/measure_all.sh           # after dev: the score-climb study (not shipped)
-# About 100 minutes on 2 cores (estimated; the two-session run and the second draw add about 25
+# About 100 minutes on 2 cores (estimated; the two-resting-pose run and the second draw add about 25
 # each, the ceiling study 15); the bench's rendered cases are cached in OUT/cases.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-WHAT=${WHAT:-"bench sessions seed1 latency trials track demo"}
+WHAT=${WHAT:-"bench resting-poses seed1 latency trials track demo"}
 OUT=${OUT:-bench_out/main}
 C=.venv/bin/coordar
 ckpt_flag=${CKPT:+--checkpoint $CKPT}
@@ -20,8 +20,8 @@ for part in $WHAT; do
     bench) $C bench --objects test --pairs 100 --refs 8 --seed 0 \
              --methods coordar,coordar+icp,coordar+views,coordar+flips,o3d,tokenizer-oracle,gt-roc \
              --steps 1 $ckpt_flag --out "$OUT" ;;
-    sessions) $C bench --objects test --pairs 100 --refs 8 --station-sessions 2 --seed 0 \
-               --methods coordar+flips,o3d $ckpt_flag --out "$OUT-two-sessions" ;;
+    resting-poses) $C bench --objects test --pairs 100 --refs 8 --resting-poses 2 --seed 0 \
+               --methods coordar+flips,o3d $ckpt_flag --out "$OUT-two-resting-poses" ;;
     seed1) $C bench --objects test --pairs 100 --refs 8 --seed 1 \
              --methods coordar+flips,o3d $ckpt_flag --out "$OUT-seed1" ;;
     ceiling) .venv/bin/python benchmarks/study_selector_ceiling.py "$OUT"/cases/* --refs 8 \

@@ -39,7 +39,7 @@ def capture_references(record: ObjectRecord, k: int = 8, seed: int = 0, width: i
                        height: int = 480, fov_y_deg: float = 45.0,
                        elevation_deg: tuple[float, float] = (20.0, 70.0), fill: float = 0.45,
                        noise: DepthNoise | None = None, client: int | None = None,
-                       sessions: int = 1) -> list[RGBDView]:
+                       resting_poses: int = 1) -> list[RGBDView]:
     """``k`` reference views of ``record`` alone at the registration station.
 
     Args:
@@ -49,23 +49,23 @@ def capture_references(record: ObjectRecord, k: int = 8, seed: int = 0, width: i
         fill: object diameter / image height at the camera distance.
         noise: optional depth noise model.
         client: an existing PyBullet client to use (default a private one).
-        sessions: the views split over this many station sessions (at most ``k``), each with
-            the object dropped in a new resting pose (session ``s`` seeded ``seed + 7919 s``;
-            the first ``k % sessions`` get one view more), as when an object is turned over
-            and registered again: the side it rested on in one session can be seen in another.
+        resting_poses: the views split over this many resting poses of the object (at most
+            ``k``), the object dropped anew for each (pose ``s`` seeded ``seed + 7919 s``; the
+            first ``k % resting_poses`` get one view more), as when an object is turned over
+            and registered again: the side it rested on in one pose can be seen in another.
             Every view carries its own ``T_cam_obj``, so they serve together as references.
 
     Returns:
         k views (rgb, z-depth, visible mask, K, T_cam_obj, T_world_cam).
     """
-    if sessions < 1:
-        raise ValueError(f"sessions: must be >= 1, got {sessions}")
-    sessions = min(sessions, k)
-    if sessions > 1:
+    if resting_poses < 1:
+        raise ValueError(f"resting_poses: must be >= 1, got {resting_poses}")
+    poses = min(resting_poses, k)
+    if poses > 1:
         views: list[RGBDView] = []
-        for s in range(sessions):
+        for s in range(poses):
             views += capture_references(
-                record, k=k // sessions + (1 if s < k % sessions else 0), seed=seed + 7919 * s,
+                record, k=k // poses + (1 if s < k % poses else 0), seed=seed + 7919 * s,
                 width=width, height=height, fov_y_deg=fov_y_deg, elevation_deg=elevation_deg,
                 fill=fill, noise=noise, client=client)
         return views

@@ -14,7 +14,7 @@ How a case is made (everything from ``numpy.random.default_rng([seed, case_id])`
 1. the object: the held-out objects in a seeded order, cycled;
 2. ``--refs`` K reference views at the registration station (sim_scenes.station: the object
    alone, cameras spread over the upper hemisphere), with depth noise when ``--noise on``; all
-   with the object in one resting pose, or split over ``--station-sessions`` resting poses;
+   with the object in one resting pose, or split over ``--resting-poses`` resting poses;
 3. the single reference: one of the K drawn by the case's generator, and a target relative
    rotation drawn uniformly inside a rotation bin, bins 0-30, 30-60, 60-90, 90-180 degrees taken
    in turn (so every bin gets a quarter of the cases);
@@ -104,10 +104,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--refs", type=positive_int, default=1,
                         help="references per case, K (K > 1 adds the K-reference rows with each "
                              "selector)")
-    parser.add_argument("--station-sessions", type=positive_int, default=1,
-                        help="the K references split over this many registration-station "
-                             "sessions, the object dropped anew in each, so the face it rested "
-                             "on in one can be seen in another (default 1: one resting pose)")
+    parser.add_argument("--resting-poses", type=positive_int, default=1,
+                        help="the K references split over this many resting poses of the object "
+                             "at the registration station, the object dropped anew for each, so "
+                             "the face it rested on in one can be seen in another (default 1)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the cases and estimators")
     parser.add_argument("--methods", type=_csv, default=_csv(DEFAULT_METHODS),
                         help=f"comma-separated, from {', '.join(METHODS)} (default all)")
@@ -152,8 +152,8 @@ def case_options(args: argparse.Namespace, source: str) -> dict:
                "width": args.width, "height": args.height, "fov_y_deg": args.fov,
                "query_fill": list(_QUERY_FILL), "distractors": [2, 6], "elevation_deg": [15, 80],
                "version": 2}
-    if args.station_sessions > 1:  # only then, so the one-session cases keep their cache key
-        options["station_sessions"] = args.station_sessions
+    if args.resting_poses > 1:  # only then, so the one-pose cases keep their cache key
+        options["resting_poses"] = args.resting_poses
     return options
 
 
@@ -199,7 +199,7 @@ class CaseBuilder:
         noise = DepthNoise() if o["noise"] else None
         refs = capture_references(record, k=o["refs"], seed=int(rng.integers(1 << 31)),
                                   width=W, height=H, fov_y_deg=o["fov_y_deg"], noise=noise,
-                                  sessions=o.get("station_sessions", 1))
+                                  resting_poses=o.get("resting_poses", 1))
         lo, hi = _ANGLE_BINS[(case_id + self.bin_offset) % len(_ANGLE_BINS)]
         angle = requested = float(rng.uniform(lo, hi))
         j0 = int(rng.integers(len(refs)))
@@ -424,7 +424,7 @@ def run(args: argparse.Namespace) -> int:
     source = lib.source  # the built-in names as given, a folder as its absolute path
     options = case_options(args, source)
     run_config = {
-        **{k: options[k] for k in ("objects", "refs", "station_sessions", "seed", "noise",
+        **{k: options[k] for k in ("objects", "refs", "resting_poses", "seed", "noise",
                                    "occlusion_rate", "min_visib_fract") if k in options},
         "pairs": args.pairs, "image_size": [args.width, args.height], "fov_y_deg": args.fov,
         "methods": args.methods, "steps": args.steps,

@@ -106,21 +106,21 @@ def test_case_rendering_is_deterministic_by_seed(clean_run):
     np.testing.assert_allclose(fresh.T_cam_obj_gt, cached.T_cam_obj_gt)
 
 
-def test_station_sessions_split_the_references_and_keep_one_session_caches(clean_run):
+def test_resting_poses_split_the_references_and_keep_one_pose_caches(clean_run):
     from coordar.commands.bench import _hash, case_options
     from coordar.cli import build_parser
     from coordar.geometry.transforms import rotation_angle
 
     out, argv = clean_run
     one = build_parser().parse_args(argv)
-    two = build_parser().parse_args(argv + ["--station-sessions", "2"])
+    two = build_parser().parse_args(argv + ["--resting-poses", "2"])
     # the default adds no key, so the caches rendered before the option stay valid
-    assert "station_sessions" not in case_options(one, "test")
+    assert "resting_poses" not in case_options(one, "test")
     assert (out / "cases" / _hash(case_options(one, "test"))).is_dir()
-    assert case_options(two, "test")["station_sessions"] == 2
-    case = _render_case(argv + ["--station-sessions", "2"], 0)
+    assert case_options(two, "test")["resting_poses"] == 2
+    case = _render_case(argv + ["--resting-poses", "2"], 0)
     T_world_obj = [r.T_world_cam @ r.T_cam_obj for r in case.references]
-    assert len(T_world_obj) == 2  # --refs 2: one view in each session
+    assert len(T_world_obj) == 2  # --refs 2: one view in each resting pose
     assert np.degrees(rotation_angle(T_world_obj[0], T_world_obj[1])) > 10.0
 
 

@@ -66,18 +66,18 @@ def test_registration_station_views_have_exact_poses():
     assert np.linalg.norm(centres[0] - centres[1]) > 0.05
 
 
-def test_station_sessions_drop_the_object_anew_each_session():
+def test_resting_poses_drop_the_object_anew_for_each():
     from coordar.geometry.transforms import rotation_angle
 
     rec = next(o for o in library("test").objects if o.name == "duck")
     one = capture_references(rec, k=3, seed=3, width=160, height=120)
-    views = capture_references(rec, k=5, seed=3, width=160, height=120, sessions=2)
+    views = capture_references(rec, k=5, seed=3, width=160, height=120, resting_poses=2)
     assert len(views) == 5
-    # session 0 (k // 2 + 1 = 3 views) is the one-session station of 3 views, same seed
+    # pose 0 (k // 2 + 1 = 3 views) is the one-pose station of 3 views, same seed
     np.testing.assert_allclose(views[0].T_cam_obj, one[0].T_cam_obj, atol=1e-9)
     np.testing.assert_array_equal(views[1].depth, one[1].depth)
     T_world_obj = [v.T_world_cam @ v.T_cam_obj for v in views]
-    # one resting pose within a session, a new drop in the next (views 0-2, then 3-4)
+    # one resting pose for views 0-2, a new drop for views 3-4
     for a, b in ((0, 1), (0, 2), (3, 4)):
         np.testing.assert_allclose(T_world_obj[a], T_world_obj[b], atol=1e-6)
     assert np.degrees(rotation_angle(T_world_obj[0], T_world_obj[3])) > 10.0
@@ -85,9 +85,9 @@ def test_station_sessions_drop_the_object_anew_each_session():
     tree = cKDTree(load_model_points(rec, 100_000, seed=0))
     pts, _ = backproject(views[4].depth, views[4].K, views[4].mask)
     assert np.percentile(tree.query(transform_points(invert(views[4].T_cam_obj), pts))[0], 99) < 2e-3
-    assert len(capture_references(rec, k=2, seed=3, width=80, height=60, sessions=9)) == 2
-    with pytest.raises(ValueError, match="sessions"):
-        capture_references(rec, k=2, seed=3, width=80, height=60, sessions=0)
+    assert len(capture_references(rec, k=2, seed=3, width=80, height=60, resting_poses=9)) == 2
+    with pytest.raises(ValueError, match="resting_poses"):
+        capture_references(rec, k=2, seed=3, width=80, height=60, resting_poses=0)
 
 
 def test_scene_api_full_frame_view_and_ids():
