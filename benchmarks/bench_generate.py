@@ -3,7 +3,7 @@
     .venv/bin/python benchmarks/bench_generate.py --pairs 400 --workers 2
     .venv/bin/python benchmarks/bench_generate.py --objects test --rot-max 180 --noise on
 
-Targets (issue 3): >= 20 pairs/s with 2 workers on the 2-core machine at 128 px crops, and
+Targets: >= 20 pairs/s with 2 workers on the 2-core machine at 128 px crops, and
 <= 100 KB per pair. Also prints how the relative rotations and visible fractions came out.
 """
 

@@ -1,6 +1,6 @@
 """Study: does a TSDF surface fused from the references tell the hypotheses apart?
 
-Offline, not shipped. Session 14's ceiling study found that the object's TRUE mesh, ray-cast at
+Offline, not shipped. The ceiling study (``study_selector_ceiling.py``) found that the object's TRUE mesh, ray-cast at
 each hypothesis into the query camera, separates the selector's misses by the query's depth,
 and that neither the references' fused points nor a carved hull could stand in for it. This
 study tries the stand-in that lead named: the references' depth integrated into a truncated

@@ -1,6 +1,6 @@
 """``PoseEstimator``: RGB-D views in, :class:`~coordar.types.PoseEstimate` out.
 
-The pipeline of DESIGN.md in order: zoom-in crops of the query and every reference, one batched
+The pipeline in order: zoom-in crops of the query and every reference, one batched
 network pass predicting the query's ROC map from each reference, a robust rigid fit per
 reference (optionally ICP-refined onto the fused surface of all references, kept only when it
 improves the geometric consistency score), with one reference its virtual views too, the
@@ -56,8 +56,8 @@ class EstimatorConfig:
         ransac: the robust fit; its threshold is a fraction of the estimated diameter.
         refine_icp: point-to-plane ICP of the query points onto the fused points of all
             references after RANSAC, accepted only when it raises the geometric consistency
-            score (``coordar.selection.consistency_score``; NOTES.md: raw ICP helps small
-            rotations and hurts large ones, so it needs a gate).
+            score (``coordar.selection.consistency_score``): ungated ICP helps small
+            rotations and hurts large ones, where it locks onto the wrong overlap.
         min_mask_prob: pixels whose decoded mask probability is below this are not used.
         selector: default selector among references (``coordar.selection.SELECTORS``).
         virtual_views: with a single usable reference, this many virtual views of it turned
@@ -73,7 +73,7 @@ class EstimatorConfig:
             the wrong way round, and the colour-aware selector sees which side faces the camera.
         flip_axes: the axes of those half turns, a name of ``coordar.pose.flips.FLIP_AXES``:
             ``cube`` (13: the principal axes of the references' surface and the ten diagonals
-            of a cube aligned with them) or ``principal`` (those 3 alone, sessions 5-8; with
+            of a cube aligned with them) or ``principal`` (those 3 alone; with
             one reference less than half the time, 1.25 against 2.6 s in the latency bench).
     """
 

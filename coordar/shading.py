@@ -5,7 +5,7 @@ often varies more than the texture does, and a raw colour correlation between a 
 the query then rewards a pose that puts the references' bright faces on the query's bright faces
 rather than their texture where it belongs: in the development-set misses of the ``fused+color``
 selector on textured objects the true pose's colour correlation was 0.25-0.56 against 0.74-0.88
-for the chosen wrong pose (session 12).
+for the chosen wrong pose.
 
 The model is the simplest that explains most of the shading of a rendered object: the luminance
 of each object pixel is ``albedo x (a + b . n)``, an ambient level plus a light linear in the

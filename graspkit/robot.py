@@ -4,8 +4,8 @@ PyBullet joint indices of pybullet_data's ``franka_panda/panda.urdf``: 0-6 the a
 fingers (0 to 0.04 m each, so the opening is their sum, at most 0.08 m), 8 ``panda_hand``,
 11 ``panda_grasptarget`` (the gripper frame of :mod:`graspkit.kinematics`).
 
-Gripper choices (NOTES.md's measured settings, confirmed by the ``gt`` trials, where every
-executed grasp of 100 held through the 1 s hold): the two fingers are tied by a gear constraint
+Gripper choices (measured, and confirmed by the ``gt`` trials, where every executed grasp of
+100 held through the 1 s hold): the two fingers are tied by a gear constraint
 (``gearRatio=-1``) so they close symmetrically (``tests/graspkit/test_pipeline.py``); each finger
 is driven by position control with a 40 N force limit; finger pads have lateral friction 1.0
 and spinning friction 0.1; the world runs 150 solver iterations at 240 Hz.

@@ -4,13 +4,13 @@ Voxel downsampling and FPFH features scaled to the object diameter, RANSAC featu
 point-to-plane ICP refinement; with several references, the hypothesis with the best ICP fitness.
 
 Parameters (all relative to the diameter ``d`` estimated from the reference view, so the method
-is scale-free like the estimator): voxel ``d / 25`` (NOTES.md), normal radius 2 voxels, FPFH radius
+is scale-free like the estimator): voxel ``d / 25``, normal radius 2 voxels, FPFH radius
 5 voxels (max 100 neighbours), RANSAC correspondence distance 1.5 voxels with edge-length (0.9)
 and distance checkers, 100,000 iterations at confidence 0.999, ICP distance 1 voxel (30 its).
 
 Open3D's RANSAC runs its iterations on a thread pool whose split varies from run to run, so with
-several threads the same inputs and seed can give different registrations (earlier benchmark runs
-read 59 and 61 on identical cases). ``threads`` (default 1) pins Open3D to that many threads for
+several threads the same inputs and seed can give different registrations (two benchmark runs
+on identical cases read 59 and 61). ``threads`` (default 1) pins Open3D to that many threads for
 the call and restores the previous setting afterwards. On the 2-core build machine that made
 120 development-set registrations repeat exactly, and costs time: the benchmark's 62 -> 88 ms
 per single-reference query, 476 -> 687 ms with eight references. ``threads=None`` gives the

@@ -1,5 +1,5 @@
 """``coordar bench``: CoordAR, its ceilings and the classical baseline side by side on the same
-rendered cases (DESIGN.md, "Evaluation protocol").
+rendered cases (the protocol: docs/architecture.md, "Evaluation").
 
 Example::
 
@@ -90,17 +90,19 @@ def _ablation(text: str) -> tuple[str, str]:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--objects", required=True,
+    parser.add_argument("--objects", default=None,
                         help="'test' (held-out pybullet_data objects) or a folder of OBJ/STL/URDF; "
-                             "'train' or 'train:uniform' (its meshes texture-less) only with --dev")
+                             "'train' or 'train:uniform' (its meshes texture-less) only with --dev "
+                             "(or --bop instead)")
     parser.add_argument("--dev", action="store_true",
                         help="allow --objects train or train:uniform: a development set for "
                              "choosing inference settings without looking at the test split "
                              "(its figures flatter the network, which trained on these "
                              "objects; never report them)")
     parser.add_argument("--mm", action="store_true", help="external meshes are in millimetres")
-    parser.add_argument("--pairs", type=positive_int, required=True,
-                        help="number of query cases")
+    parser.add_argument("--pairs", type=positive_int, default=None,
+                        help="number of query cases (with --bop: at most this many, spread "
+                             "evenly over the protocol's; default all)")
     parser.add_argument("--refs", type=positive_int, default=1,
                         help="references per case, K (K > 1 adds the K-reference rows with each "
                              "selector)")
@@ -135,6 +137,24 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="worst cases per method in worst_cases.png (0 = none)")
     parser.add_argument("--resume", action="store_true",
                         help="keep OUT/cases.jsonl and run only what it lacks")
+    bop = parser.add_argument_group(
+        "BOP-format datasets", "cases read from a BOP dataset instead of rendered (protocol in "
+        "coordar.bench.bop_cases: each object's first instance is its reference, K references "
+        "spread over its instances, every other instance a query); --refs, --min-visib, --pairs "
+        "and --methods apply, the rendering options do not")
+    bop.add_argument("--bop", default=None, metavar="DIR",
+                     help="a BOP-format dataset folder (models/, SPLIT/SCENE_ID/...)")
+    bop.add_argument("--split", default="test", help="split folder (default test)")
+    bop.add_argument("--bop-models", default="models",
+                     help="model folder (default models; e.g. models_cad for T-LESS)")
+    masks = bop.add_mutually_exclusive_group()
+    masks.add_argument("--visib-masks", dest="full_masks", action="store_false", default=False,
+                       help="views carry the visible masks, mask_visib/ (default)")
+    masks.add_argument("--full-masks", dest="full_masks", action="store_true",
+                       help="views carry the full silhouettes, mask/ (occluded parts included)")
+    bop.add_argument("--bop-name", default=None,
+                     help="dataset name in the BOP19 results file names (default: the folder's "
+                          "name, e.g. lm)")
 
 
 # -- cases (sim_scenes) -------------------------------------------------------------------------
@@ -406,14 +426,28 @@ def run(args: argparse.Namespace) -> int:
     from sim_scenes.objects import library
 
     t_start = time.perf_counter()
+    if (args.bop is None) == (args.objects is None):
+        print("error: give --objects (rendered cases) or --bop DIR (a BOP-format dataset)",
+              file=sys.stderr)
+        return 2
+    if args.bop is None and args.pairs is None:
+        print("error: --pairs: required with --objects", file=sys.stderr)
+        return 2
     if args.objects in ("train", "train:uniform") and not args.dev:
         print(f"error: --objects {args.objects}: benchmark the held-out objects ('test') or a "
               "folder (--dev allows the training objects as a development set)", file=sys.stderr)
         return 2
     args.methods = list(dict.fromkeys(args.methods))
-    lib = load_library(args.objects, millimetres=args.mm)
-    if lib is None:
-        return 2
+    if args.bop is not None:
+        try:
+            source = _bop_source(args)
+        except CoordARError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
+    else:
+        lib = load_library(args.objects, millimetres=args.mm)
+        if lib is None:
+            return 2
     try:
         methods = build_methods(args)
     except CoordARError as exc:
@@ -421,24 +455,39 @@ def run(args: argparse.Namespace) -> int:
                 "is missing? o3d and gt-roc need none)")
         print(f"error: {exc}{hint}", file=sys.stderr)
         return 2
-    source = lib.source  # the built-in names as given, a folder as its absolute path
-    options = case_options(args, source)
-    run_config = {
-        **{k: options[k] for k in ("objects", "refs", "resting_poses", "seed", "noise",
-                                   "occlusion_rate", "min_visib_fract") if k in options},
-        "pairs": args.pairs, "image_size": [args.width, args.height], "fov_y_deg": args.fov,
-        "methods": args.methods, "steps": args.steps,
-        "checkpoint": None if args.checkpoint is None else os.path.abspath(args.checkpoint),
-        "ablations": {n: os.path.abspath(p) for n, p in args.ablation},
-        # the settings the CoordAR methods start from (each turns off what it does not use), so
-        # that runs of different estimator defaults can be told apart and are not resumed
-        "estimator": asdict(EstimatorConfig(seed=args.seed)),
-        "cases_hash": _hash(options), "case_options": options,
-        "rotation_bins_deg": ["0-30", "30-60", "60-90", "90-180"],
-        "rotation_of": "the single reference (case.single_ref_index)",
-        "metrics": "ADD/ADD-S recall at 0.1 d, AUC 0-10 cm (exact), BOP19 AR "
-                   "(VSD tau 0.05-0.5 d, delta 15 mm; MSSD; MSPD 5-50 px x W/640), no symmetries",
-    }
+    common = {"methods": args.methods, "steps": args.steps,
+              "checkpoint": None if args.checkpoint is None else os.path.abspath(args.checkpoint),
+              "ablations": {n: os.path.abspath(p) for n, p in args.ablation},
+              # the settings the CoordAR methods start from (each turns off what it does not
+              # use), so that runs of different estimator defaults can be told apart and are
+              # not resumed
+              "estimator": asdict(EstimatorConfig(seed=args.seed)),
+              "rotation_bins_deg": ["0-30", "30-60", "60-90", "90-180"],
+              "rotation_of": "the single reference (case.single_ref_index)",
+              "metrics": "ADD/ADD-S recall at 0.1 d, AUC 0-10 cm (exact), BOP19 AR "
+                         "(VSD tau 0.05-0.5 d, delta 15 mm; MSSD; MSPD 5-50 px x W/640), no "
+                         "symmetries"}
+    if args.bop is not None:
+        case_ids = source.case_ids
+        run_config = {**source.config(), "pairs": len(case_ids), "refs": args.refs,
+                      "seed": args.seed, **common}
+        get_case, case_error, load_case = source.get, CoordARError, source.get
+    else:
+        source_name = lib.source  # the built-in names as given, a folder as its absolute path
+        options = case_options(args, source_name)
+        run_config = {
+            **{k: options[k] for k in ("objects", "refs", "station_sessions", "seed", "noise",
+                                       "occlusion_rate", "min_visib_fract") if k in options},
+            "pairs": args.pairs, "image_size": [args.width, args.height],
+            "fov_y_deg": args.fov, **common,
+            "cases_hash": _hash(options), "case_options": options,
+        }
+        objects = lib.objects
+        pool = objects if len(objects) >= 5 else objects + library("test").objects[:100]
+        store = CaseStore(os.path.join(args.out, "cases", run_config["cases_hash"]),
+                          lambda: CaseBuilder(objects, pool, options))
+        case_ids = list(range(args.pairs))
+        get_case, case_error, load_case = store.get, RenderError, _cached_only(store)
     os.makedirs(args.out, exist_ok=True)
     jsonl = os.path.join(args.out, "cases.jsonl")
     state_path = os.path.join(args.out, "run_config.json")
@@ -459,13 +508,10 @@ def run(args: argparse.Namespace) -> int:
     done = {(r["case_id"], r["method"], r["steps"], r["refs"], r["selector"])
             for r in done_records}
 
-    objects = lib.objects
-    pool = objects if len(objects) >= 5 else objects + library("test").objects[:100]
-    store = CaseStore(os.path.join(args.out, "cases", run_config["cases_hash"]),
-                      lambda: CaseBuilder(objects, pool, options))
     evaluator = CaseEvaluator()
-    bar = tqdm(total=args.pairs, unit="case", desc="bench", smoothing=0.1)
-    records = [r for r in done_records if r["case_id"] < args.pairs]
+    bar = tqdm(total=len(case_ids), unit="case", desc="bench", smoothing=0.1)
+    wanted = set(case_ids)
+    records = [r for r in done_records if r["case_id"] in wanted]
     failures: dict[str, int] = {}
     out_f = open(jsonl, "a")
 
@@ -479,10 +525,10 @@ def run(args: argparse.Namespace) -> int:
     unrenderable: list[int] = []
 
     def cases():
-        for i in range(args.pairs):
+        for i in case_ids:
             try:
-                case = store.get(i)
-            except RenderError as exc:  # deterministic: a resumed run would fail again
+                case = get_case(i)
+            except case_error as exc:  # deterministic: a resumed run would fail again
                 print(f"skipping case {i}: {exc}", file=sys.stderr)
                 unrenderable.append(i)
                 bar.update(1)
@@ -503,19 +549,54 @@ def run(args: argparse.Namespace) -> int:
     finally:
         bar.close()
         out_f.close()
-        store.close()
+        if args.bop is None:
+            store.close()
     run_config["wall_s"] = round(time.perf_counter() - t_start, 1)
     run_config["interrupted"] = interrupted
     run_config["unrenderable_cases"] = unrenderable
-    write_report(args.out, run_config, latest_records(records),
-                 load_case=_cached_only(store),
+    write_report(args.out, run_config, latest_records(records), load_case=load_case,
                  gallery=args.gallery)
+    if args.bop is not None:
+        csvs = _write_bop19(args, source, latest_records(records))
+        print(f"wrote {len(csvs)} BOP19 results files under {os.path.dirname(csvs[0])}"
+              if csvs else "no BOP19 results file (no estimate)")
     for name, n in failures.items():
         print(f"{name}: {n} failed estimates (counted as misses; reasons in {jsonl})",
               file=sys.stderr)
     print(f"wrote {os.path.join(args.out, 'results.json')} and results.md "
           f"({run_config['wall_s']:.0f} s)")
     return 130 if interrupted else 0
+
+
+def _bop_source(args: argparse.Namespace):
+    """The BOP split's cases under the stated protocol (coordar.bench.bop_cases)."""
+    from coordar.bench.bop_cases import BopCaseSource, BopProtocol
+    from coordar.bop.dataset import BopDataset
+
+    dataset = BopDataset(args.bop, split=args.split, models_dir=args.bop_models)
+    protocol = BopProtocol(refs=args.refs, min_visib_fract=args.min_visib,
+                           visible_masks=not args.full_masks)
+    return BopCaseSource(dataset, protocol, pairs=args.pairs)
+
+
+def _write_bop19(args: argparse.Namespace, source, records: list[dict]) -> list[str]:
+    """``OUT/bop19/METHOD_DATASET-SPLIT.csv``, one file per results row (variant)."""
+    import os
+
+    from coordar.bench.bop_cases import bop_estimates
+    from coordar.bop.results import results_filename, write_bop19_csv
+
+    folder = os.path.join(args.out, "bop19")
+    os.makedirs(folder, exist_ok=True)
+    name = args.bop_name or os.path.basename(os.path.normpath(args.bop))
+    paths = []
+    for (method, steps, refs, selector), ests in bop_estimates(records, source.plans).items():
+        label = "-".join([method] + ([f"s{steps}"] if steps is not None else [])
+                         + [f"k{refs}"] + ([] if selector == "single" else [selector]))
+        path = os.path.join(folder, results_filename(label, name, args.split))
+        write_bop19_csv(path, ests)
+        paths.append(path)
+    return sorted(paths)
 
 
 def _cached_only(store: CaseStore):

@@ -32,13 +32,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 #: Below this confidence an estimate is doubtful: on the benchmark's test split 30 % of the
-#: single-reference estimates below it were right, against 93-100 % above it (README, "How sure
-#: it is"; 57 % below it on a texture-less development set).
+#: single-reference estimates below it were right, against 93-100 % above it (docs/results.md,
+#: "How sure it is"; 57 % below it on a texture-less development set).
 DOUBTFUL_CONFIDENCE = 0.5
 
 #: Below this margin the chosen pose barely beats a pose turned another way (a near-symmetric
 #: object, or one seen from a side that does not tell its way round): on the development sets
-#: such estimates were right little more than half the time (README, "How sure it is").
+#: such estimates were right little more than half the time (docs/results.md, "How sure it is").
 CLOSE_CALL_MARGIN = 0.1
 
 

@@ -3,8 +3,8 @@
 - :class:`Attention`: multi-head attention with separate query / key / value inputs (self- or
   cross-attention), via ``scaled_dot_product_attention``.
 - :class:`Block`: pre-norm transformer block (self-attention + MLP).
-- :class:`ConvStem`: four stride-2 3x3 convolutions (128 px -> 8 x 8), which trains faster from
-  scratch than one 16 x 16 patchify layer (NOTES.md).
+- :class:`ConvStem`: four stride-2 3x3 convolutions (128 px -> 8 x 8): small ViTs trained from
+  scratch learn faster with a convolutional stem than with one 16 x 16 patchify layer.
 - :class:`ViTEncoder`: stem + learned positional embedding + blocks. Used three times in
   :class:`coordar.nn.model.CoordARNet`: the RGB encoder (3 channels, shared by reference and
   query), the ROC encoder (reference ROC + mask, 4 channels) and the query-geometry encoder (the

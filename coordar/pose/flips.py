@@ -49,7 +49,7 @@ FLIP_AXES = {
 
 #: Gauss-Newton steps of the flips' ICP. From a half-turned start the pose still moves after 30
 #: (the 30 of the single-pose ICP); 50 kept every development-set figure and raised the pool's
-#: oracle (session 10).
+#: oracle.
 FLIP_ICP_ITERATIONS = 50
 
 
