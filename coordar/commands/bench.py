@@ -476,7 +476,7 @@ def run(args: argparse.Namespace) -> int:
         source_name = lib.source  # the built-in names as given, a folder as its absolute path
         options = case_options(args, source_name)
         run_config = {
-            **{k: options[k] for k in ("objects", "refs", "station_sessions", "seed", "noise",
+            **{k: options[k] for k in ("objects", "refs", "resting_poses", "seed", "noise",
                                        "occlusion_rate", "min_visib_fract") if k in options},
             "pairs": args.pairs, "image_size": [args.width, args.height],
             "fov_y_deg": args.fov, **common,
