@@ -123,7 +123,6 @@ class Prefetcher:
             raise ValueError(f"depth: must be >= 0, got {depth}")
         self.make, self.depth = make, depth
         self.lock = lock if lock is not None else threading.Lock()
-        self._error: BaseException | None = None
         self._stop = threading.Event()
         if depth:
             self._queue: "queue.Queue" = queue.Queue(maxsize=depth)
@@ -135,30 +134,28 @@ class Prefetcher:
         import queue
 
         torch.set_grad_enabled(False)  # grad mode is per thread; batches need no graph
-        while not self._stop.is_set():
+        failed = False
+        while not (self._stop.is_set() or failed):
             try:
                 with self.lock:
-                    item = self.make()
-            except BaseException as exc:  # handed to the consumer, raised there
-                self._error = exc
-                item = None
+                    item = (True, self.make())
+            except BaseException as exc:  # queued after the good batches, raised by next()
+                item, failed = (False, exc), True
             while not self._stop.is_set():
                 try:
                     self._queue.put(item, timeout=0.5)
                     break
                 except queue.Full:
                     continue
-            if self._error is not None:
-                return
 
     def next(self):
-        """The next batch (raises what ``make`` raised on the producer thread)."""
+        """The next batch (raises what ``make`` raised on the producer thread, in turn)."""
         if not self.depth:
             with self.lock:
                 return self.make()
-        item = self._queue.get()
-        if self._error is not None:
-            raise self._error
+        ok, item = self._queue.get()
+        if not ok:
+            raise item
         return item
 
     def close(self) -> None:
