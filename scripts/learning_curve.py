@@ -1,0 +1,119 @@
+"""The estimator's learning curve: network-alone ADD(-S) on fixed development sets against
+training hours, one point per snapshot of a training run.
+
+    python scripts/learning_curve.py RUN --set train --set procedural:train --pairs 100 \
+        --out bench_out/curve --png docs/images/learning_curve.png \
+        --json docs/results/learning_curve.json
+
+``RUN`` is a ``coordar train estimator`` folder trained with ``--snapshot-minutes``; its
+``snapshots/stepN.*`` are the points, and ``--start`` (the checkpoint the run was initialised
+from, by default the shipped one) is hour 0. Each set is one ``coordar bench --dev`` folder under
+``--out``: its cases are rendered once and every snapshot runs as an ``--ablation`` on them
+(``--resume``), so re-running after more training evaluates only the new snapshots. The rows are
+the network alone: 1 generation step, RANSAC, no ICP, no virtual views, one reference.
+
+Development sets only: the test split is never read here.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from pathlib import Path
+
+
+def snapshots(run: Path) -> list[tuple[str, Path, float]]:
+    """``(name, checkpoint, training hours)`` of a run's snapshots, by step."""
+    out = []
+    for js in sorted((run / "snapshots").glob("step*.json")):
+        meta = json.loads(js.read_text())["meta"]
+        out.append((js.stem, js.with_suffix(""), float(meta["elapsed_s"]) / 3600.0))
+    return out
+
+
+def bench_args(objects: str, pairs: int, seed: int, out: Path, start: str,
+               points: list[tuple[str, Path, float]]) -> list[str]:
+    """The ``coordar bench`` command line of one development set."""
+    args = ["bench", "--objects", objects, "--dev", "--pairs", str(pairs), "--seed", str(seed),
+            "--refs", "1", "--methods", "coordar", "--steps", "1", "--checkpoint", start,
+            "--gallery", "0", "--out", str(out), "--resume"]
+    for name, path, _ in points:
+        args += ["--ablation", f"{name}={path}"]
+    return args
+
+
+def curve(results_json: Path, points: list[tuple[str, Path, float]]) -> list[dict]:
+    """``[{hours, step, add_s_01d, by_rotation_bin}]`` from a bench ``results.json``."""
+    rows = json.loads(results_json.read_text())["rows"]
+    single = {r["method"]: r for r in rows if r["refs"] == 1 and r["selector"] == "single"}
+    out = []
+    for name, hours in [("coordar", 0.0)] + [(n, h) for n, _, h in points]:
+        if name in single:
+            r = single[name]
+            out.append({"name": name, "hours": hours, "n": r["n"], "add_s_01d": r["add_s_01d"],
+                        "by_rotation_bin": {b: v["add_s_01d"]
+                                            for b, v in r["by_rotation_bin"].items()}})
+    return out
+
+
+def plot(curves: dict[str, list[dict]], path: Path) -> None:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6.4, 4.0), dpi=110)
+    for label, pts in curves.items():
+        ax.plot([p["hours"] for p in pts], [p["add_s_01d"] for p in pts], "o-", label=label)
+    ax.set_xlabel("training hours on a 2-core CPU (0 = the starting checkpoint)")
+    ax.set_ylabel("network alone: ADD(-S) @ 0.1 d (%)")
+    ax.set_ylim(0, 100)
+    ax.grid(True, alpha=0.3)
+    ax.legend(title="development set (train-split objects)")
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("run", type=Path, help="training run folder with snapshots/")
+    p.add_argument("--set", dest="sets", action="append", default=[],
+                   help="development object set (repeatable; default: train)")
+    p.add_argument("--pairs", type=int, default=100, help="cases per set")
+    p.add_argument("--seed", type=int, default=11, help="seed of the cases")
+    p.add_argument("--start", default="coordar/checkpoints/coordar_small",
+                   help="the checkpoint the run started from (hour 0)")
+    p.add_argument("--out", type=Path, default=Path("bench_out/curve"))
+    p.add_argument("--png", type=Path, default=Path("docs/images/learning_curve.png"))
+    p.add_argument("--json", type=Path, default=Path("docs/results/learning_curve.json"))
+    args = p.parse_args(argv)
+    from coordar.cli import main as coordar_main
+
+    points = snapshots(args.run)
+    if not points:
+        print(f"error: {args.run}/snapshots holds no snapshots (train with --snapshot-minutes)",
+              file=sys.stderr)
+        return 2
+    curves = {}
+    for objects in args.sets or ["train"]:
+        out = args.out / objects.replace(":", "_")
+        rc = coordar_main(bench_args(objects, args.pairs, args.seed, out, args.start, points))
+        if rc != 0:
+            return rc
+        curves[objects] = curve(out / "results.json", points)
+    plot(curves, args.png)
+    args.json.parent.mkdir(parents=True, exist_ok=True)
+    tmp = args.json.with_name(f".{args.json.name}.tmp")
+    tmp.write_text(json.dumps({"pairs": args.pairs, "seed": args.seed, "start": args.start,
+                               "curves": curves}, indent=2))
+    os.replace(tmp, args.json)
+    for objects, pts in curves.items():
+        print(objects + ": " + ", ".join(f"{p['hours']:.2f} h {p['add_s_01d']:.1f}" for p in pts))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

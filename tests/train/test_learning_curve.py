@@ -1,0 +1,44 @@
+"""scripts/learning_curve.py: snapshots become bench ablations and rows become curve points."""
+
+import importlib.util
+import json
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+spec = importlib.util.spec_from_file_location("learning_curve", ROOT / "scripts/learning_curve.py")
+lc = importlib.util.module_from_spec(spec)
+spec.loader.exec_module(lc)
+
+
+def _snapshot(run: Path, step: int, elapsed_s: float) -> None:
+    (run / "snapshots").mkdir(parents=True, exist_ok=True)
+    (run / "snapshots" / f"step{step:06d}.json").write_text(
+        json.dumps({"meta": {"step": step, "elapsed_s": elapsed_s}}))
+
+
+def test_snapshots_are_points_in_hours_and_ablations_of_one_bench(tmp_path):
+    _snapshot(tmp_path, 900, 5400.0)
+    _snapshot(tmp_path, 300, 1800.0)
+    points = lc.snapshots(tmp_path)
+    assert [(n, h) for n, _, h in points] == [("step000300", 0.5), ("step000900", 1.5)]
+    args = lc.bench_args("train", 50, 3, tmp_path / "b", "start", points)
+    assert args[:2] == ["bench", "--objects"] and "--dev" in args and "--resume" in args
+    assert args[args.index("--refs") + 1] == "1" and args[args.index("--steps") + 1] == "1"
+    abl = [args[i + 1] for i, a in enumerate(args) if a == "--ablation"]
+    assert abl == [f"step000300={tmp_path}/snapshots/step000300",
+                   f"step000900={tmp_path}/snapshots/step000900"]
+
+
+def test_curve_reads_the_single_reference_rows_by_snapshot(tmp_path):
+    def row(method, value, refs=1, selector="single"):
+        return {"method": method, "refs": refs, "selector": selector, "n": 10,
+                "add_s_01d": value, "by_rotation_bin": {"0-30": {"add_s_01d": value + 1}}}
+
+    results = tmp_path / "results.json"
+    results.write_text(json.dumps({"rows": [row("coordar", 30.0), row("coordar", 99.0, 8, "miou"),
+                                            row("step000300", 41.0)]}))
+    points = [("step000300", Path("x"), 0.5), ("step000900", Path("y"), 1.5)]
+    got = lc.curve(results, points)
+    assert [(p["name"], p["hours"], p["add_s_01d"]) for p in got] == [
+        ("coordar", 0.0, 30.0), ("step000300", 0.5, 41.0)]  # a point not benched yet is left out
+    assert got[1]["by_rotation_bin"] == {"0-30": 42.0}
