@@ -13,6 +13,7 @@ import sys
 #: subcommand -> (module under coordar.commands, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
     "generate": ("generate", "render reference/query pair datasets with sim_scenes"),
+    "export-bop": ("export_bop", "render tabletop scenes as a BOP-format dataset"),
     "contact-sheet": ("contact_sheet", "write a PNG contact sheet of sample pairs"),
     "train": ("train", "train the ROC tokenizer or the estimator"),
     "estimate": ("estimate", "estimate a query pose from .npz views"),

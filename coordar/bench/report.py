@@ -187,8 +187,9 @@ def markdown(config: dict, rows: list[dict], records: Iterable[dict] | None = No
     with ``records`` how far each variant's confidence can be trusted (:func:`confidence_rows`).
     """
     lines = ["# coordar bench", ""]
-    shown = {k: config[k] for k in ("objects", "pairs", "refs", "resting_poses", "seed",
-                                    "noise", "occlusion_rate", "image_size") if k in config}
+    shown = {k: config[k] for k in ("objects", "bop", "split", "pairs", "refs", "resting_poses",
+                                    "seed", "noise", "occlusion_rate", "image_size")
+             if k in config}
     lines.append(", ".join(f"{k}: {v}" for k, v in shown.items()))
     if config.get("objects") == "train":
         lines += ["", "**Development run on the training objects (`--dev`): these figures "
