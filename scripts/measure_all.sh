@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Re-measures every figure of the README's Results section, with the shipped checkpoint (or
+# Re-measures every figure of docs/results.md, with the shipped checkpoint (or
 # CKPT=path/to/checkpoint for the benchmark and latency). Pick the parts with WHAT.
 #   bash scripts/measure_all.sh                      # all: bench resting-poses seed1 latency trials track demo
 #   WHAT="bench" CKPT=runs/estimator2/model OUT=bench_out/v2 bash scripts/measure_all.sh
@@ -8,6 +8,7 @@
 #   WHAT=climb bash scripts/measure_all.sh           # after dev: the score-climb study (not shipped)
 # About 100 minutes on 2 cores (estimated; the two-resting-pose run and the second draw add about 25
 # each, the ceiling study 15); the bench's rendered cases are cached in OUT/cases.
+# The figures of docs/results.md are rendered from docs/results/NN_*.json by scripts/results_tables.py.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 WHAT=${WHAT:-"bench resting-poses seed1 latency trials track demo"}

@@ -2,11 +2,14 @@
 
     .venv/bin/python scripts/results_tables.py            # docs/results.md and the README block
     .venv/bin/python scripts/results_tables.py --check    # exit 1 if either is out of date
-    .venv/bin/python scripts/results_tables.py --summary bench_out/main/results.json \\
-        docs/results/*.json                               # after a fresh `coordar bench`
 
-Inputs (default ``docs/results/*.json``, in name order): ``results.json`` files as ``coordar
-bench`` writes them, or subsets of that schema (see ``coordar/bench/tables.py``). Outputs:
+After a fresh ``coordar bench --out bench_out/main``, copy its ``results.json`` over
+``docs/results/01_test_seed0.json`` (keeping the config's ``title``, ``command`` and ``note``)
+and run the script again.
+
+Inputs (default ``docs/results/NN_*.json``, the numbered files, in name order: one section of the
+page each): ``results.json`` files as ``coordar bench`` writes them, or subsets of that schema
+(see ``coordar/bench/tables.py``). Outputs:
 ``docs/results.md`` (a section per file) and the summary table between the lines
 ``<!-- results:begin -->`` and ``<!-- results:end -->`` of README.md and docs/model_card.md,
 from the ``--summary`` file.
@@ -51,7 +54,8 @@ may be turned the wrong way round (`coordar estimate` prints a note for either).
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("files", nargs="*", help="results JSON files (default docs/results/*.json)")
+    parser.add_argument("files", nargs="*",
+                        help="results JSON files (default docs/results/NN_*.json)")
     parser.add_argument("--summary", default=None,
                         help="the file of the summary table (default: the first input)")
     parser.add_argument("--out", default=os.path.join(ROOT, "docs", "results.md"))
@@ -63,7 +67,8 @@ def main(argv: list[str] | None = None) -> int:
                         help="write nothing; exit 1 if an output differs from its rendering")
     args = parser.parse_args(argv)
 
-    paths = args.files or sorted(glob.glob(os.path.join(ROOT, "docs", "results", "*.json")))
+    paths = args.files or sorted(
+        glob.glob(os.path.join(ROOT, "docs", "results", "[0-9][0-9]_*.json")))
     if not paths:
         print("error: no results files", file=sys.stderr)
         return 2

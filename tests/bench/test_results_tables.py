@@ -75,7 +75,8 @@ def test_results_page_has_every_row_and_the_commit_column_only_when_given(tiny):
     page = results_markdown([tiny], preamble="Figures of a test.")
     assert page.startswith("# Results\n")
     assert "Figures of a test." in page and "| code |" not in page
-    assert "| gt-roc (1 step) | 100.0 | 100.0 | 90.0 | 100.0 | 100 | 100 | 100 | 100 | 40 |" in page
+    assert ("| gt-roc (1 step) | 100.0 | 100.0 | 90.0 | 100.0 | 100 | 100 | 100 | 100 | 40 |"
+            in page)
     assert "| coordar (1 step) | `oracle` | 100.0 | 99.0 | 160 |" in page
     tiny["rows"][0]["commit"] = "abc1234"
     assert "| 80 | abc1234 |" in results_markdown([tiny])
@@ -138,5 +139,5 @@ def test_the_script_writes_the_page_and_the_block_then_finds_them_current(tmp_pa
 
 def test_the_committed_docs_are_the_rendering_of_the_committed_json():
     """README.md, docs/model_card.md and docs/results.md hold what the script renders from
-    docs/results/*.json: run `python scripts/results_tables.py` after changing either."""
+    docs/results/NN_*.json: run `python scripts/results_tables.py` after changing either."""
     assert _script().main(["--check"]) == 0
