@@ -4,6 +4,7 @@ rendered cases (the protocol: docs/architecture.md, "Evaluation").
 Example::
 
     coordar bench --objects test --pairs 100 --refs 1 --seed 0 --methods o3d,gt-roc --out runs/b
+    coordar bench --bop data/lm --split test --refs 1 --methods coordar+flips,o3d --out runs/lm
     coordar bench --objects test --pairs 100 --refs 8 --seed 0 --steps 1,4,16 \\
         --methods coordar,coordar+icp,o3d,tokenizer-oracle,gt-roc --checkpoint runs/est/model \\
         --ablation coordar-rgb=runs/est_rgb/model --out runs/bench8
@@ -25,6 +26,13 @@ How a case is made (everything from ``numpy.random.default_rng([seed, case_id])`
    diameter spanning 12-25 % of the image height); an occluder in front of the object with
    probability ``--occlusion-rate``; the full ``--width`` x ``--height`` frame, depth noise on by
    default; rejected and redrawn below ``--min-visib`` visible fraction.
+
+With ``--bop DIR`` the cases come from a BOP-format dataset instead (the format of LINEMOD,
+YCB-V and the other BOP datasets, or one written by ``coordar export-bop``): each object's first
+annotated instance of the split is its reference (``--refs K``: K instances spread over its
+sequence), every other instance a query (the protocol in full: coordar.bench.bop_cases);
+``--min-visib``, ``--pairs`` and the ``--visib-masks``/``--full-masks`` choice apply. Beside the usual outputs, ``OUT/bop19/`` holds
+one BOP19 results CSV per results row, named ``METHOD_DATASET-SPLIT.csv`` for the BOP toolkit.
 
 Rendered cases are cached as ``.npz`` under ``OUT/cases/<hash of the case options>/``; per-case
 results are appended to ``OUT/cases.jsonl`` as they come (``--resume`` continues from it).
