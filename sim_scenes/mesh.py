@@ -28,7 +28,8 @@ class Mesh:
     Attributes:
         vertices: (V, 3) float64, file units.
         faces: (F, 3) int64 vertex indices, counter-clockwise seen from outside.
-        corner_uvs: (F, 3, 2) float32 texture coordinates per face corner, or None.
+        corner_uvs: (F, 3, 2) float32 texture coordinates per face corner (whenever every face
+            has them, with or without a texture), or None.
         texture_path: the diffuse texture image (OBJ ``map_Kd``), or None.
         color: (4,) RGBA in [0, 1], the diffuse colour (OBJ ``Kd``) or a neutral grey.
     """
@@ -142,7 +143,7 @@ def _load_obj(path: str) -> Mesh:
     if mtllib:
         color, texture = _read_mtl(os.path.join(os.path.dirname(path), mtllib))
     corner_uvs = None
-    if texture is not None and has_uv and uvs and len(faces):
+    if has_uv and uvs and len(faces):  # kept without a texture too (label textures use them)
         corner_uvs = np.asarray(uvs, dtype=np.float32)[np.asarray(face_uvs)]  # (F, 3, 2)
     else:
         texture = None

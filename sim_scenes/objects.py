@@ -11,6 +11,13 @@ Three sources, each a list of :class:`ObjectRecord`:
 - ``library("train:uniform")``: the train meshes, each in one colour (texture-less) instead of
   its procedural texture: a development set shaped like the test split's texture-less variants.
   Training never uses it.
+- ``library("procedural:train")`` / ``library("procedural:test")``: seeded procedural objects
+  (primitives, surfaces of revolution, prisms, extruded polygons, composites, thin flat
+  objects; :mod:`sim_scenes.procedural`) in a fixed split of 2000 and 200 with disjoint seeds,
+  a quarter in one colour, the rest with procedural or label-like textures
+  (:mod:`sim_scenes.procedural_library`). Their meshes are cached as OBJ files.
+- ``library("A+B")``: the objects of several built-in sources above, in that order, renumbered
+  (e.g. ``train+procedural:train``).
 - ``library(PATH)``: every OBJ (with its MTL and texture), STL or single-link URDF under a folder;
   metres unless ``millimetres=True``. A file that cannot load is reported by name in
   ``skipped`` and left out.
@@ -46,7 +53,14 @@ NAMED_OBJECTS: dict[str, tuple[str, bool]] = {
     "cube_small": ("cube_small.urdf", True),
 }
 
-TEXTURE_MODES = ("procedural", "uniform", "native")
+TEXTURE_MODES = ("procedural", "uniform", "native", "label")
+
+#: The built-in sources of :func:`library` (besides folders and their '+' combinations).
+BUILTIN_SOURCES = ("train", "test", "train:uniform", "procedural:train", "procedural:test")
+
+#: Built-in sources made of training objects: data generation keeps their depth clean by
+#: default, and the benchmark reads them only as a development set.
+TRAINING_SOURCES = ("train", "train:uniform", "procedural:train")
 
 #: random_urdfs smaller than this (after scaling) are left out of the built-in libraries.
 MIN_DIAMETER_M = 0.02
@@ -65,8 +79,9 @@ class ObjectRecord:
         scale: the global scale factor applied on top of the source's own units (recorded).
         diameter_m: largest distance between two mesh points, metres.
         symmetric: whether the object counts as symmetric for ADD(-S).
-        texture: 'procedural' (generated UVs and image), 'uniform' (one colour) or 'native'
-            (the OBJ's own UVs and texture).
+        texture: 'procedural' (generated UVs and image), 'uniform' (one colour), 'native'
+            (the OBJ's own UVs and texture) or 'label' (a label-like image on the OBJ's own UVs,
+            generated UVs when it has none).
         texture_seed: seed of the procedural texture or uniform colour.
         split: 'train', 'test' or 'external'.
         collision: how to build the collision shape: ('mesh', path, sx, sy, sz) or
@@ -166,11 +181,13 @@ def random_urdf_is_test(number: int) -> bool:
 
 @lru_cache(maxsize=8)
 def library(source: str, millimetres: bool = False, scale: float | None = None) -> Library:
-    """The objects of ``source``: 'train', 'test' or a folder path.
+    """The objects of ``source``: a built-in source, a '+' combination of them, or a folder.
 
     Args:
-        source: 'train', 'test', 'train:uniform' (the train meshes texture-less), or a folder of
-            OBJ/STL/URDF files (searched recursively).
+        source: 'train', 'test', 'train:uniform' (the train meshes texture-less),
+            'procedural:train', 'procedural:test', several of these joined by '+' (objects
+            renumbered in that order), or a folder of OBJ/STL/URDF files (searched
+            recursively).
         millimetres: external meshes are in millimetres (default metres).
         scale: extra global scale for external meshes (default 1).
     """
@@ -178,9 +195,58 @@ def library(source: str, millimetres: bool = False, scale: float | None = None) 
         return _builtin_library(source)
     if source == "train:uniform":
         return _uniform_variants(_builtin_library("train"))
+    if source in ("procedural:train", "procedural:test"):
+        return _procedural_library(source.split(":")[1])
+    parts = source_parts(source)
+    if len(parts) > 1:
+        return _combined_library(source, [library(p) for p in parts])
     if not os.path.isdir(source):
-        raise InputError(f"objects: expected 'train', 'test' or a folder, got {source!r}")
+        raise InputError(f"objects: expected one of {', '.join(BUILTIN_SOURCES)}, several "
+                         f"joined by '+', or a folder, got {source!r}")
     return _folder_library(source, millimetres, 1.0 if scale is None else scale)
+
+
+def source_parts(source: str) -> list[str]:
+    """The built-in sources of a '+' combination (``[source]`` for anything else, folders
+    included)."""
+    parts = source.split("+")
+    if len(parts) > 1 and all(p in BUILTIN_SOURCES for p in parts):
+        return parts
+    return [source]
+
+
+def uses_training_objects(source: str) -> bool:
+    """Whether ``source`` (or a part of its '+' combination) is one of :data:`TRAINING_SOURCES`."""
+    return any(p in TRAINING_SOURCES for p in source_parts(source))
+
+
+def procedural_objects(split: str, count: int | None = None) -> list[ObjectRecord]:
+    """The first ``count`` (default all) procedural objects of ``split`` ('train' or 'test') as
+    records, their meshes written to the cache where missing. The collision shape is the
+    visual mesh (PyBullet simulates its convex hull, as for random_urdfs)."""
+    from sim_scenes.procedural_library import mass_kg, split_objects
+
+    return [ObjectRecord(
+        object_id=i, name=e.name, mesh_path=path, mesh_scale=(1.0, 1.0, 1.0), scale=1.0,
+        diameter_m=float(info["diameter_m"]), symmetric=bool(info["symmetric"]),
+        texture=e.texture, texture_seed=e.texture_seed, split=split,
+        mass_kg=mass_kg(info["volume_m3"]))
+        for i, (e, path, info) in enumerate(split_objects(split, count))]
+
+
+def _procedural_library(split: str) -> Library:
+    return Library(procedural_objects(split), f"procedural:{split}")
+
+
+def _combined_library(source: str, parts: list[Library]) -> Library:
+    """The objects of ``parts`` in order, ``object_id`` renumbered."""
+    objects = [replace(o, object_id=i)
+               for i, o in enumerate(o for lib in parts for o in lib.objects)]
+    names = [o.name for o in objects]
+    if len(set(names)) != len(names):
+        raise InputError(f"objects: {source!r} names an object twice (a source repeated?)")
+    skipped = {k: v for lib in parts for k, v in lib.skipped.items()}
+    return Library(objects, source, skipped)
 
 
 def _builtin_library(split: str) -> Library:

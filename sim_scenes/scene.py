@@ -68,9 +68,11 @@ def _visual_data(record: ObjectRecord, texture_px: int) -> _VisualData:
 
     Procedural UVs are tri-planar: each triangle is projected on the axis plane facing its
     normal and scaled by the object's largest extent, so the texture spans the object about
-    once. Native UVs are the mesh's own. The OBJ goes through a file because PyBullet's
-    ``createVisualShape(vertices=...)`` keeps a reference to every list it is given (memory
-    grows with each body); a file is parsed in C++ and nothing leaks.
+    once. Native UVs are the mesh's own; label textures use the mesh's own UVs where it has
+    them (procedural objects wrap them around the z axis), tri-planar ones otherwise. The OBJ
+    goes through a file because PyBullet's ``createVisualShape(vertices=...)`` keeps a
+    reference to every list it is given (memory grows with each body); a file is parsed in
+    C++ and nothing leaks.
     """
     # keyed by what defines the visual (two folders may both hold a "box.obj")
     key = repr((record.mesh_path, tuple(record.mesh_scale), record.texture, record.texture_seed,
@@ -86,6 +88,10 @@ def _visual_data(record: ObjectRecord, texture_px: int) -> _VisualData:
     if record.texture == "native" and mesh.corner_uvs is not None:
         uv = mesh.corner_uvs.astype(np.float64)  # (F, 3, 2), OBJ convention
         texture_path, color = mesh.texture_path, (1.0, 1.0, 1.0, 1.0)
+    elif record.texture == "label" and mesh.corner_uvs is not None:
+        uv = mesh.corner_uvs.astype(np.float64)  # a label wrapped by the mesh's own UVs
+        texture_path = textures.texture_file("label", record.texture_seed, texture_px)
+        color = (1.0, 1.0, 1.0, 1.0)
     else:
         rng = np.random.default_rng(record.texture_seed)
         tri = verts[mesh.faces]  # (F, 3, 3)
@@ -99,6 +105,9 @@ def _visual_data(record: ObjectRecord, texture_px: int) -> _VisualData:
         uv += rng.random((3, 2))[axis][:, None, :]  # a random offset per projection plane
         if record.texture == "uniform":
             texture_path, color = None, textures.uniform_color(record.texture_seed)
+        elif record.texture == "label":
+            texture_path = textures.texture_file("label", record.texture_seed, texture_px)
+            color = (1.0, 1.0, 1.0, 1.0)
         else:
             texture_path = textures.texture_file("object", record.texture_seed, texture_px)
             color = (1.0, 1.0, 1.0, 1.0)

@@ -104,6 +104,66 @@ def procedural_texture(seed: int, size: int = 128) -> np.ndarray:
     return (np.clip(img, 0, 1) * 255).astype(np.uint8)
 
 
+def label_texture(seed: int, size: int = 128) -> np.ndarray:
+    """(size, size, 3) uint8 RGB label-like texture, a pure function of ``seed``.
+
+    Meant for UVs that wrap once around an object (u = azimuth, v = height): a background
+    colour, horizontal bands, then a few localised elements that make every azimuth look
+    different: colour blocks, printed patches of text-like lines, a logo disc or triangle, a
+    barcode, and sometimes a stripe field. Printed strokes are sharp, as on real packaging.
+    """
+    if size < 16:
+        raise ValueError(f"size: expected at least 16 pixels, got {size}")
+    rng = np.random.default_rng(seed)
+    palette = random_palette(rng, 5)
+    ink = np.array([0.05, 0.05, 0.07], np.float32) if rng.random() < 0.6 else palette[4] * 0.3
+    img = np.broadcast_to(palette[0], (size, size, 3)).copy()
+    for _ in range(int(rng.integers(1, 4))):  # bands across the whole width
+        y0 = int(rng.integers(0, size))
+        img[y0:y0 + int(rng.integers(size // 32 + 1, size // 4)), :] = palette[
+            int(rng.integers(1, 4))]
+    if rng.random() < 0.35:  # a stripe field over part of the label
+        v, u = np.mgrid[0:size, 0:size].astype(np.float32) / size
+        a = rng.uniform(0, np.pi)
+        stripes = np.sin(2 * np.pi * rng.uniform(4, 16) * (u * np.cos(a) + v * np.sin(a))) > 0
+        x0, x1 = np.sort(rng.integers(0, size, 2))
+        region = np.zeros((size, size), bool)
+        region[:, x0:x1 + size // 8] = True
+        img[stripes & region] = palette[int(rng.integers(1, 5))]
+    for _ in range(int(rng.integers(3, 7))):  # localised elements
+        w, h = (int(x) for x in rng.integers(size // 8, size // 2, 2))
+        x, y = int(rng.integers(0, size - w)), int(rng.integers(0, size - h))
+        kind = int(rng.integers(4))
+        if kind == 0:  # colour block
+            img[y:y + h, x:x + w] = palette[int(rng.integers(1, 5))]
+        elif kind == 1:  # printed patch: a light panel with lines of "words"
+            img[y:y + h, x:x + w] = palette[int(rng.integers(0, 5))] * 0.3 + 0.7
+            line_h = max(1, int(rng.integers(2, 5)) * size // 128)
+            for yy in range(y + 2, y + h - line_h, 2 * line_h + 1):
+                xx = x + 2
+                while xx < x + w - 3:
+                    word = int(rng.integers(2, max(3, w // 3)))
+                    img[yy:yy + line_h, xx:min(xx + word, x + w - 2)] = ink
+                    xx += word + max(1, size // 64)
+        elif kind == 2:  # logo: a disc or triangle
+            color = tuple(float(c) for c in palette[int(rng.integers(1, 5))])
+            c = (x + w // 2, y + h // 2)
+            if rng.random() < 0.5:
+                cv2.circle(img, c, max(2, min(w, h) // 2), color, -1, cv2.LINE_AA)
+            else:
+                pts = np.array([[x, y + h], [x + w, y + h], [x + w // 2, y]], np.int32)
+                cv2.fillPoly(img, [pts], color, cv2.LINE_AA)
+        else:  # barcode: white panel, random bar widths
+            img[y:y + h, x:x + w] = 1.0
+            xx = x + 1
+            while xx < x + w - 1:
+                bar = int(rng.integers(1, 4)) * max(1, size // 128)
+                if rng.random() < 0.55:
+                    img[y + 1:y + h - 1, xx:min(xx + bar, x + w - 1)] = ink
+                xx += bar
+    return (np.clip(img, 0, 1) * 255).astype(np.uint8)
+
+
 def wood_texture(seed: int, size: int = 256) -> np.ndarray:
     """(size, size, 3) uint8 table-top texture: wood grain, stone, fabric or plain, by seed."""
     rng = np.random.default_rng(seed)
@@ -133,16 +193,22 @@ def wood_texture(seed: int, size: int = 256) -> np.ndarray:
     return (np.clip(img, 0, 1) * 255).astype(np.uint8)
 
 
+#: Texture kinds of :func:`texture_file`: kind -> image function of (seed, size).
+TEXTURE_KINDS = {"object": procedural_texture, "table": wood_texture, "label": label_texture}
+
+
 def texture_file(kind: str, seed: int, size: int) -> str:
-    """Path of a PNG of texture ``kind`` ('object' or 'table') for ``seed``; created on first use
-    in :func:`cache_dir`."""
+    """Path of a PNG of texture ``kind`` ('object', 'table' or 'label', see
+    :data:`TEXTURE_KINDS`) for ``seed``; created on first use in :func:`cache_dir`."""
+    if kind not in TEXTURE_KINDS:
+        raise ValueError(f"kind: expected one of {', '.join(TEXTURE_KINDS)}, got {kind!r}")
     key = (kind, int(seed), int(size))
     path = _PATHS.get(key)
     if path is not None:
         return path
     path = os.path.join(cache_dir(), f"{kind}_{seed}_{size}.png")
     if not os.path.exists(path):
-        img = procedural_texture(seed, size) if kind == "object" else wood_texture(seed, size)
+        img = TEXTURE_KINDS[kind](seed, size)
         ok, buf = cv2.imencode(".png", img[..., ::-1])
         write_atomic(path, buf.tobytes())
     _PATHS[key] = path

@@ -99,11 +99,13 @@ def _ablation(text: str) -> tuple[str, str]:
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--objects", default=None,
-                        help="'test' (held-out pybullet_data objects) or a folder of OBJ/STL/URDF; "
-                             "'train' or 'train:uniform' (its meshes texture-less) only with --dev "
-                             "(or --bop instead)")
+                        help="'test' (held-out pybullet_data objects), 'procedural:test' (held-out "
+                             "procedural objects) or a folder of OBJ/STL/URDF; 'train', "
+                             "'train:uniform' (its meshes texture-less) or 'procedural:train' only "
+                             "with --dev (or --bop instead)")
     parser.add_argument("--dev", action="store_true",
-                        help="allow --objects train or train:uniform: a development set for "
+                        help="allow training objects (--objects train, train:uniform, "
+                             "procedural:train): a development set for "
                              "choosing inference settings without looking at the test split "
                              "(its figures flatter the network, which trained on these "
                              "objects; never report them)")
@@ -431,7 +433,7 @@ def run(args: argparse.Namespace) -> int:
     from coordar.bench.runner import CaseEvaluator, run_cases
     from coordar.errors import CoordARError
     from coordar.estimator import EstimatorConfig
-    from sim_scenes.objects import library
+    from sim_scenes.objects import library, uses_training_objects
 
     t_start = time.perf_counter()
     if (args.bop is None) == (args.objects is None):
@@ -441,7 +443,7 @@ def run(args: argparse.Namespace) -> int:
     if args.bop is None and args.pairs is None:
         print("error: --pairs: required with --objects", file=sys.stderr)
         return 2
-    if args.objects in ("train", "train:uniform") and not args.dev:
+    if args.objects is not None and uses_training_objects(args.objects) and not args.dev:
         print(f"error: --objects {args.objects}: benchmark the held-out objects ('test') or a "
               "folder (--dev allows the training objects as a development set)", file=sys.stderr)
         return 2

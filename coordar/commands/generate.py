@@ -4,6 +4,7 @@ Example::
 
     coordar generate --objects train --pairs 100000 --seed 0 --out data/train --workers 2
     coordar generate --objects test --pairs 2000 --seed 1 --out data/test --rot-max 180
+    coordar generate --objects train+procedural:train --pairs 100000 --seed 3 --out data/mix
     coordar generate --objects ~/meshes --mm --pairs 500 --seed 2 --out data/mine
 """
 
@@ -15,8 +16,10 @@ import sys
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--objects", required=True,
-                        help="'train', 'test' (fixed split of pybullet_data objects) or a folder "
-                             "of OBJ/STL/URDF meshes")
+                        help="'train', 'test' (fixed split of pybullet_data objects), "
+                             "'procedural:train', 'procedural:test' (seeded procedural objects), "
+                             "several joined by '+' (e.g. train+procedural:train) or a folder of "
+                             "OBJ/STL/URDF meshes")
     parser.add_argument("--pairs", type=int, required=True, help="number of pairs to write")
     parser.add_argument("--seed", type=int, default=0, help="dataset seed (output depends on it "
                         "alone)")
@@ -32,8 +35,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--rot-max", type=float, default=90.0,
                         help="max relative rotation between reference and query, degrees")
     parser.add_argument("--noise", choices=("on", "off", "auto"), default="auto",
-                        help="depth-sensor noise: on, off, or auto (= on for test and external "
-                             "objects, off for train)")
+                        help="depth-sensor noise: on, off, or auto (= off for the training "
+                             "objects train, procedural:train and their combination; on for the "
+                             "others)")
     parser.add_argument("--occlusion-rate", type=float, default=0.3,
                         help="probability that a query view gets an occluder")
     parser.add_argument("--mm", action="store_true", help="external meshes are in millimetres")
@@ -46,7 +50,7 @@ def run(args: argparse.Namespace) -> int:
 
     from coordar.data.pairs import ShardWriter
     from coordar.errors import InputError
-    from sim_scenes.objects import library
+    from sim_scenes.objects import library, source_parts
     from sim_scenes.pairs import PairConfig, generate_pairs
 
     if args.pairs <= 0:
@@ -59,7 +63,9 @@ def run(args: argparse.Namespace) -> int:
         return 2
     objects = lib.objects
     distractors = objects if len(objects) >= 5 else objects + library("test").objects[:100]
-    noise = args.noise == "on" or (args.noise == "auto" and args.objects != "train")
+    # clean depth for the training sets; train:uniform, like test, is for evaluation
+    training = all(p in ("train", "procedural:train") for p in source_parts(args.objects))
+    noise = args.noise == "on" or (args.noise == "auto" and not training)
     cfg = PairConfig(crop_px=args.crop, rot_deg=(args.rot_min, args.rot_max), noise=noise,
                      occlusion_rate=args.occlusion_rate)
     per = cfg.pairs_per_group
