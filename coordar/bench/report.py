@@ -191,7 +191,9 @@ def markdown(config: dict, rows: list[dict], records: Iterable[dict] | None = No
                                     "seed", "noise", "occlusion_rate", "image_size")
              if k in config}
     lines.append(", ".join(f"{k}: {v}" for k, v in shown.items()))
-    if config.get("objects") == "train":
+    # the training sources of sim_scenes' library (this package does not import it)
+    if set(str(config.get("objects", "")).split("+")) & {"train", "train:uniform",
+                                                           "procedural:train"}:
         lines += ["", "**Development run on the training objects (`--dev`): these figures "
                       "flatter the network and are not results.**"]
     lines += ["", "Recalls in percent at 0.1 x diameter; AUC over 0-10 cm; AR is the BOP19 "

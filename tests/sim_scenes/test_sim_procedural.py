@@ -248,3 +248,12 @@ def test_bad_inputs_refused(tmp_path, capsys):
         assert main(["bench", "--objects", objects, "--pairs", "1", "--methods", "o3d",
                      "--out", str(tmp_path)]) == 2
         assert f"--objects {objects}" in capsys.readouterr().err
+
+
+def test_bench_report_marks_training_objects_as_a_development_run():
+    from coordar.bench.report import markdown
+
+    def warned(objects):
+        return "Development run" in markdown({"objects": objects, "pairs": 1}, [])
+    assert warned("procedural:train") and warned("train") and warned("test+procedural:train")
+    assert not warned("procedural:test") and not warned("test") and not warned("/data/train")
