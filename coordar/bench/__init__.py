@@ -6,6 +6,8 @@ Modules:
             selector on the same hypotheses), :class:`CaseEvaluator` (ADD, ADD-S, MSSD, MSPD,
             VSD), per-case records.
     report  records -> rows (``results.json``), ``results.md`` tables and PNG plots.
+    bop_cases  cases from a BOP-format dataset (the reference protocol) and the estimates as
+            BOP19 results.
 
 Example::
 
