@@ -6,6 +6,7 @@ Object library (:mod:`sim_scenes.objects`)::
     from sim_scenes import library, load_model_points
     train = library("train")          # random_urdfs, folders not ending in 0, procedural textures
     test = library("test")            # folders ending in 0, named objects, uniform-colour variants
+    shapes = library("procedural:train")   # 2000 seeded procedural objects (200 in :test)
     mine = library("/path/to/meshes", millimetres=True)   # OBJ/STL/URDF; bad files in .skipped
     pts = load_model_points(test[0], n=2048)              # (n, 3) object frame, metres
 
@@ -29,7 +30,8 @@ Registration station (:mod:`sim_scenes.station`): ``capture_references(record, k
 reference views of the object alone, spread over the upper hemisphere, with known poses.
 
 Pair datasets (:mod:`sim_scenes.pairs`, written through :mod:`coordar.data.pairs`):
-``coordar generate --objects {train,test,PATH} --pairs N --seed S --out DIR``.
+``coordar generate --objects {train,test,procedural:train,procedural:test,A+B,PATH} --pairs N
+--seed S --out DIR``.
 
 Depth noise (:mod:`sim_scenes.noise`): ``DepthNoise().apply(depth, rng)``.
 """

@@ -1,6 +1,6 @@
 """The object library: which meshes exist, how they look, and their metric model points.
 
-Three sources, each a list of :class:`ObjectRecord`:
+Sources, each a list of :class:`ObjectRecord`:
 
 - ``library("train")`` / ``library("test")``: pybullet_data's 1000 ``random_urdfs`` meshes with a
   fixed split (folder number ending in 0 -> test, the rest train), scaled by
@@ -15,7 +15,8 @@ Three sources, each a list of :class:`ObjectRecord`:
   (primitives, surfaces of revolution, prisms, extruded polygons, composites, thin flat
   objects; :mod:`sim_scenes.procedural`) in a fixed split of 2000 and 200 with disjoint seeds,
   a quarter in one colour, the rest with procedural or label-like textures
-  (:mod:`sim_scenes.procedural_library`). Their meshes are cached as OBJ files.
+  (:mod:`sim_scenes.procedural_library`). Their meshes are cached as OBJ files (about 90 MB
+  for both splits; ``$COORDAR_CACHE``, by default ``~/.cache/coordar``).
 - ``library("A+B")``: the objects of several built-in sources above, in that order, renumbered
   (e.g. ``train+procedural:train``).
 - ``library(PATH)``: every OBJ (with its MTL and texture), STL or single-link URDF under a folder;

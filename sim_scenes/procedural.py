@@ -87,8 +87,8 @@ def triangulate_polygon(poly: np.ndarray) -> np.ndarray:
     counter-clockwise.
 
     Args:
-        poly: (N, 3 or more) vertices, (N, 2) x/y in any unit, counter-clockwise, no repeated
-            closing vertex.
+        poly: (N, 2) x/y vertices in any unit, N >= 3, counter-clockwise, no repeated closing
+            vertex.
     """
     poly = np.asarray(poly, np.float64)
     if poly.ndim != 2 or poly.shape[1] != 2 or len(poly) < 3:
