@@ -383,6 +383,31 @@ class Trainer:
         return floor + (loop.lr - floor) * 0.5 * (1 + math.cos(math.pi * min(1.0, progress)))
 
     # --- loop --------------------------------------------------------------------------
+    def _catch_stop_signals(self) -> tuple[list[int], Callable[[], None]]:
+        """SIGTERM and SIGINT end the run cleanly: the loop stops after the current step and
+        saves, as when the budget runs out. Returns the list the handler appends to and a
+        function that puts the previous handlers back."""
+        import signal
+        import threading
+
+        requests: list[int] = []
+        if threading.current_thread() is not threading.main_thread():
+            return requests, lambda: None  # handlers can only be set on the main thread
+
+        def request_stop(signum, frame):
+            requests.append(signum)
+            print(f"signal {signum}: stopping after this step, with a checkpoint",
+                  file=sys.stderr, flush=True)
+
+        previous = {sig: signal.signal(sig, request_stop) for sig in (signal.SIGTERM,
+                                                                       signal.SIGINT)}
+
+        def restore() -> None:
+            for sig, handler in previous.items():
+                signal.signal(sig, handler)
+
+        return requests, restore
+
     def _agree(self, flag: bool) -> bool:
         """Rank 0's decision, on every process."""
         if not self.dist.enabled:
@@ -402,8 +427,15 @@ class Trainer:
         return metrics
 
     def fit(self) -> dict:
-        """Train until the budget (``loop.minutes``) or ``loop.max_steps``; save and return the
-        last logged metrics."""
+        """Train until the budget (``loop.minutes``), ``loop.max_steps`` or a SIGTERM/SIGINT;
+        save and return the last logged metrics."""
+        stop_requests, restore_signals = self._catch_stop_signals()
+        try:
+            return self._fit(stop_requests)
+        finally:
+            restore_signals()
+
+    def _fit(self, stop_requests: list[int]) -> dict:
         loop = self.loop
         budget_s = loop.minutes * 60.0
         base_elapsed = self.elapsed_s
@@ -427,7 +459,8 @@ class Trainer:
             now = time.perf_counter()
             run_s = now - start
             mean_step = sum(step_times[-20:]) / max(1, len(step_times[-20:]))
-            stop = run_s + mean_step > budget_s or (loop.max_steps and self.step >= loop.max_steps)
+            stop = (run_s + mean_step > budget_s or bool(stop_requests)
+                    or (loop.max_steps and self.step >= loop.max_steps))
             if self._agree(bool(stop)):
                 break
             t0 = time.perf_counter()

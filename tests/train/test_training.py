@@ -273,3 +273,25 @@ def test_prefetcher_keeps_the_order_and_raises_the_producers_error():
     fetch.close()
     with pytest.raises(ValueError, match="depth"):
         Prefetcher(failing, -1)
+
+
+def test_sigterm_stops_after_the_step_with_a_checkpoint(tmp_path):
+    import os
+    import signal
+
+    loop = replace(FAST, max_steps=1000)
+    trainer = _toy_trainer(tmp_path, loop)
+    inner = trainer.step_fn
+
+    def step_fn(module, step):
+        if step == 4:
+            os.kill(os.getpid(), signal.SIGTERM)  # as `kill PID` would
+        return inner(module, step)
+
+    trainer.step_fn = step_fn
+    before = signal.getsignal(signal.SIGTERM)
+    trainer.prepare(resume=False)
+    metrics = trainer.fit()
+    assert metrics["step"] == 5
+    assert json.loads((tmp_path / "state.json").read_text())["meta"]["step"] == 5
+    assert signal.getsignal(signal.SIGTERM) is before
