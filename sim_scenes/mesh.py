@@ -57,15 +57,11 @@ class Mesh:
 
     def sample_surface(self, n: int, rng: np.random.Generator, scale: float = 1.0) -> np.ndarray:
         """(n, 3) points drawn uniformly (by area) on the surface, in file units x ``scale``."""
-        areas = self.face_areas()
-        if areas.sum() <= 0:
+        from coordar.geometry.surface import sample_surface
+
+        if not self.face_areas().sum() > 0:
             raise MeshLoadError("mesh: zero surface area")
-        idx = rng.choice(len(self.faces), size=n, p=areas / areas.sum())
-        r1, r2 = rng.random(n), rng.random(n)
-        s = np.sqrt(r1)
-        w = np.stack([1 - s, s * (1 - r2), s * r2], axis=1)  # barycentric, uniform on triangles
-        tri = self.vertices[self.faces[idx]]
-        return np.einsum("nk,nkd->nd", w, tri) * scale  # (n, 3)
+        return sample_surface(self.vertices, self.faces, n, rng) * scale
 
 
 def diameter(points: np.ndarray) -> float:

@@ -28,9 +28,8 @@ def sample_surface(vertices: np.ndarray, faces: np.ndarray, n: int,
     area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
     if not area.sum() > 0:
         raise InputError("faces: the mesh has no area")
-    idx = rng.choice(len(f), n, p=area / area.sum())
-    a, b = rng.random((2, n, 1))
-    flip = (a + b) > 1  # fold the unit square onto the triangle
-    a, b = np.where(flip, 1 - a, a), np.where(flip, 1 - b, b)
-    t = tri[idx]  # (n, 3, 3)
-    return t[:, 0] + a * (t[:, 1] - t[:, 0]) + b * (t[:, 2] - t[:, 0])
+    idx = rng.choice(len(f), size=n, p=area / area.sum())
+    r1, r2 = rng.random(n), rng.random(n)
+    s = np.sqrt(r1)
+    w = np.stack([1 - s, s * (1 - r2), s * r2], axis=1)  # (n, 3) barycentric, uniform on a triangle
+    return np.einsum("nk,nkd->nd", w, tri[idx])  # (n, 3)

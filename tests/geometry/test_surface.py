@@ -13,8 +13,8 @@ def test_points_lie_on_the_mesh_and_follow_the_area():
                   [10, 0, 5], [11, 0, 5], [11, 1, 5], [10, 1, 5]], float)
     f = np.array([[0, 1, 2], [0, 2, 3], [4, 5, 6], [4, 6, 7]])
     pts = sample_surface(v, f, 20000, np.random.default_rng(0))
-    on_rect = pts[:, 2] == 0
-    assert ((pts[:, 2] == 0) | (pts[:, 2] == 5)).all()
+    on_rect = np.abs(pts[:, 2]) < 1e-12
+    assert (on_rect | (np.abs(pts[:, 2] - 5) < 1e-12)).all()
     assert on_rect.mean() == pytest.approx(0.75, abs=0.01)
     r = pts[on_rect]
     assert r[:, 0].min() >= 0 and r[:, 0].max() <= 3 and r[:, 1].min() >= 0 and r[:, 1].max() <= 1
