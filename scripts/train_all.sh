@@ -11,6 +11,13 @@
 #   Stage 4: the paper's "w/o tokenization" ablation (measured, not shipped): a continuous
 #            regression head on the stage-2 encoders (fresh decoder), both sets, 100 minutes;
 #            writes RUNS/reg/model. Bench it with `coordar bench --checkpoint RUNS/reg/model`.
+#   Campaign: the long fine-tune of the shipped estimator on broad data: 0-180 degree pairs with
+#            depth noise of the train split and of the procedural train families, one cosine
+#            schedule over PLAN_MIN minutes spread across as many resumed runs as it takes
+#            (CAMPAIGN_MIN each; SIGTERM stops a run cleanly), snapshots every 30 minutes for
+#            scripts/learning_curve.py. Keep RUNS and the data outside the work tree:
+#   RUNS=~/coordar-runs DATA2=~/coordar-runs/data/train180 DATAP=~/coordar-runs/data/proc180 \
+#     CAMPAIGN_MIN=120 STAGES=campaign bash scripts/train_all.sh
 #   TOK_MIN=20 EST_MIN=100 DEC_MIN=25 PAIRS=12000 bash scripts/train_all.sh   # stages 1 and 3
 # To fine-tune the shipped model when the scratch state is gone (fresh machine), run a stage
 # alone from it: INIT=coordar/checkpoints/coordar_small STAGES=2 bash scripts/train_all.sh
@@ -23,19 +30,27 @@ TOK2_MIN=${TOK2_MIN:-20}
 EST2_MIN=${EST2_MIN:-85}
 DEC_MIN=${DEC_MIN:-25}
 REG_MIN=${REG_MIN:-100}
+CAMPAIGN_MIN=${CAMPAIGN_MIN:-120}
+PLAN_MIN=${PLAN_MIN:-600}
+DATAP=${DATAP:-data/proc180}
 STAGES=${STAGES:-1 3}
 DATA=${DATA:-data/train}
 DATA2=${DATA2:-data/train180}
 RUNS=${RUNS:-runs}
 C=.venv/bin/coordar
 resume_flag() { [ -f "$1/state.json" ] && echo --resume || true; }
-generate() {  # out seed extra-flags...
+generate() {  # out seed extra-flags... (OBJECTS=... picks another source)
   local out=$1 seed=$2; shift 2
+  local objects=${OBJECTS:-train}
   if [ -f "$out/manifest.json" ]; then
-    $C generate --objects train --pairs "$PAIRS" --seed "$seed" --out "$out" --workers 2 --resume "$@"
+    $C generate --objects "$objects" --pairs "$PAIRS" --seed "$seed" --out "$out" --workers 2 --resume "$@"
   else
-    $C generate --objects train --pairs "$PAIRS" --seed "$seed" --out "$out" --workers 2 "$@"
+    $C generate --objects "$objects" --pairs "$PAIRS" --seed "$seed" --out "$out" --workers 2 "$@"
   fi
+}
+native_bf16() {  # bf16 autocast pays only on CPUs with native bf16 (or on a GPU)
+  if command -v nvidia-smi >/dev/null 2>&1 || grep -qE "amx_bf16|avx512_bf16" /proc/cpuinfo; then
+    echo --bf16; else echo --no-bf16; fi
 }
 generate_both() {  # the 0-90 degree set and the 0-180 degree set with depth noise
   generate "$DATA" 1
@@ -82,5 +97,15 @@ if [[ " $STAGES " == *" 4 "* ]]; then
   $C train estimator --data "$DATA" "$DATA2" --init "$REG_INIT" --head regression \
      --out "$RUNS/reg" --minutes "$REG_MIN" --lr 3e-4 --warmup-steps 100 $(resume_flag "$RUNS/reg")
   echo "trained: $RUNS/reg/model"
+fi
+if [[ " $STAGES " == *" campaign "* ]]; then
+  INIT=${INIT:-coordar/checkpoints/coordar_small}
+  generate "$DATA2" 2 --rot-max 180 --noise on
+  OBJECTS=procedural:train generate "$DATAP" 4 --rot-max 180 --noise on
+  $C train estimator --data "$DATA2" "$DATAP" --init "$INIT" --out "$RUNS/campaign" \
+     --minutes "$CAMPAIGN_MIN" --plan-minutes "$PLAN_MIN" --lr 3e-4 --warmup-steps 100 \
+     --threads "${THREADS:-1}" $(native_bf16) --checkpoint-minutes 10 --snapshot-minutes 30 \
+     $(resume_flag "$RUNS/campaign")
+  echo "trained: $RUNS/campaign/model (learning curve: python scripts/learning_curve.py $RUNS/campaign)"
 fi
 echo "copy the last trained model to coordar/checkpoints/coordar_small.* once the benchmark says it is better"
