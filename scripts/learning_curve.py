@@ -7,10 +7,11 @@ training hours, one point per snapshot of a training run.
 
 ``RUN`` is a ``coordar train estimator`` folder trained with ``--snapshot-minutes``; its
 ``snapshots/stepN.*`` are the points, and ``--start`` (the checkpoint the run was initialised
-from, by default the shipped one) is hour 0. Each set is one ``coordar bench --dev`` folder under
-``--out``: its cases are rendered once and every snapshot runs as an ``--ablation`` on them
-(``--resume``), so re-running after more training evaluates only the new snapshots. The rows are
-the network alone: 1 generation step, RANSAC, no ICP, no virtual views, one reference.
+from, by default the shipped one) is hour 0. Each point is one ``coordar bench --dev`` run of
+the network alone (1 generation step, RANSAC, no ICP, no virtual views, one reference) under
+``OUT/<set>/<point>/``; the points of a set share its rendered cases (``OUT/<set>/cases``), and
+a point already benched is not run again, so re-running after more training evaluates only the
+new snapshots.
 
 Development sets only: the test split is never read here.
 """
@@ -33,29 +34,31 @@ def snapshots(run: Path) -> list[tuple[str, Path, float]]:
     return out
 
 
-def bench_args(objects: str, pairs: int, seed: int, out: Path, start: str,
-               points: list[tuple[str, Path, float]]) -> list[str]:
-    """The ``coordar bench`` command line of one development set."""
-    args = ["bench", "--objects", objects, "--dev", "--pairs", str(pairs), "--seed", str(seed),
-            "--refs", "1", "--methods", "coordar", "--steps", "1", "--checkpoint", start,
+def bench_args(objects: str, pairs: int, seed: int, out: Path, checkpoint: str) -> list[str]:
+    """The ``coordar bench`` command line of one point: the network alone on one set."""
+    return ["bench", "--objects", objects, "--dev", "--pairs", str(pairs), "--seed", str(seed),
+            "--refs", "1", "--methods", "coordar", "--steps", "1", "--checkpoint", checkpoint,
             "--gallery", "0", "--out", str(out), "--resume"]
-    for name, path, _ in points:
-        args += ["--ablation", f"{name}={path}"]
-    return args
 
 
-def curve(results_json: Path, points: list[tuple[str, Path, float]]) -> list[dict]:
-    """``[{hours, step, add_s_01d, by_rotation_bin}]`` from a bench ``results.json``."""
-    rows = json.loads(results_json.read_text())["rows"]
-    single = {r["method"]: r for r in rows if r["refs"] == 1 and r["selector"] == "single"}
-    out = []
-    for name, hours in [("coordar", 0.0)] + [(n, h) for n, _, h in points]:
-        if name in single:
-            r = single[name]
-            out.append({"name": name, "hours": hours, "n": r["n"], "add_s_01d": r["add_s_01d"],
-                        "by_rotation_bin": {b: v["add_s_01d"]
-                                            for b, v in r["by_rotation_bin"].items()}})
+def point_dir(set_dir: Path, name: str) -> Path:
+    """``set_dir/name``, whose ``cases`` is a link to the set's shared case cache."""
+    out = set_dir / name
+    out.mkdir(parents=True, exist_ok=True)
+    (set_dir / "cases").mkdir(parents=True, exist_ok=True)
+    link = out / "cases"
+    if not link.exists():
+        link.symlink_to(Path("..") / "cases")
     return out
+
+
+def curve_point(results_json: Path, name: str, hours: float) -> dict:
+    """``{name, hours, n, add_s_01d, by_rotation_bin}`` of the network-alone row of a bench."""
+    rows = json.loads(results_json.read_text())["rows"]
+    r = next(r for r in rows if r["method"] == "coordar" and r["refs"] == 1
+             and r["selector"] == "single")
+    return {"name": name, "hours": hours, "n": r["n"], "add_s_01d": r["add_s_01d"],
+            "by_rotation_bin": {b: v["add_s_01d"] for b, v in r["by_rotation_bin"].items()}}
 
 
 def plot(curves: dict[str, list[dict]], path: Path) -> None:
@@ -99,11 +102,17 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     curves = {}
     for objects in args.sets or ["train"]:
-        out = args.out / objects.replace(":", "_")
-        rc = coordar_main(bench_args(objects, args.pairs, args.seed, out, args.start, points))
-        if rc != 0:
-            return rc
-        curves[objects] = curve(out / "results.json", points)
+        set_dir = args.out / objects.replace(":", "_")
+        pts = []
+        for name, checkpoint, hours in [("start", args.start, 0.0)] + [
+                (n, str(p), h) for n, p, h in points]:
+            out = point_dir(set_dir, name)
+            if not (out / "results.json").exists():
+                rc = coordar_main(bench_args(objects, args.pairs, args.seed, out, checkpoint))
+                if rc != 0:
+                    return rc
+            pts.append(curve_point(out / "results.json", name, hours))
+        curves[objects] = pts
     plot(curves, args.png)
     args.json.parent.mkdir(parents=True, exist_ok=True)
     tmp = args.json.with_name(f".{args.json.name}.tmp")

@@ -16,29 +16,28 @@ def _snapshot(run: Path, step: int, elapsed_s: float) -> None:
         json.dumps({"meta": {"step": step, "elapsed_s": elapsed_s}}))
 
 
-def test_snapshots_are_points_in_hours_and_ablations_of_one_bench(tmp_path):
+def test_snapshots_are_points_in_hours_benched_alone_on_shared_cases(tmp_path):
     _snapshot(tmp_path, 900, 5400.0)
     _snapshot(tmp_path, 300, 1800.0)
     points = lc.snapshots(tmp_path)
     assert [(n, h) for n, _, h in points] == [("step000300", 0.5), ("step000900", 1.5)]
-    args = lc.bench_args("train", 50, 3, tmp_path / "b", "start", points)
+    args = lc.bench_args("train", 50, 3, tmp_path / "b", "ckpt")
     assert args[:2] == ["bench", "--objects"] and "--dev" in args and "--resume" in args
     assert args[args.index("--refs") + 1] == "1" and args[args.index("--steps") + 1] == "1"
-    abl = [args[i + 1] for i, a in enumerate(args) if a == "--ablation"]
-    assert abl == [f"step000300={tmp_path}/snapshots/step000300",
-                   f"step000900={tmp_path}/snapshots/step000900"]
+    assert args[args.index("--checkpoint") + 1] == "ckpt"
+    a, b = lc.point_dir(tmp_path / "set", "a"), lc.point_dir(tmp_path / "set", "b")
+    (a / "cases" / "case.npz").write_text("x")
+    assert (b / "cases" / "case.npz").read_text() == "x"  # one cache for every point
 
 
-def test_curve_reads_the_single_reference_rows_by_snapshot(tmp_path):
+def test_curve_point_reads_the_single_reference_network_row(tmp_path):
     def row(method, value, refs=1, selector="single"):
         return {"method": method, "refs": refs, "selector": selector, "n": 10,
                 "add_s_01d": value, "by_rotation_bin": {"0-30": {"add_s_01d": value + 1}}}
 
     results = tmp_path / "results.json"
-    results.write_text(json.dumps({"rows": [row("coordar", 30.0), row("coordar", 99.0, 8, "miou"),
-                                            row("step000300", 41.0)]}))
-    points = [("step000300", Path("x"), 0.5), ("step000900", Path("y"), 1.5)]
-    got = lc.curve(results, points)
-    assert [(p["name"], p["hours"], p["add_s_01d"]) for p in got] == [
-        ("coordar", 0.0, 30.0), ("step000300", 0.5, 41.0)]  # a point not benched yet is left out
-    assert got[1]["by_rotation_bin"] == {"0-30": 42.0}
+    results.write_text(json.dumps({"rows": [row("coordar", 99.0, 8, "miou"), row("o3d", 50.0),
+                                            row("coordar", 41.0)]}))
+    got = lc.curve_point(results, "step000300", 0.5)
+    assert (got["name"], got["hours"], got["n"], got["add_s_01d"]) == ("step000300", 0.5, 10, 41.0)
+    assert got["by_rotation_bin"] == {"0-30": 42.0}
