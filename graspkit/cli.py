@@ -1,13 +1,18 @@
-"""``graspkit`` command line: pick-and-place trials.
+"""``graspkit`` command line: pick-and-place trials and their sensitivity to pose error.
 
 Usage::
 
     graspkit trials --objects test --trials 40 --pose-source gt,o3d --refs 8 --seed 0 --out out/t
+    graspkit trials --task reorient --sources gt,coordar --trials 50 --out out/r
+    graspkit sensitivity --trials-per-bin 4 --out out/s
 
-Writes ``DIR/results.json`` (``{"config": {...}, "rows": [...]}``, one row per pose source with
-``pose_source, trials, success_rate, pick_rate, place_rate, failure_reasons, mean_rot_err_deg,
-mean_trans_err_mm, s_per_trial``), ``DIR/trials.json`` (every trial), ``DIR/summary.md`` and
-``DIR/snapshots/*.png`` (the camera view with the target mask, and the scene after the place).
+``trials`` writes ``DIR/results.json`` (``{"config": {...}, "rows": [...]}``, one row per pose
+source with ``pose_source, task, trials, success_rate, pick_rate, place_rate, failure_reasons,
+mean_rot_err_deg, mean_trans_err_mm, mean_final_pos_err_cm, median_final_pos_err_cm,
+mean_final_rot_err_deg, median_final_rot_err_deg, s_per_trial``; the final-pose errors are
+those of the ``reorient`` task, None for ``pick``), ``DIR/trials.json`` (every trial),
+``DIR/summary.md`` and ``DIR/snapshots/*.png`` (the camera view with the target mask, and the
+scene after the place). ``sensitivity``: see :mod:`graspkit.sensitivity`.
 """
 
 from __future__ import annotations
@@ -22,6 +27,10 @@ from dataclasses import asdict, replace
 import numpy as np
 
 from graspkit.pose_sources import PoseSourceUnavailable, make_pose_source, pose_source_names
+from graspkit.sensitivity import SensitivityConfig
+from graspkit.tasks import PICK, REORIENT, TASKS, ReorientConfig
+
+SENSITIVITY = SensitivityConfig()
 
 
 def _positive_int(text: str) -> int:
@@ -47,25 +56,74 @@ def _source_list(text: str) -> list[str]:
     return names
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="graspkit", description=__doc__.splitlines()[0])
-    sub = parser.add_subparsers(dest="command", required=True)
-    t = sub.add_parser("trials", help="pose-driven pick-and-place trials in PyBullet")
+def _positive_float(text: str) -> float:
+    value = float(text)
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {text}")
+    return value
+
+
+def _float_list(text: str) -> tuple[float, ...]:
+    try:
+        values = tuple(float(x) for x in text.split(",") if x.strip())
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got {text}")
+    if not values or any(v < 0 for v in values):
+        raise argparse.ArgumentTypeError(f"expected non-negative numbers, got {text}")
+    return values
+
+
+def _add_scene_arguments(t: argparse.ArgumentParser) -> None:
+    """Flags shared by ``trials`` and ``sensitivity``: objects, scenes, task tolerances."""
+    defaults = ReorientConfig()
     t.add_argument("--objects", default="test",
                    help="'test' (the held-out split) or a folder of OBJ/STL/URDF objects")
     t.add_argument("--millimetres", action="store_true",
                    help="meshes of an --objects folder are in millimetres")
-    t.add_argument("--trials", type=_positive_int, default=40, help="trials per pose source")
-    t.add_argument("--pose-source", type=_source_list, default=["gt"],
-                   help=f"comma-separated pose sources (known: {', '.join(pose_source_names())})")
     t.add_argument("--refs", type=_positive_int, default=8, help="reference views per object")
     t.add_argument("--seed", type=int, default=0, help="run seed (scenes depend on it only)")
     t.add_argument("--distractors", type=_int_range, default=(2, 5),
                    help="MIN,MAX distractor objects per scene (drawn from the test split)")
     t.add_argument("--no-depth-noise", action="store_true",
                    help="perfect depth for the robot camera (default: sensor noise model on)")
-    t.add_argument("--snapshots", type=int, default=3, help="trials that save snapshot PNGs")
+    t.add_argument("--position-tol-m", type=_positive_float, default=defaults.position_tol_m,
+                   help="reorient: largest 3D distance of the final object centre to the "
+                        "target's (metres)")
+    t.add_argument("--rotation-tol-deg", type=_positive_float,
+                   default=defaults.rotation_tol_deg,
+                   help="reorient: largest rotation angle of the final pose to the target "
+                        "(degrees; up to the symmetries of objects flagged symmetric)")
     t.add_argument("--out", required=True, help="output folder")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="graspkit", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+    t = sub.add_parser("trials", help="pose-driven pick-and-place trials in PyBullet")
+    _add_scene_arguments(t)
+    t.add_argument("--task", choices=TASKS, default=PICK,
+                   help="pick: put the object down over a spot, any orientation; reorient: "
+                        "put it down at a target position and yaw (the pose matters)")
+    t.add_argument("--trials", type=_positive_int, default=40, help="trials per pose source")
+    t.add_argument("--pose-source", "--sources", dest="pose_source", type=_source_list,
+                   default=["gt"],
+                   help=f"comma-separated pose sources (known: {', '.join(pose_source_names())})")
+    t.add_argument("--snapshots", type=int, default=3, help="trials that save snapshot PNGs")
+    s = sub.add_parser("sensitivity",
+                       help="task success against pose error injected into the ground truth")
+    _add_scene_arguments(s)
+    s.add_argument("--tasks", type=_source_list, default=list(TASKS),
+                   help=f"comma-separated tasks (known: {', '.join(TASKS)})")
+    s.add_argument("--trials-per-bin", type=_positive_int, default=SENSITIVITY.trials_per_bin,
+                   help="trials per error bin and task (raise it for tighter figures)")
+    s.add_argument("--rotation-bins-deg", type=_float_list, default=SENSITIVITY.rotation_deg,
+                   help="injected rotation angles (degrees, about random axes)")
+    s.add_argument("--translation-bins-mm", type=_float_list,
+                   default=SENSITIVITY.translation_mm,
+                   help="injected translations (millimetres, random directions)")
+    s.add_argument("--errors", nargs="*", metavar="TRIALS_JSON",
+                   help="trials.json files of 'graspkit trials' runs: their sources' median "
+                        "estimate errors are drawn on the plot")
     return parser
 
 
@@ -86,29 +144,50 @@ def _fmt(value, digits: int = 1) -> str:
 def summary_markdown(results: dict) -> str:
     """The Markdown summary of a results dict."""
     cfg = results["config"]
+    task = cfg.get("task", PICK)
+    reorient = task == REORIENT
+    header = ("| pose source | trials | success % | pick % | place % (of picked) | rot err (deg) "
+              "| trans err (mm) |")
+    rule = "|---|---|---|---|---|---|---|"
+    if reorient:
+        header += " final pos err (cm) mean / median | final rot err (deg) mean / median |"
+        rule += "---|---|"
     lines = [
-        "# graspkit trials", "",
+        f"# graspkit trials: {task}", "",
         f"Objects `{cfg['objects']}`, {cfg['trials']} trials per pose source, {cfg['refs']} "
         f"reference views, seed {cfg['seed']}, depth noise "
         f"{'off' if cfg['no_depth_noise'] else 'on'}; {cfg['wall_s']:.0f} s in all.", "",
-        "| pose source | trials | success % | pick % | place % (of picked) | rot err (deg) "
-        "| trans err (mm) | s / trial |",
-        "|---|---|---|---|---|---|---|---|",
+        header + " s / trial |", rule + "---|",
     ]
     for row in results["rows"]:
-        lines.append(
-            f"| {row['pose_source']} | {row['trials']} | {_fmt(row['success_rate'])} | "
-            f"{_fmt(row['pick_rate'])} | {_fmt(row['place_rate'])} | "
-            f"{_fmt(row['mean_rot_err_deg'], 2)} | {_fmt(row['mean_trans_err_mm'], 1)} | "
-            f"{_fmt(row['s_per_trial'], 2)} |")
+        line = (f"| {row['pose_source']} | {row['trials']} | {_fmt(row['success_rate'])} | "
+                f"{_fmt(row['pick_rate'])} | {_fmt(row['place_rate'])} | "
+                f"{_fmt(row['mean_rot_err_deg'], 2)} | {_fmt(row['mean_trans_err_mm'], 1)} |")
+        if reorient:
+            line += (f" {_fmt(row.get('mean_final_pos_err_cm'), 2)} / "
+                     f"{_fmt(row.get('median_final_pos_err_cm'), 2)} | "
+                     f"{_fmt(row.get('mean_final_rot_err_deg'), 1)} / "
+                     f"{_fmt(row.get('median_final_rot_err_deg'), 1)} |")
+        lines.append(line + f" {_fmt(row['s_per_trial'], 2)} |")
     lines += ["", "## Failure reasons", ""]
     for row in results["rows"]:
         reasons = ", ".join(f"{k}: {v}" for k, v in row["failure_reasons"].items()) or "none"
         lines.append(f"- **{row['pose_source']}**: {reasons}")
-    lines += [
-        "", "Success: lifted at least 10 cm and held 1 s with both fingers in contact, then "
-        "released within 3 cm (horizontally) of the target spot. Pose errors are means over "
-        "the trials where the source produced a pose.", ""]
+    lift = ("Success: lifted at least 10 cm and held 1 s with both fingers in contact, then ")
+    if reorient:
+        tol = cfg.get("reorient", {})
+        lines += [
+            "", lift + "put down at the target pose (the spot and a yaw drawn per trial, the "
+            "same face up), placed from the estimated pose: the final true pose's centre within "
+            f"{100 * tol.get('position_tol_m', 0.015):.1f} cm (3D) and its rotation within "
+            f"{tol.get('rotation_tol_deg', 15.0):.0f} degrees of the target (up to the mesh "
+            "symmetries of objects flagged symmetric). Estimate errors are means over the "
+            "trials where the source produced a pose; final-pose errors are over the trials "
+            "where the object was put down.", ""]
+    else:
+        lines += [
+            "", lift + "released within 3 cm (horizontally) of the target spot. Pose errors "
+            "are means over the trials where the source produced a pose.", ""]
     return "\n".join(lines)
 
 
@@ -131,7 +210,8 @@ def run_trials_command(args: argparse.Namespace) -> int:
         return 2
     pool = library("test").objects
     config = TrialConfig(refs=args.refs, distractors=tuple(args.distractors),
-                         depth_noise=not args.no_depth_noise, snapshots=max(0, args.snapshots))
+                         depth_noise=not args.no_depth_noise, snapshots=max(0, args.snapshots),
+                         task=args.task, reorient=_reorient_config(args))
     os.makedirs(os.path.join(args.out, "snapshots"), exist_ok=True)
     t0 = time.perf_counter()
 
@@ -145,6 +225,7 @@ def run_trials_command(args: argparse.Namespace) -> int:
                                progress=progress)
     wall = time.perf_counter() - t0
     run_config = {
+        "task": args.task, "reorient": _jsonable(asdict(config.reorient)),
         "objects": args.objects, "trials": args.trials, "pose_sources": args.pose_source,
         "refs": args.refs, "seed": args.seed, "distractors": list(args.distractors),
         "no_depth_noise": args.no_depth_noise, "objects_skipped": lib.skipped,
@@ -166,10 +247,69 @@ def run_trials_command(args: argparse.Namespace) -> int:
     with open(os.path.join(args.out, "summary.md"), "w") as f:
         f.write(summary_markdown(results))
     for row in rows:
-        print(f"{row['pose_source']}: success {row['success_rate']:.1f}% "
-              f"(pick {row['pick_rate']:.1f}%, place {row['place_rate']:.1f}% of picked), "
-              f"{row['s_per_trial']:.2f} s/trial, failures {row['failure_reasons']}")
+        final = ""
+        if row["median_final_rot_err_deg"] is not None:
+            final = (f", final pose median {row['median_final_pos_err_cm']:.2f} cm "
+                     f"{row['median_final_rot_err_deg']:.1f} deg")
+        print(f"{row['pose_source']} ({row['task']}): success {row['success_rate']:.1f}% "
+              f"(pick {row['pick_rate']:.1f}%, place {row['place_rate']:.1f}% of picked)"
+              f"{final}, {row['s_per_trial']:.2f} s/trial, failures {row['failure_reasons']}")
     return 0
+
+
+def run_sensitivity_command(args: argparse.Namespace) -> int:
+    from sim_scenes.objects import library
+
+    from graspkit.sensitivity import plot_sensitivity, run_sensitivity, source_median_errors
+    from graspkit.trials import TrialConfig
+
+    try:
+        config = SensitivityConfig(rotation_deg=tuple(args.rotation_bins_deg),
+                                   translation_mm=tuple(args.translation_bins_mm),
+                                   trials_per_bin=args.trials_per_bin, tasks=tuple(args.tasks))
+    except ValueError as exc:
+        print(f"graspkit sensitivity: {exc}", file=sys.stderr)
+        return 2
+    source_errors = {}
+    for path in args.errors or []:
+        with open(path) as f:
+            source_errors.update(source_median_errors(json.load(f)))
+    lib = library(args.objects, millimetres=args.millimetres)
+    if not len(lib):
+        print(f"graspkit sensitivity: no usable objects in {args.objects!r} "
+              f"(skipped: {lib.skipped})", file=sys.stderr)
+        return 2
+    trial_config = TrialConfig(refs=args.refs, distractors=tuple(args.distractors),
+                               depth_noise=not args.no_depth_noise, snapshots=0,
+                               reorient=_reorient_config(args))
+    os.makedirs(args.out, exist_ok=True)
+
+    def progress(row: dict, rec) -> None:
+        status = "ok" if rec.success else rec.failure
+        print(f"[{row['task']} rot {row['rotation_deg']:g} deg, trans "
+              f"{row['translation_mm']:g} mm] trial {rec.trial} {rec.object_name}: {status} "
+              f"({rec.wall_s:.1f} s)", flush=True)
+
+    results = run_sensitivity(lib.objects, config, trial_config, seed=args.seed,
+                              distractor_pool=library("test").objects, progress=progress)
+    results["config"].update({"objects": args.objects, "refs": args.refs,
+                              "distractors": list(args.distractors),
+                              "no_depth_noise": args.no_depth_noise,
+                              "reorient": _jsonable(asdict(trial_config.reorient)),
+                              "source_median_errors": source_errors})
+    with open(os.path.join(args.out, "sensitivity.json"), "w") as f:
+        json.dump(results, f, indent=2)
+    plot_sensitivity(results, os.path.join(args.out, "sensitivity.png"), source_errors)
+    for row in results["rows"]:
+        print(f"{row['task']:8s} rot {row['rotation_deg']:5.1f} deg trans "
+              f"{row['translation_mm']:5.1f} mm: success {row['success_rate']:5.1f}% "
+              f"of {row['trials']}, failures {row['failure_reasons']}")
+    return 0
+
+
+def _reorient_config(args: argparse.Namespace) -> ReorientConfig:
+    return replace(ReorientConfig(), position_tol_m=args.position_tol_m,
+                   rotation_tol_deg=args.rotation_tol_deg)
 
 
 def _jsonable(value):
@@ -186,6 +326,8 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     if args.command == "trials":
         return run_trials_command(args)
+    if args.command == "sensitivity":
+        return run_sensitivity_command(args)
     return 2  # pragma: no cover - argparse enforces the sub-command
 
 

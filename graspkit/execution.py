@@ -54,6 +54,8 @@ class ExecutionConfig:
         settle_tol_rad: a move is done when every joint is this close to its target.
         close_s: time given to the fingers to close.
         release_s: time given to the fingers to open.
+        release_margin_m: at release the fingers open to the object's width plus this, and
+            fully only after the retreat.
         grip_squeeze_m: the fingers are commanded this much narrower than the object so they
             keep squeezing with the force limit.
         min_lift_m: the pick counts when the object rose at least this much.
@@ -76,6 +78,7 @@ class ExecutionConfig:
     settle_tol_rad: float = 5e-3
     close_s: float = 0.5
     release_s: float = 0.4
+    release_margin_m: float = 0.01
     grip_squeeze_m: float = 0.02
     min_lift_m: float = 0.10
     hold_s: float = 1.0
@@ -233,7 +236,8 @@ class Executor:
     def execute(self, T_world_grip: np.ndarray, opening_m: float, object_body: int,
                 place_xy: np.ndarray, object_center_world: np.ndarray | None = None,
                 q_pregrasp: np.ndarray | None = None,
-                preshape_m: float = MAX_OPENING_M) -> ExecutionResult:
+                preshape_m: float = MAX_OPENING_M,
+                T_world_grip_place: np.ndarray | None = None) -> ExecutionResult:
         """Pick the object with the gripper at ``T_world_grip`` and place it at ``place_xy``.
 
         Args:
@@ -248,6 +252,11 @@ class Executor:
             q_pregrasp: optional (7,) arm angles of the pre-grasp found by the planner (the IK
                 seed of the pre-grasp, so the executor follows the planner's choice).
             preshape_m: finger opening during the approach (metres, default fully open).
+            T_world_grip_place: optional 4x4 gripper pose at which the held object is put
+                down (world, metres; e.g. :func:`graspkit.tasks.place_pose` for a target
+                orientation). The lowering aims ``place_clearance_m`` above it. Default: the
+                grasp pose moved horizontally so that ``object_center_world`` lands over
+                ``place_xy``.
 
         Returns:
             :class:`ExecutionResult`; never raises for physical failures.
@@ -273,13 +282,23 @@ class Executor:
         T_lift = translated(T_world_grip, cfg.lift_height_m * up)
         lift_path = None if approach_path is None else self.linear_path(
             T_world_grip, T_lift, approach_path[-1])
-        believed = (T_world_grip[:3, 3] if object_center_world is None
-                    else np.asarray(object_center_world, dtype=np.float64).reshape(3))
-        shift = np.r_[place_xy - believed[:2], 0.0]
-        T_place = translated(T_world_grip, shift + cfg.place_clearance_m * up)
+        if T_world_grip_place is None:
+            believed = (T_world_grip[:3, 3] if object_center_world is None
+                        else np.asarray(object_center_world, dtype=np.float64).reshape(3))
+            T_world_grip_place = translated(T_world_grip, np.r_[place_xy - believed[:2], 0.0])
+        else:
+            T_world_grip_place = check_transform(T_world_grip_place, "T_world_grip_place")
+        T_place = translated(T_world_grip_place, cfg.place_clearance_m * up)
         T_over = translated(T_place, cfg.transport_height_m * up)
         T_bottom = translated(T_place, -cfg.place_overshoot_m * up)
-        q_over = None if lift_path is None else self._ik(T_over, lift_path[-1], IKConfig())
+        q_over = None
+        if lift_path is not None:
+            # A free joint move follows, so any solution will do; a turned place (another yaw)
+            # is often found from the home posture when the lifted one's seed fails.
+            for q_seed in (lift_path[-1], self.kin.home_q):
+                q_over = self._ik(T_over, q_seed, IKConfig())
+                if q_over is not None:
+                    break
         lower_path = None if q_over is None else self.linear_path(T_over, T_bottom, q_over)
         if lower_path is None:
             result.failure = IK_FAILURE
@@ -329,14 +348,17 @@ class Executor:
             result.failure = DROPPED
         result.stages.append("lowered")
 
-        # Release and retreat (planned from wherever the guarded lowering stopped).
-        self.robot.command_gripper(MAX_OPENING_M)
+        # Release and retreat (planned from wherever the guarded lowering stopped). The fingers
+        # open only a little: an object that tips as it is let go would otherwise lean on a
+        # finger and be carried along as it opens; they open fully once clear.
+        self.robot.command_gripper(min(MAX_OPENING_M, opening_m + cfg.release_margin_m))
         self._step(int(cfg.release_s / self.dt))
         T_now = self.robot.gripper_pose()
         retreat_path = self.linear_path(
             T_now, translated(T_now, -cfg.retreat_distance_m * T_now[:3, 2]), self.robot.arm_q())
         if retreat_path is not None:
             self._follow(retreat_path, cfg.retreat_distance_m)
+        self.robot.command_gripper(MAX_OPENING_M)
         self._step(int(0.3 / self.dt))
         result.stages.append("released")
         result.place_error_m = float(np.linalg.norm(self._object_xy(object_body) - place_xy))

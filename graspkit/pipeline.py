@@ -89,7 +89,10 @@ class PipelineConfig:
         approach_checks: intermediate poses between pre-grasp and grasp collision-checked.
         closing_checks: finger openings from the object's width up to the pre-shape opening
             checked at the grasp (a distractor between the fingers and the object collides).
-        support_clearance_m: the gripper must stay this far above the support plane.
+        support_clearance_m: the gripper's box model must stay this far above the support
+            plane. PyBullet's finger hulls reach about 1 mm past the box model, and the world
+            collision check refuses anything within 1 mm of the table, so less than 2 mm here
+            plans (backed-off) grasps on flat objects that the world check then refuses.
         max_backoff_m: a grasp that would dip under the plane is moved back along its approach
             by up to this much (a shallower grasp) before it is given up.
         grasp: grasp synthesis settings.
@@ -105,7 +108,7 @@ class PipelineConfig:
     pregrasp_distance_m: float = 0.10
     approach_checks: int = 2
     closing_checks: int = 3
-    support_clearance_m: float = 0.0015
+    support_clearance_m: float = 0.0025
     max_backoff_m: float = 0.015
     grasp: GraspConfig = GraspConfig()
 

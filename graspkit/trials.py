@@ -1,20 +1,29 @@
 """Pick-and-place trials: a cluttered table, a camera view of the target, a pose source, the
 grasp pipeline, the Panda's execution, and the success checks.
 
+Two tasks (:mod:`graspkit.tasks`): ``pick`` puts the object down over a spot in any
+orientation; ``reorient`` puts it down at a target pose (the spot and a yaw drawn per trial,
+the same face up), placed from the estimated pose, and judges the final true pose against the
+target (1.5 cm, 15 degrees), so a wrong orientation estimate fails the trial.
+
 One trial (:func:`run_trial`), for a given object, seed and pose source:
 
 1. a :class:`sim_scenes.scene.TabletopScene` is built with the target among distractors (the
-   table surface is z = 0); the Panda stands on the table 0.5 m behind the target; a target
-   spot is chosen on free table within reach and marked;
+   table surface is z = 0; distractors the target leans on are removed, so it rests on the
+   table alone); the Panda stands on the table 0.5 m behind the target; a target spot is chosen
+   on free table within reach and marked;
 2. the robot's camera renders a full-frame RGB-D view with the target mask (depth noise on),
    moving to another viewpoint (up to ``camera_tries``) when the target is hidden;
 3. :class:`graspkit.pipeline.GraspPipeline` (built once per object from its reference views,
    taken at sim_scenes' registration station in two sessions with different resting poses)
    estimates the pose with the pose source and picks a reachable, collision-free grasp;
-4. :class:`graspkit.execution.Executor` runs it and judges pick and place.
+4. :class:`graspkit.execution.Executor` runs it and judges pick and place; for ``reorient``
+   the place pose is :func:`graspkit.tasks.place_pose` and the final object pose is judged by
+   :func:`graspkit.tasks.reorient_success` (a miss is ``missed_target``).
 
-The scene of trial ``i`` depends only on ``(seed, i)``, so every pose source sees the same
-scenes and a run is reproducible. Any failure is a counted reason (the pipeline's declines, the
+The scene of trial ``i`` depends only on ``(seed, i)`` (the reorient target's yaw on
+``(seed, i, 1)``), so every pose source and both tasks see the same scenes and a run is
+reproducible. Any failure is a counted reason (the pipeline's declines, the
 executor's failures, ``target_not_visible``, or ``error`` for an unexpected exception, whose
 message is kept in the trial record); a trial never stops the run.
 """
@@ -35,11 +44,15 @@ from coordar.geometry.transforms import (
 )
 from coordar.types import RGBDView
 from graspkit.collision import PyBulletCollisionChecker
-from graspkit.execution import ExecutionConfig, Executor
+from graspkit.execution import MISSED_TARGET, ExecutionConfig, Executor
 from graspkit.kinematics import PandaKinematics
 from graspkit.pipeline import GraspPipeline, PipelineConfig
 from graspkit.pose_sources import GROUND_TRUTH, make_pose_source
 from graspkit.robot import PandaRobot, PhysicsConfig, configure_physics
+from graspkit.tasks import (
+    PICK, REORIENT, ReorientConfig, check_task, object_center, object_symmetries, place_pose,
+    reorient_error, reorient_success, target_pose,
+)
 
 TARGET_NOT_VISIBLE = "target_not_visible"
 ERROR = "error"
@@ -68,6 +81,8 @@ class TrialConfig:
         spot_radius_m: (min, max) distance of the target spot from the target.
         spot_clearance_m: the spot keeps this distance from every object's footprint.
         snapshots: how many trials (the first ones) keep snapshot images.
+        task: ``pick`` or ``reorient`` (see :mod:`graspkit.tasks`).
+        reorient: the reorient task's target range and tolerances.
     """
 
     refs: int = 8
@@ -86,6 +101,8 @@ class TrialConfig:
     spot_radius_m: tuple[float, float] = (0.18, 0.30)
     spot_clearance_m: float = 0.05
     snapshots: int = 3
+    task: str = PICK
+    reorient: ReorientConfig = ReorientConfig()
     pipeline: PipelineConfig = PipelineConfig()
     execution: ExecutionConfig = ExecutionConfig()
     physics: PhysicsConfig = PhysicsConfig()
@@ -93,11 +110,18 @@ class TrialConfig:
 
 @dataclass
 class TrialRecord:
-    """The outcome of one trial (JSON-friendly)."""
+    """The outcome of one trial (JSON-friendly).
+
+    ``rot_err_deg`` and ``trans_err_mm`` are the pose estimate's errors; for ``reorient``,
+    ``final_pos_err_cm`` and ``final_rot_err_deg`` are those of the object's final true pose to
+    the target (see :func:`graspkit.tasks.reorient_error`), recorded whenever the object was
+    put down, and ``target_yaw_deg`` is the drawn turn.
+    """
 
     trial: int
     object_name: str
     pose_source: str
+    task: str = PICK
     success: bool = False
     picked: bool = False
     placed: bool = False
@@ -109,6 +133,9 @@ class TrialRecord:
     grasp_width_m: float | None = None
     lift_m: float | None = None
     place_error_m: float | None = None
+    target_yaw_deg: float | None = None
+    final_pos_err_cm: float | None = None
+    final_rot_err_deg: float | None = None
     wall_s: float = 0.0
     snapshot: dict = field(default_factory=dict, repr=False)
 
@@ -150,6 +177,19 @@ def build_world(record, pool: Sequence, rng: np.random.Generator, config: TrialC
     scene = TabletopScene(SceneConfig(distractors=config.distractors))
     scene.build(record, rng, distractor_pool=list(pool))
     configure_physics(scene.client, config.physics)
+    # A target leaning on a distractor is not at a pose it keeps alone: it tips over when put
+    # down elsewhere (or when its neighbour is bumped). Remove what it leans on and let it
+    # settle on the table.
+    for _ in range(3):
+        touched = {c[2] for c in p.getContactPoints(bodyA=scene.target.body_id,
+                                                    physicsClientId=scene.client)}
+        leaned_on = [b for b in scene.distractors if b.body_id in touched]
+        if not leaned_on:
+            break
+        for body in leaned_on:
+            p.removeBody(body.body_id, physicsClientId=scene.client)
+            scene.distractors.remove(body)
+        scene.settle()
     T_world_target = scene.object_pose(scene.target)
     target_xy = T_world_target[:2, 3]
     base_xy = target_xy - np.array([config.robot_distance_m, 0.0])
@@ -236,35 +276,62 @@ class ObjectPlanner:
         self.estimators = estimators
         self.kin = kinematics
         self.seed = seed
-        self._cache: dict[str, tuple[list[RGBDView], dict[str, GraspPipeline]]] = {}
+        # object name -> (references, pipeline whose build the others share, per source)
+        self._cache: dict[str, tuple[list[RGBDView], list[GraspPipeline],
+                                     dict[str, GraspPipeline]]] = {}
 
-    def pipeline(self, record, source: str) -> GraspPipeline:
+    def with_config(self, config: TrialConfig) -> "ObjectPlanner":
+        """A planner with other trial settings (e.g. another task) sharing this one's cache;
+        ``config`` must keep the reference and pipeline settings."""
+        if (config.refs, config.ref_size_px, config.ref_sessions, config.pipeline) != (
+                self.config.refs, self.config.ref_size_px, self.config.ref_sessions,
+                self.config.pipeline):
+            raise InputError("config: references and pipeline settings must match to share")
+        other = ObjectPlanner(config, self.estimators, self.kin, self.seed)
+        other._cache = self._cache
+        return other
+
+    def pipeline(self, record, source: str, estimator: object | None = None) -> GraspPipeline:
+        """The pipeline of ``record`` with the estimator of ``source``, or with ``estimator``
+        (a one-off stand-in, not cached) when given. Every pipeline of an object shares one
+        set of references, fused cloud and grasp candidates."""
         if record.name not in self._cache:
             refs = render_references(record, self.config.refs, self.config.ref_size_px,
                                      seed=self.seed * 100_003 + record.object_id,
                                      sessions=self.config.ref_sessions)
-            self._cache = {record.name: (refs, {})}  # one object at a time: keep memory flat
-        refs, pipelines = self._cache[record.name]
-        if source not in pipelines:
-            first = next(iter(pipelines.values()), None)
-            if first is None:
-                pipelines[source] = GraspPipeline(refs, self.estimators[source], self.kin,
-                                                  config=self.config.pipeline)
-            else:  # same references, same candidates
-                pipelines[source] = first.with_estimator(self.estimators[source])
-        return pipelines[source]
+            self._cache.clear()  # one object at a time: keeps memory flat
+            self._cache[record.name] = (refs, [], {})
+        refs, built, pipelines = self._cache[record.name]
+        if estimator is None and source in pipelines:
+            return pipelines[source]
+        chosen = self.estimators[source] if estimator is None else estimator
+        if not built:
+            built.append(GraspPipeline(refs, chosen, self.kin, config=self.config.pipeline))
+        pipeline = built[0].with_estimator(chosen)
+        if estimator is None:
+            pipelines[source] = pipeline
+        return pipeline
 
 
 def run_trial(trial: int, record, pool: Sequence, source: str, planner: ObjectPlanner,
-              seed: int, keep_snapshot: bool = False) -> TrialRecord:
-    """One pick-and-place trial; see the module docstring. Never raises."""
+              seed: int, keep_snapshot: bool = False,
+              estimator: object | None = None) -> TrialRecord:
+    """One trial of ``planner.config.task``; see the module docstring. Never raises.
+
+    Args:
+        estimator: optional stand-in for the estimator of ``source`` (e.g. the ground truth
+            with an injected error, :mod:`graspkit.sensitivity`); the query it gets carries
+            the true pose only when ``source`` is the ground truth.
+    """
     cfg = planner.config
-    out = TrialRecord(trial=trial, object_name=record.name, pose_source=source)
+    check_task(cfg.task, "config.task")
+    out = TrialRecord(trial=trial, object_name=record.name, pose_source=source, task=cfg.task)
     t0 = time.perf_counter()
     world = None
     try:
         rng = np.random.default_rng([seed, trial])
         world = build_world(record, pool, rng, cfg)
+        T_world_obj_start = world.scene.object_pose(world.scene.target)
         query = capture_query(world, cfg, rng)
         if query is None:
             out.failure = TARGET_NOT_VISIBLE
@@ -273,7 +340,7 @@ def run_trial(trial: int, record, pool: Sequence, source: str, planner: ObjectPl
         T_cam_obj_gt = query.T_cam_obj
         if source != GROUND_TRUTH:  # only the ground-truth source may see the pose
             query = replace(query, T_cam_obj=None)
-        pipeline = planner.pipeline(record, source)
+        pipeline = planner.pipeline(record, source, estimator)
         obstacles = [world.scene.table_id] + [b.body_id for b in world.scene.distractors]
         checker = PyBulletCollisionChecker(world.robot, obstacles)
         plan = pipeline.plan(query, q_current=world.robot.arm_q(), T_world_base=world.robot.T_world_base,
@@ -289,14 +356,37 @@ def run_trial(trial: int, record, pool: Sequence, source: str, planner: ObjectPl
             out.failure, out.detail = plan.decline_reason, plan.detail
             return out
         out.grasp_width_m = float(plan.opening_m)
+        T_world_grip_place = T_world_obj_target = None
+        if cfg.task == REORIENT:
+            center_obj = object_center(record)
+            yaw = np.random.default_rng([seed, trial, 1]).uniform(*cfg.reorient.yaw_deg)
+            out.target_yaw_deg = float(yaw)
+            T_world_obj_target = target_pose(T_world_obj_start, center_obj, world.place_xy,
+                                             np.deg2rad(yaw))
+            # The grasp-in-object transform as estimated: a wrong estimate turns the object.
+            T_world_grip_place = place_pose(T_world_obj_target, plan.T_world_obj,
+                                            plan.T_world_grip)
         executor = Executor(world.robot, planner.kin, cfg.execution, cfg.physics.timestep_s)
         result = executor.execute(plan.T_world_grip, plan.opening_m, world.scene.target.body_id,
                                   world.place_xy, object_center_world=plan.object_center_world,
-                                  q_pregrasp=plan.q_pregrasp, preshape_m=plan.preshape_m)
+                                  q_pregrasp=plan.q_pregrasp, preshape_m=plan.preshape_m,
+                                  T_world_grip_place=T_world_grip_place)
         out.picked, out.placed, out.success = result.picked, result.placed, result.success
         out.failure = result.failure
         out.lift_m = float(result.lift_m)
         out.place_error_m = None if np.isnan(result.place_error_m) else float(result.place_error_m)
+        if T_world_obj_target is not None and "lowered" in result.stages:
+            error = reorient_error(world.scene.object_pose(world.scene.target),
+                                   T_world_obj_target, center_obj,
+                                   object_symmetries(record, cfg.reorient.symmetry_tol))
+            out.final_pos_err_cm = error.position_cm
+            out.final_rot_err_deg = error.rotation_deg
+            if result.failure in (None, MISSED_TARGET):
+                out.success = out.placed = reorient_success(error, cfg.reorient)
+                out.failure = None if out.success else MISSED_TARGET
+                if not out.success:
+                    out.detail = (f"final pose {error.position_cm:.1f} cm and "
+                                  f"{error.rotation_deg:.1f} deg from the target")
         if keep_snapshot:
             width, height = cfg.camera_size_px
             out.snapshot["after"] = world.scene.render(world.T_world_cam, world.K, width,
@@ -311,9 +401,14 @@ def run_trial(trial: int, record, pool: Sequence, source: str, planner: ObjectPl
     return out
 
 
+def _stat(values: list, fn) -> float | None:
+    return float(fn(values)) if values else None
+
+
 def summarize(records: Sequence[TrialRecord], source: str) -> dict:
     """One results row for a pose source (rates in percent; ``place_rate`` is among the
-    picked trials; errors are means over trials that produced a pose)."""
+    picked trials; estimate errors are means over trials that produced a pose; final-pose
+    errors (``reorient``) are means and medians over trials where the object was put down)."""
     rows = [r for r in records if r.pose_source == source]
     n = len(rows)
     picked = sum(r.picked for r in rows)
@@ -323,8 +418,12 @@ def summarize(records: Sequence[TrialRecord], source: str) -> dict:
             reasons[r.failure] = reasons.get(r.failure, 0) + 1
     rot = [r.rot_err_deg for r in rows if r.rot_err_deg is not None]
     trans = [r.trans_err_mm for r in rows if r.trans_err_mm is not None]
+    final_pos = [r.final_pos_err_cm for r in rows if r.final_pos_err_cm is not None]
+    final_rot = [r.final_rot_err_deg for r in rows if r.final_rot_err_deg is not None]
+    tasks = sorted({r.task for r in rows})
     return {
         "pose_source": source,
+        "task": tasks[0] if len(tasks) == 1 else ",".join(tasks),
         "trials": n,
         "success_rate": 100.0 * sum(r.success for r in rows) / max(n, 1),
         "pick_rate": 100.0 * picked / max(n, 1),
@@ -332,6 +431,10 @@ def summarize(records: Sequence[TrialRecord], source: str) -> dict:
         "failure_reasons": dict(sorted(reasons.items())),
         "mean_rot_err_deg": float(np.mean(rot)) if rot else None,
         "mean_trans_err_mm": float(np.mean(trans)) if trans else None,
+        "mean_final_pos_err_cm": _stat(final_pos, np.mean),
+        "median_final_pos_err_cm": _stat(final_pos, np.median),
+        "mean_final_rot_err_deg": _stat(final_rot, np.mean),
+        "median_final_rot_err_deg": _stat(final_rot, np.median),
         "s_per_trial": float(np.mean([r.wall_s for r in rows])) if rows else None,
     }
 
@@ -359,6 +462,7 @@ def run_trials(objects: Sequence, n_trials: int, pose_sources: Sequence[str], se
     """
     if n_trials <= 0:
         raise InputError(f"n_trials: must be positive, got {n_trials}")
+    check_task(config.task, "config.task")
     if not objects:
         raise InputError("objects: the object list is empty")
     if not pose_sources:

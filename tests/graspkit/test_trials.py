@@ -1,4 +1,5 @@
-"""Pick-and-place trials end to end (sim_scenes table + Panda), their determinism, and the CLI."""
+"""Pick-and-place and reorient trials end to end (sim_scenes table + Panda), their determinism,
+and the CLI."""
 
 import json
 import os
@@ -6,12 +7,17 @@ import os
 import pytest
 
 from graspkit.cli import main
+from dataclasses import replace
+
 from graspkit.pipeline import NO_GRASP_CANDIDATES
+from graspkit.tasks import REORIENT
 from graspkit.trials import TrialConfig, run_trials
 from sim_scenes.objects import library
 
-ROW_KEYS = {"pose_source", "trials", "success_rate", "pick_rate", "place_rate",
-            "failure_reasons", "mean_rot_err_deg", "mean_trans_err_mm", "s_per_trial"}
+ROW_KEYS = {"pose_source", "task", "trials", "success_rate", "pick_rate", "place_rate",
+            "failure_reasons", "mean_rot_err_deg", "mean_trans_err_mm", "mean_final_pos_err_cm",
+            "median_final_pos_err_cm", "mean_final_rot_err_deg", "median_final_rot_err_deg",
+            "s_per_trial"}
 FAST = TrialConfig(refs=6, distractors=(1, 2), snapshots=1)
 
 
@@ -54,6 +60,18 @@ def test_gt_trials_pick_and_place_a_box(box_folder, pool):
     for r in records:
         assert r.picked and r.placed and r.lift_m >= 0.10 and r.place_error_m <= 0.03
         assert r.rot_err_deg < 1e-3 and r.trans_err_mm < 1e-3
+
+
+def test_gt_reorient_puts_a_box_down_at_the_target(box_folder, pool):
+    objects = library(box_folder).objects
+    config = replace(FAST, task=REORIENT)
+    rows, records = run_trials(objects, 1, ["gt"], seed=3, config=config, distractor_pool=pool)
+    (r,) = records
+    assert r.task == REORIENT and rows[0]["task"] == REORIENT
+    assert r.success and r.failure is None, r.detail or r.failure
+    assert abs(r.target_yaw_deg) > 15.0  # a real turn, judged against the final true pose
+    assert r.final_pos_err_cm < 1.5 and r.final_rot_err_deg < 15.0
+    assert rows[0]["median_final_rot_err_deg"] == r.final_rot_err_deg
 
 
 def test_object_too_wide_is_a_counted_failure_not_a_crash(wide_folder, pool):
