@@ -27,8 +27,8 @@ from coordar.pose.ransac import RansacConfig
 from coordar.pose.roc_solver import RocSolution, refine_solution_icp, solve_pose_from_roc
 from coordar.preprocess import CroppedView, zoom_in
 from coordar.selection import (
-    fused_reference_cloud, fused_reference_surface, fused_scores, query_points, select,
-    selection_margin,
+    check_selector, fused_reference_cloud, fused_reference_surface, fused_scores, query_points,
+    select, selection_margin,
 )
 from coordar.types import Hypothesis, PoseEstimate, RGBDView
 
@@ -36,10 +36,10 @@ from coordar.types import Hypothesis, PoseEstimate, RGBDView
 SHIPPED_CHECKPOINT = Path(__file__).resolve().parent / "checkpoints" / "coordar_small"
 
 
-#: Selectors that can tell a pose from its symmetry flip (texture, or ground truth): the others
-#: see the same silhouette and depth either way round, so the flips only add look-alikes for
-#: them (development set, 8 references: ``miou`` 76.7 -> 61.7 % with flips).
-FLIP_SELECTORS = ("fused+color", "oracle")
+#: Selectors that can tell a pose from its symmetry flip (by the texture): the others see the
+#: same silhouette and depth either way round, so the flips only add look-alikes for them
+#: (development set, 8 references: ``miou`` 76.7 -> 61.7 % with flips).
+FLIP_SELECTORS = ("fused+color",)
 
 
 @dataclass(frozen=True)
@@ -235,16 +235,14 @@ class PoseEstimator:
 
     # --- step 5: several references -------------------------------------------------------
     def estimate(self, query: RGBDView, references: RGBDView | list[RGBDView],
-                 selector: str | None = None,
-                 ground_truth: tuple[np.ndarray, np.ndarray] | None = None) -> PoseEstimate:
+                 selector: str | None = None) -> PoseEstimate:
         """Estimate ``T_cam_obj`` of the object in ``query`` from posed references.
 
         Args:
             query: the query view (its ``T_cam_obj`` is ignored).
             references: one view or a list; each needs ``T_cam_obj``.
             selector: ``fused+color`` (the default) | ``miou`` (the paper's) | ``fused`` |
-                ``confidence`` | ``miou+confidence`` | ``oracle``; None takes ``config.selector``.
-            ground_truth: ``(T_cam_obj_gt, model_points)`` for the ``oracle`` selector only.
+                ``confidence`` | ``miou+confidence``; None takes ``config.selector``.
 
         Returns:
             The selected :class:`PoseEstimate`, with every hypothesis and its score.
@@ -257,7 +255,7 @@ class PoseEstimator:
         refs = [references] if isinstance(references, RGBDView) else list(references)
         if not refs:
             raise InputError("references: need at least one reference view")
-        selector = self.config.selector if selector is None else selector
+        selector = check_selector(self.config.selector if selector is None else selector)
         skipped: dict[int, str] = {}
         usable = []
         for i, r in enumerate(refs):
@@ -299,11 +297,11 @@ class PoseEstimator:
         if not hypotheses:
             raise EstimationError(f"no reference gave a pose hypothesis: {skipped}")
         t2 = time.perf_counter()
-        if len(hypotheses) == 1 and selector != "oracle":
+        if len(hypotheses) == 1:
             best = 0
             hypotheses[0].score = hypotheses[0].token_confidence * hypotheses[0].inlier_ratio
         else:
-            best = select(hypotheses, query, posed, selector, ground_truth, surface)
+            best = select(hypotheses, query, posed, selector, surface)
         timing["select"] = (time.perf_counter() - t2) * 1e3
         timing["total"] = (time.perf_counter() - t0) * 1e3
         h = hypotheses[best]
@@ -311,9 +309,8 @@ class PoseEstimator:
         # cloud rendered through it: silhouette IoU x depth agreement, in [0, 1])
         confidence = (h.score if selector == "fused"
                       else float(fused_scores([h], query, posed, cloud=cloud_obj)[0]))
-        # margin: how clearly it beats the best different answer (the oracle's scores are
-        # minus errors, not scores a margin can be read from)
-        margin = float("nan") if selector == "oracle" else selection_margin(
+        # margin: how clearly it beats the best different answer
+        margin = selection_margin(
             hypotheses, best, cloud_obj, estimate_diameter(query.depth, query.mask, query.K))
         return PoseEstimate(
             T_cam_obj=h.T_cam_obj, reference_index=h.reference_index,

@@ -57,7 +57,7 @@ from coordar.geometry.transforms import invert, transform_points
 from coordar.shading import shading_free_rgb
 from coordar.types import Hypothesis, RGBDView
 
-SELECTORS = ("miou", "fused", "fused+color", "confidence", "miou+confidence", "oracle")
+SELECTORS = ("miou", "fused", "fused+color", "confidence", "miou+confidence")
 
 
 def render_point_depth(points_cam: np.ndarray, K: np.ndarray, shape: tuple[int, int],
@@ -437,14 +437,6 @@ def confidence_scores(hypotheses: list[Hypothesis]) -> np.ndarray:
                      * h.inlier_ratio for h in hypotheses])
 
 
-def oracle_scores(hypotheses: list[Hypothesis], T_cam_obj_gt: np.ndarray,
-                  model_points: np.ndarray) -> np.ndarray:
-    """(H,) minus the ADD error (m) against ground truth: evaluation only."""
-    gt = transform_points(T_cam_obj_gt, model_points)
-    return np.array([-np.linalg.norm(transform_points(h.T_cam_obj, model_points) - gt,
-                                     axis=1).mean() for h in hypotheses])
-
-
 #: Another hypothesis is a different answer when its pose moves the references' points by more
 #: than this fraction of the diameter on average from where the chosen pose puts them: the
 #: ADD criterion at 0.1 d, measured on what the estimator has instead of the model.
@@ -465,8 +457,8 @@ def selection_margin(hypotheses: list[Hypothesis], best: int, points_obj: np.nda
     260 cases: AUROC 0.74 -> 0.84 with one reference, 0.59 -> 0.81 with eight).
 
     Args:
-        hypotheses: the scored hypotheses (``Hypothesis.score`` set by :func:`select` with a
-            selector whose scores are non-negative, higher better: not ``oracle``).
+        hypotheses: the scored hypotheses (``Hypothesis.score`` set by :func:`select`:
+            non-negative, higher better).
         best: index of the chosen one. points_obj: (N, 3) object-frame points, metres (the
             references' fused surface). diameter: object diameter, metres.
     """
@@ -477,7 +469,7 @@ def selection_margin(hypotheses: list[Hypothesis], best: int, points_obj: np.nda
     scores = np.array([h.score for h in hypotheses], np.float64)
     if not np.all(np.isfinite(scores)) or np.any(scores < 0):
         raise InputError("hypotheses: the margin needs finite, non-negative selection scores "
-                         "(score them with select() first; the oracle's are not such scores)")
+                         "(score them with select() first)")
     if len(points_obj) == 0 or scores[best] <= 0:
         return 0.0
     # a mean distance over 1,000 of the points tells 0.1 d as well as over all of them
@@ -491,9 +483,18 @@ def selection_margin(hypotheses: list[Hypothesis], best: int, points_obj: np.nda
     return float(np.clip(1.0 - max(different) / scores[best], 0.0, 1.0))
 
 
+def check_selector(selector: str, name: str = "selector") -> str:
+    """``selector`` if it is one of :data:`SELECTORS`, else an :class:`InputError` naming
+    ``name`` (and, for ``oracle``, where the evaluation-only oracle lives)."""
+    if selector not in SELECTORS:
+        hint = (" (the oracle needs the ground truth: it is the benchmark's, "
+                "coordar.bench.oracles.oracle_select)" if selector == "oracle" else "")
+        raise InputError(f"{name}: unknown {selector!r}, choose one of {SELECTORS}{hint}")
+    return selector
+
+
 def select(hypotheses: list[Hypothesis], query: RGBDView, references: list[RGBDView],
-           selector: str = "miou", ground_truth: tuple[np.ndarray, np.ndarray] | None = None,
-           surface: tuple[np.ndarray, np.ndarray] | None = None) -> int:
+           selector: str = "miou", surface: tuple[np.ndarray, np.ndarray] | None = None) -> int:
     """Score every hypothesis in place (``Hypothesis.score``) and return the index of the best.
 
     Args:
@@ -501,23 +502,14 @@ def select(hypotheses: list[Hypothesis], query: RGBDView, references: list[RGBDV
         query: the query view (full frame, its mask and depth).
         references: all reference views (posed).
         selector: one of ``SELECTORS``: ``miou`` (the paper's), ``fused``, ``fused+color``,
-            ``confidence`` (token confidence x inlier ratio), ``miou+confidence``, ``oracle``.
-        ground_truth: ``(T_cam_obj_gt, model_points)``, required by ``oracle`` and refused by
-            every other selector.
+            ``confidence`` (token confidence x inlier ratio), ``miou+confidence``.
         surface: the :func:`fused_reference_surface` of ``references`` when the caller has it
             (``fused`` and ``fused+color`` use it).
     """
-    if selector not in SELECTORS:
-        raise InputError(f"selector: unknown {selector!r}, choose one of {SELECTORS}")
+    check_selector(selector)
     if not hypotheses:
         raise InputError("hypotheses: empty")
-    if selector == "oracle":
-        if ground_truth is None:
-            raise InputError("selector 'oracle' needs ground_truth; it exists for evaluation only")
-        scores = oracle_scores(hypotheses, *ground_truth)
-    elif ground_truth is not None:
-        raise InputError("ground_truth: only the 'oracle' selector may use ground truth")
-    elif selector == "miou":
+    if selector == "miou":
         scores = miou_scores(hypotheses, query, references)
     elif selector == "fused":
         scores = fused_scores(hypotheses, query, references,

@@ -124,7 +124,7 @@ class PoseEstimate:
         margin: in [0, 1], how clearly the chosen pose beats the best-scored hypothesis that
             is a different answer (``coordar.selection.selection_margin``): near 0 when a pose
             turned another way explains the views as well (a near-symmetric object); 1 when no
-            other answer was on offer; NaN for the evaluation-only ``oracle`` selector.
+            other answer was on offer.
             ``confidence * margin`` tells right from wrong better than the confidence alone.
         roc_map: predicted query ROC map of the chosen hypothesis (crop resolution), or None.
         timing_ms: wall time per stage in milliseconds.

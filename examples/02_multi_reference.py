@@ -12,7 +12,8 @@ selector:
                      the query mask (mean IoU over the references); the paper's selector
     confidence       mean token probability x RANSAC inlier ratio
     miou+confidence  both
-    oracle           smallest ADD against the ground truth: evaluation only, it needs the truth
+    oracle           smallest ADD against the ground truth: the benchmark's ceiling, it needs
+                     the truth (coordar.bench.oracles), so no estimator offers it
 
 The table printed at the end shows, per reference, each selector's score and the hypothesis's
 true error (known here because the scene is simulated).
@@ -41,6 +42,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--quick", action="store_true", help="3 references, small images")
     args = parser.parse_args(argv)
 
+    from coordar.bench.oracles import oracle_select
     from coordar.estimator import PoseEstimator
     from coordar.geometry.transforms import rotation_angle
     from coordar.metrics import add
@@ -76,14 +78,14 @@ def main(argv: list[str] | None = None) -> int:
           f"references: {stages})")
 
     # 4. the same hypotheses under the other selectors (no new network pass: select() only
-    #    re-scores the hypotheses; the oracle needs the ground truth and model points)
+    #    re-scores the hypotheses; the oracle reads the ground truth and model points)
     points = load_model_points(record, 1024)
     scores = {"miou": [h.score for h in result.hypotheses]}
     chosen = {"miou": result.reference_index}
     for name in ("confidence", "miou+confidence", "oracle"):
         hyps = copy.deepcopy(result.hypotheses)
-        truth = (T_gt, points) if name == "oracle" else None
-        best = select(hyps, query, references, name, ground_truth=truth)
+        best = (oracle_select(hyps, T_gt, points) if name == "oracle"
+                else select(hyps, query, references, name))
         scores[name] = [h.score for h in hyps]
         chosen[name] = hyps[best].reference_index
 

@@ -112,8 +112,7 @@ class O3DRegistration:
         self.config = config
 
     def estimate(self, query: RGBDView, references: RGBDView | list[RGBDView],
-                 selector: str = "fitness",
-                 ground_truth: tuple[np.ndarray, np.ndarray] | None = None) -> PoseEstimate:
+                 selector: str = "fitness") -> PoseEstimate:
         """Pose of the object in the query camera from one or several posed references.
 
         ``selector`` is ``fitness`` (the classical choice: best ICP fitness) or any selector of
@@ -147,9 +146,9 @@ class O3DRegistration:
         if selector == "fitness" or len(hypotheses) == 1:
             index = int(np.argmax(fitnesses))
         else:
-            index = select(hypotheses, query, used, selector, ground_truth)
+            index = select(hypotheses, query, used, selector)
         best = hypotheses[index]
-        margin = float("nan") if selector == "oracle" else selection_margin(
+        margin = selection_margin(
             hypotheses, index, fused_reference_cloud(used),
             estimate_diameter(query.depth, query.mask, query.K))
         return PoseEstimate(

@@ -1,14 +1,16 @@
 """Running pose estimators over benchmark cases and scoring every answer.
 
-A :class:`MethodRunner` wraps anything with ``estimate(query, references, selector=...,
-ground_truth=...) -> PoseEstimate`` (``PoseEstimator``, the ground-truth-ROC ceilings plugged
-into it, ``O3DRegistration``). Per case it makes
+A :class:`MethodRunner` wraps anything with ``estimate(query, references, selector=...) ->
+PoseEstimate`` (``PoseEstimator``, the ground-truth-ROC ceilings plugged into it,
+``O3DRegistration``). Per case it makes
 
 - one single-reference estimate from ``case.single_reference`` (row ``refs=1``,
   ``selector="single"``), and, when the case has K > 1 references,
 - one K-reference estimate whose hypotheses (one per reference) are then chosen among by every
   selector of the runner (rows ``refs=K``, ``selector=miou|confidence|...|oracle``), so the
-  selectors compare on the very same hypotheses.
+  selectors compare on the very same hypotheses. The ``oracle`` row is the benchmark's own
+  choice among them with the case's ground truth (:func:`coordar.bench.oracles.oracle_select`):
+  no estimator ever sees the truth.
 
 Timing (``ms``): wall time of the estimate call; a K-reference selector's time is the time of
 the estimate made with the runner's cheap selector (``confidence`` or o3d's ``fitness``, which
@@ -30,13 +32,15 @@ from typing import Any, Callable, Iterable
 import numpy as np
 
 from coordar.bench.cases import BenchCase
+from coordar.bench.oracles import oracle_select
 from coordar.errors import InputError
 from coordar.geometry.roc import estimate_diameter
 from coordar.geometry.transforms import transform_points
 from coordar.metrics import BOP19_VSD_TAUS, MeshDepthRenderer, PoseErrors, evaluate_pose, vsd
 from coordar.selection import fused_reference_cloud, select, selection_margin
 
-#: Selectors of the K-reference rows, in row order (``fitness`` only for o3d).
+#: Selectors of the K-reference rows, in row order (``fitness`` only for o3d; ``oracle`` is the
+#: bench's choice with the ground truth, :func:`choose`).
 COORDAR_SELECTORS = ("miou", "fused", "fused+color", "confidence", "miou+confidence", "oracle")
 O3D_SELECTORS = ("fitness", "miou", "fused", "fused+color", "confidence", "miou+confidence",
                  "oracle")
@@ -74,11 +78,11 @@ class MethodRunner:
 
     Args:
         name: method name in the results (``coordar``, ``o3d``, ``gt-roc``, ...).
-        estimator: has ``estimate(query, references, selector=, ground_truth=)``.
+        estimator: has ``estimate(query, references, selector=)``.
         steps: generation steps of this run (None for methods without steps).
         selectors: K-reference selectors, in row order.
         cheap_selector: the selector passed to ``estimate`` for the K-reference call.
-        ground_truth_net: a :class:`~coordar.oracles.GroundTruthRocNet` inside ``estimator``
+        ground_truth_net: a :class:`~coordar.bench.oracles.GroundTruthRocNet` inside ``estimator``
             (the ceilings): it is given the case's ground truth before every call.
         single_selector: the selector of the single-reference call, when one reference makes
             several hypotheses (virtual views); None = ``cheap_selector``.
@@ -161,12 +165,14 @@ class MethodRunner:
 
 
 def choose(hypotheses: list, query, references: list, selector: str,
-           ground_truth: tuple[np.ndarray, np.ndarray]) -> int:
+           ground_truth: tuple[np.ndarray, np.ndarray] | None) -> int:
     """Index of the hypothesis ``selector`` keeps (scores set in place).
 
     ``fitness`` is the classical registration choice (the ICP fitness that ``O3DRegistration``
-    stores as ``inlier_ratio``); every other name goes to :func:`coordar.selection.select`,
-    with all the references, and with the ground truth only for ``oracle``.
+    stores as ``inlier_ratio``); ``oracle`` the smallest ADD against ``ground_truth``
+    (``(T_cam_obj_gt, model_points)``, :func:`coordar.bench.oracles.oracle_select`), the only
+    choice that reads it; every other name goes to :func:`coordar.selection.select`, with all
+    the references.
     """
     if not hypotheses:
         raise InputError("hypotheses: empty")
@@ -175,8 +181,11 @@ def choose(hypotheses: list, query, references: list, selector: str,
         for h, s in zip(hypotheses, scores):
             h.score = float(s)
         return int(np.argmax(scores))
-    return select(hypotheses, query, references, selector,
-                  ground_truth if selector == "oracle" else None)
+    if selector == "oracle":
+        if ground_truth is None:
+            raise InputError("ground_truth: the oracle needs (T_cam_obj_gt, model_points)")
+        return oracle_select(hypotheses, *ground_truth)
+    return select(hypotheses, query, references, selector)
 
 
 def _reason(exc: Exception) -> str:

@@ -371,7 +371,8 @@ def build_methods(args: argparse.Namespace):
         elif m == "coordar+flips":  # flips need a selector that sees texture (FLIP_SELECTORS)
             for s in args.steps:
                 est = main.with_config(steps=s, refine_icp=True, symmetry_flips=True)
-                runners.append(MethodRunner(m, est, steps=s, selectors=FLIP_SELECTORS,
+                runners.append(MethodRunner(m, est, steps=s,
+                                            selectors=(*FLIP_SELECTORS, "oracle"),
                                             cheap_selector="fused+color"))
         elif m == "o3d":
             from coordar.baselines.o3d_registration import (
@@ -380,7 +381,7 @@ def build_methods(args: argparse.Namespace):
             runners.append(MethodRunner("o3d", O3DRegistration(O3DRegistrationConfig(
                 seed=args.seed)), selectors=O3D_SELECTORS, cheap_selector="fitness"))
         else:  # the ceilings: the same pipeline with the true ROC map
-            from coordar.oracles import GroundTruthRocNet
+            from coordar.bench.oracles import GroundTruthRocNet
 
             resolution = main.net.config.resolution if main is not None else 128
             tokenizer = main.net.tokenizer if m == "tokenizer-oracle" else None

@@ -23,7 +23,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
     default = EstimatorConfig().selector
     parser.add_argument("--selector", default=default,
-                        choices=[s for s in SELECTORS if s != "oracle"],
+                        choices=SELECTORS,
                         help=f"how to choose among hypotheses (default {default})")
     add_estimator_arguments(parser)
     parser.add_argument("--no-icp", action="store_true",

@@ -11,7 +11,7 @@ from coordar.errors import EstimationError, InputError
 from coordar.estimator import PoseEstimator
 from coordar.geometry.transforms import axis_angle_to_matrix, make_transform
 from coordar.metrics import MeshDepthRenderer, evaluate_pose
-from coordar.oracles import GroundTruthRocNet
+from coordar.bench.oracles import GroundTruthRocNet
 from coordar.types import Hypothesis, RGBDView
 from tests.synthetic import asymmetric_object, camera_pose_on_sphere, render_view
 
@@ -88,7 +88,7 @@ def test_gt_roc_runner_fills_every_variant_with_exact_poses(case):
 
 
 class Failing:
-    def estimate(self, query, references, selector="miou", ground_truth=None):
+    def estimate(self, query, references, selector="miou"):
         raise EstimationError("no reference gave a pose hypothesis")
 
 
@@ -113,6 +113,23 @@ def test_fitness_selector_takes_the_best_icp_fitness(case):
     assert choose(hyps, case.query, list(case.references), "fitness", None) == 1
     assert hyps[1].score == pytest.approx(0.9)
     assert "fitness" in O3D_SELECTORS
+
+
+def test_the_oracle_row_is_the_smallest_add_against_the_cases_truth(case):
+    """The bench's oracle chooses among the estimate's hypotheses with the case's ground truth;
+    its scores are minus the ADD (metres), and nothing else may reach the truth."""
+    T_gt = case.T_cam_obj_gt
+    turned = T_gt @ make_transform(axis_angle_to_matrix([0, 0, 1], np.deg2rad(30)), [0, 0, 0])
+    shifted = T_gt.copy()
+    shifted[:3, 3] += [0.01, 0.0, 0.0]
+    hyps = [Hypothesis(T, i, 1.0, 1.0) for i, T in enumerate([turned, shifted, T_gt])]
+    truth = (T_gt, case.model_points)
+    assert choose(hyps, case.query, list(case.references), "oracle", truth) == 2
+    # a pure 1 cm shift moves every model point by 1 cm; the exact pose has no error
+    assert hyps[1].score == pytest.approx(-0.01) and hyps[2].score == pytest.approx(0.0)
+    assert hyps[0].score < hyps[1].score
+    with pytest.raises(InputError, match="ground_truth"):
+        choose(hyps, case.query, list(case.references), "oracle", None)
 
 
 @pytest.mark.parametrize("shift", [[0.0, 0.0, 0.0], [0.02, -0.01, 0.01], [0.3, 0.0, 0.0]])

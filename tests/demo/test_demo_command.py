@@ -55,7 +55,7 @@ def test_demo_with_the_true_pose_picks_and_places(tiny_checkpoint, tmp_path, mon
 
     estimate = PoseEstimator.estimate
 
-    def true_estimate(self, query, references, selector="miou", ground_truth=None):
+    def true_estimate(self, query, references, selector="miou"):
         assert query.T_cam_obj is None  # the demo never lets the estimator see the truth
         result = estimate(self, query, references, selector)
         result.T_cam_obj, result.confidence = truth["T"], 1.0
@@ -95,7 +95,7 @@ def test_demo_reports_a_failed_estimate_and_still_draws(tiny_checkpoint, tmp_pat
     from coordar.errors import EstimationError
     from coordar.estimator import PoseEstimator
 
-    def refuse(self, query, references, selector="miou", ground_truth=None):
+    def refuse(self, query, references, selector="miou"):
         raise EstimationError("no reference gave a pose hypothesis")
 
     monkeypatch.setattr(PoseEstimator, "estimate", refuse)

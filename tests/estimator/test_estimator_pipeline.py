@@ -6,7 +6,7 @@ import pytest
 from coordar.errors import EstimationError, InputError
 from coordar.estimator import PoseEstimator
 from coordar.geometry.transforms import rotation_angle
-from coordar.oracles import GroundTruthRocNet
+from coordar.bench.oracles import GroundTruthRocNet
 from coordar.types import RGBDView
 from tests.synthetic import asymmetric_object, camera_pose_on_sphere, render_view
 
@@ -117,7 +117,17 @@ def test_margin_over_the_flips_of_an_exact_pose(views):
     # the half-turned poses are different answers, and on this asymmetric object they explain
     # the views clearly worse than the true pose (0.70 here)
     assert 0.4 < est.margin < 1.0
-    points = np.asarray(asymmetric_object().vertices)
-    oracle = PoseEstimator(net).estimate(query, refs, selector="oracle",
-                                         ground_truth=(T_gt, points))
-    assert np.isnan(oracle.margin)  # minus errors are no scores to read a margin from
+
+
+
+def test_the_estimator_takes_no_ground_truth(views):
+    """The oracle is the benchmark's (coordar.bench.oracles): the runtime API cannot see the
+    truth, neither as an argument nor as a selector."""
+    refs, query, T_gt = views
+    net = GroundTruthRocNet(resolution=64)
+    net.set_ground_truth(T_gt, [r.T_cam_obj for r in refs])
+    est = PoseEstimator(net)
+    with pytest.raises(TypeError, match="ground_truth"):
+        est.estimate(query, refs, ground_truth=(T_gt, np.zeros((1, 3))))
+    with pytest.raises(InputError, match="oracle.*benchmark"):
+        est.estimate(query, refs, selector="oracle")

@@ -9,7 +9,7 @@ from coordar.estimator import EstimatorConfig, PoseEstimator
 from coordar.geometry.transforms import (
     axis_angle_to_matrix, make_transform, rotation_angle, transform_points,
 )
-from coordar.oracles import GroundTruthRocNet
+from coordar.bench.oracles import GroundTruthRocNet
 from coordar.pose.flips import FLIP_AXES, distinct_poses, flipped_poses, principal_flips
 from tests.synthetic import camera_pose_on_sphere, render_view
 

@@ -8,7 +8,7 @@ from scipy.spatial import cKDTree
 from coordar.geometry.transforms import transform_points
 from coordar.selection import (
     FUSED_COLOR_TERMS, color_agreement, fused_color_terms, nearest_depth, pixels_of, render_point_depth, render_points, seen_through,
-    select, surface_fit, texture_weight,
+    SELECTORS, select, surface_fit, texture_weight,
 )
 from coordar.types import Hypothesis, RGBDView
 from tests.synthetic import asymmetric_object, camera_pose_on_sphere, render_view
@@ -43,17 +43,15 @@ def test_miou_picks_the_consistent_hypothesis(scene):
     assert hyps[1].score > hyps[2].score + 0.1
 
 
-def test_oracle_needs_ground_truth_and_others_refuse_it(scene):
+def test_unknown_selectors_are_refused_and_the_oracle_is_not_a_runtime_selector(scene):
     mesh, refs, query, T_gt = scene
     hyps = [Hypothesis(T_gt, 0, 0.5, 0.5)]
-    with pytest.raises(InputError, match="evaluation only"):
-        select(hyps, query, refs, "oracle")
-    pts = np.asarray(mesh.vertices)
-    with pytest.raises(InputError, match="only the 'oracle'"):
-        select(hyps, query, refs, "miou", ground_truth=(T_gt, pts))
-    assert select(hyps, query, refs, "oracle", ground_truth=(T_gt, pts)) == 0
-    with pytest.raises(InputError, match="unknown"):
+    with pytest.raises(InputError, match="unknown 'best'"):
         select(hyps, query, refs, "best")
+    # the oracle reads the ground truth: the benchmark's (coordar.bench.oracles), not a selector
+    assert "oracle" not in SELECTORS
+    with pytest.raises(InputError, match="coordar.bench.oracles"):
+        select(hyps, query, refs, "oracle")
 
 
 def test_confidence_selector_prefers_confident(scene):

@@ -1,14 +1,15 @@
-"""Ground-truth stand-ins for the network, for the benchmark's ceilings (evaluation only).
+"""What only the benchmark may know: ground-truth stand-ins for the network and the oracle
+selector (evaluation only; the estimator's API never takes ground truth).
 
-Both plug into :class:`~coordar.estimator.PoseEstimator` in place of ``CoordARNet`` so the
-ceilings run through exactly the same crops, pose solver and selector as the real method:
-
-- :class:`GroundTruthRocNet` returns the true query ROC map (the ``gt-roc`` ceiling).
-- with a tokenizer, the true ROC map is tokenized and decoded first (``tokenizer-oracle``): what
-  a perfect token predictor could reach through the VQ bottleneck.
-
-They need the ground-truth poses of the query and the references, set per query with
-:meth:`GroundTruthRocNet.set_ground_truth`.
+- :class:`GroundTruthRocNet` plugs into :class:`~coordar.estimator.PoseEstimator` in place of
+  ``CoordARNet`` and returns the true query ROC map (the ``gt-roc`` ceiling); with a tokenizer,
+  the true ROC map is tokenized and decoded first (``tokenizer-oracle``): what a perfect token
+  predictor could reach through the VQ bottleneck. The ceilings so run through exactly the same
+  crops, pose solver and selector as the real method. They need the ground-truth poses of the
+  query and the references, set per query with :meth:`GroundTruthRocNet.set_ground_truth`.
+- :func:`oracle_select` chooses, among the hypotheses an estimate returned
+  (``PoseEstimate.hypotheses``), the one closest to the ground truth (smallest ADD): the bench's
+  ``oracle`` rows, the ceiling of any selector on those hypotheses.
 """
 
 from __future__ import annotations
@@ -17,9 +18,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from coordar.errors import InputError
 from coordar.geometry.roc import estimate_roc_frame, query_roc_map
-from coordar.geometry.transforms import invert
+from coordar.geometry.transforms import invert, transform_points
 from coordar.nn.model import RocPrediction
+from coordar.types import Hypothesis
 
 
 @dataclass(frozen=True)
@@ -82,3 +85,32 @@ class GroundTruthRocNet:
         mask_dec = (mask_logit[:, 0] > 0).cpu().numpy()
         roc_dec = roc_dec.permute(0, 2, 3, 1).float().cpu().numpy()
         return roc_dec, mask_dec, ids.view(-1, g, g).cpu().numpy()
+
+
+def oracle_scores(hypotheses: list[Hypothesis], T_cam_obj_gt: np.ndarray,
+                  model_points: np.ndarray) -> np.ndarray:
+    """(H,) minus the ADD error (metres) of each hypothesis against the ground truth.
+
+    Args:
+        hypotheses: the poses to score. T_cam_obj_gt: 4x4 true pose of the object in the query
+            camera. model_points: (M, 3) object-frame model points, metres.
+    """
+    gt = transform_points(T_cam_obj_gt, model_points)
+    return np.array([-np.linalg.norm(transform_points(h.T_cam_obj, model_points) - gt,
+                                     axis=1).mean() for h in hypotheses])
+
+
+def oracle_select(hypotheses: list[Hypothesis], T_cam_obj_gt: np.ndarray,
+                  model_points: np.ndarray) -> int:
+    """Score every hypothesis in place with :func:`oracle_scores` (``Hypothesis.score``: minus
+    the ADD in metres, so no margin can be read from it) and return the index of the best.
+
+    Raises:
+        InputError: no hypotheses.
+    """
+    if not hypotheses:
+        raise InputError("hypotheses: empty")
+    scores = oracle_scores(hypotheses, T_cam_obj_gt, model_points)
+    for h, s in zip(hypotheses, scores):
+        h.score = float(s)
+    return int(np.argmax(scores))
