@@ -1,4 +1,4 @@
-"""Study: how many virtual views, turned how far, and which selector (coordar.virtual_views).
+"""Study: how many virtual views, turned how far, and which selector (coordar.views.virtual).
 
 Runs the estimator once per benchmark case on the single reference plus a superset of virtual
 views (every angle x every direction below), scores every hypothesis once (each selector score
@@ -29,7 +29,7 @@ from coordar.geometry.transforms import axis_angle_to_matrix
 from coordar.metrics import evaluate_pose
 from coordar.selection import fused_color_scores, fused_reference_surface, fused_scores
 from coordar.types import Hypothesis
-from coordar.virtual_views import turned_view
+from coordar.views.virtual import turned_view
 
 ANGLES = (30, 45, 60, 75, 90)
 DIRECTIONS = 8  # axes every 45 degrees in the image plane

@@ -9,6 +9,23 @@ The door to the library::
 frozen :class:`EstimatorConfig`). ``import coordar`` is cheap: the estimator (and SciPy, which it
 needs) loads on first use of ``PoseEstimator`` or ``EstimatorConfig``. Neither it nor anything
 here loads a simulator (PyBullet, ``sim_scenes``) or the robot package (``graspkit``).
+
+Where things are (the pipeline in order; docs/architecture.md tells it in full)::
+
+    types, errors, validation   RGBDView, PoseEstimate, Hypothesis; the errors; input checks
+    estimator      PoseEstimator, EstimatorConfig: the pipeline, step by step
+    views/         zoom-in crops (crops), virtual reference views (virtual)
+    nn/            the network: ROC tokenizer (tokenizer), encoders, fusion, masked-AR decoder
+                   and its sampler (mar), the assembled model (model)
+    pose/          the pose solver: Umeyama, RANSAC, ICP, the ROC solver, symmetry flips
+    selection/     the selector among hypotheses (select, SELECTORS)
+    geometry/      transforms, cameras, crops, ROC frames, surface sampling
+    checkpoint     reading and writing checkpoints
+    metrics/       ADD, ADD-S, AUC, BOP19 VSD / MSSD / MSPD / AR
+    baselines/     the Open3D registration peer
+    bench/         the benchmark (cases, runner, ceilings and oracle, reports, tracking)
+    bop/, data/, train/   the BOP format; the pair datasets; training
+    cli, commands/, viz   the command line (demo, bench, track, ...) and its pictures
 """
 
 from coordar.errors import CoordARError, InputError

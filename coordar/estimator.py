@@ -25,7 +25,7 @@ from coordar.pose.flips import (
 from coordar.pose.icp import surface_normals
 from coordar.pose.ransac import RansacConfig
 from coordar.pose.roc_solver import RocSolution, refine_solution_icp, solve_pose_from_roc
-from coordar.preprocess import CroppedView, zoom_in
+from coordar.views.crops import CroppedView, zoom_in
 from coordar.selection import (
     check_selector, fused_reference_cloud, fused_reference_surface, fused_scores, query_points,
     select, selection_margin,
@@ -61,7 +61,7 @@ class EstimatorConfig:
         min_mask_prob: pixels whose decoded mask probability is below this are not used.
         selector: default selector among references (``coordar.selection.SELECTORS``).
         virtual_views: with a single usable reference, this many virtual views of it turned
-            by ``virtual_angle_deg`` (``coordar.virtual_views``) also go through the network,
+            by ``virtual_angle_deg`` (``coordar.views.virtual``) also go through the network,
             each adding a hypothesis for the selector; 0 = off. Several references already
             surround the object, so they get none.
         virtual_angle_deg: how far the virtual views are turned from their reference.
@@ -202,7 +202,7 @@ class PoseEstimator:
         """What goes through the network: ``(reference index, view, posed view)`` with view 0
         the reference itself and k >= 1 its virtual views (``config.virtual_views``, for a
         single usable reference only)."""
-        from coordar.virtual_views import virtual_references
+        from coordar.views.virtual import virtual_references
 
         sources = [(i, 0, refs[i]) for i in usable]
         if self.config.virtual_views and len(usable) == 1:

@@ -94,7 +94,7 @@ class Hypothesis:
         score: the selector's score (higher is better); NaN before selection.
         roc_map: the predicted query ROC map (R x R x 3, crop resolution) or None.
         view: 0 when made from the reference itself, k >= 1 from its k-th virtual view
-            (``coordar.virtual_views``).
+            (``coordar.views.virtual``).
         flip: 0 as solved, k >= 1 turned half-way round the k-th axis of
             ``coordar.pose.flips.FLIP_AXES`` (1-3: the principal axes of the references'
             surface) and ICP-refined (``coordar.pose.flips``).

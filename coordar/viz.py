@@ -251,7 +251,7 @@ def trace_generation(net, reference_crops: Sequence, query_crop, steps: int = 8,
 
     Args:
         net: a :class:`~coordar.nn.model.CoordARNet` with the token head.
-        reference_crops: cropped reference views (``coordar.preprocess.CroppedView``), one per
+        reference_crops: cropped reference views (``coordar.views.crops.CroppedView``), one per
             pair. query_crop: the cropped query, shared by every pair.
         steps, schedule, order, temperature, seed: as for ``predict_views``.
 

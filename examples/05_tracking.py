@@ -28,7 +28,7 @@ def main(argv: list[str] | None = None) -> int:
 
     from coordar.estimator import PoseEstimator
     from coordar.geometry.transforms import invert
-    from coordar.tracking import track_first_frame
+    from coordar.bench.tracking import track_first_frame
     from coordar.viz import plot_tracking
     from sim_scenes import build_scene, camera_intrinsics, library, load_model_points, orbit_pose
 

@@ -6,9 +6,11 @@ Modules:
             selector on the same hypotheses), :class:`CaseEvaluator` (ADD, ADD-S, MSSD, MSPD,
             VSD), per-case records.
     report  records -> rows (``results.json``), ``results.md`` tables and PNG plots.
-    oracles what only the benchmark may know: the ground-truth ROC stand-ins for the network
+    oracles  what only the benchmark may know: the ground-truth ROC stand-ins for the network
             (the ``gt-roc`` and ``tokenizer-oracle`` ceilings) and the ``oracle`` choice among
             an estimate's hypotheses.
+    tracking  the first-frame tracking protocol (``coordar track``): every later frame of a
+            sequence estimated from the first alone and scored against its ground truth.
     bop_cases  cases from a BOP-format dataset (the reference protocol) and the estimates as
             BOP19 results.
 

@@ -50,7 +50,7 @@ import sys
 METHODS = ("coordar", "coordar+icp", "coordar+views", "coordar+flips", "o3d", "tokenizer-oracle",
            "gt-roc")
 #: ``coordar`` and ``coordar+icp`` are the network alone (no virtual views, no symmetry flips);
-#: ``coordar+views`` adds virtual views of the single reference (coordar.virtual_views: by
+#: ``coordar+views`` adds virtual views of the single reference (coordar.views.virtual: by
 #: default four turned by 75 degrees and two rolled by +/-90), its hypotheses chosen by the
 #: default selector; ``coordar+flips`` is the estimator's default
 #: single-reference pipeline: coordar+views plus the symmetry flips of every hypothesis

@@ -1,10 +1,10 @@
 """``coordar track``: first-frame pose tracking on a simulated camera sequence.
 
-The paper's protocol (:mod:`coordar.tracking`): a camera moves around a held-out object standing
-in a cluttered tabletop scene; the first frame is the only reference (its object pose known);
-every later frame is estimated from that one reference alone and scored against the ground
-truth. The camera sweeps ``--sweep-deg`` degrees of azimuth while its elevation and distance
-oscillate gently, so the view moves progressively further from the reference.
+The paper's protocol (:mod:`coordar.bench.tracking`): a camera moves around a held-out object
+standing in a cluttered tabletop scene; the first frame is the only reference (its object pose
+known); every later frame is estimated from that one reference alone and scored against the
+ground truth. The camera sweeps ``--sweep-deg`` degrees of azimuth while its elevation and
+distance oscillate gently, so the view moves progressively further from the reference.
 
 Outputs under ``--out``: ``track.json`` (the run's settings, the summary and every frame),
 ``errors.png`` (ADD / diameter, rotation and translation errors and the camera's rotation from
@@ -72,7 +72,7 @@ def run(args: argparse.Namespace) -> int:
     from coordar.errors import CheckpointError, InputError
     from coordar.estimator import PoseEstimator
     from coordar.geometry.transforms import invert
-    from coordar.tracking import track_first_frame
+    from coordar.bench.tracking import track_first_frame
     from sim_scenes import build_scene, camera_intrinsics, library, load_model_points
     from sim_scenes.noise import DepthNoise
 

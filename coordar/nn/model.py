@@ -322,7 +322,7 @@ class CoordARNet(nn.Module):
         return pred
 
     def predict_views(self, references: list, queries: list, **kwargs) -> RocPrediction:
-        """:meth:`predict_roc` on lists of cropped views (e.g. ``coordar.preprocess.CroppedView``,
+        """:meth:`predict_roc` on lists of cropped views (e.g. ``coordar.views.crops.CroppedView``,
         anything with ``rgb, depth, mask, K``), pair ``i`` = ``(references[i], queries[i])``;
         numpy outputs."""
         if len(references) != len(queries):

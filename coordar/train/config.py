@@ -15,7 +15,7 @@ class AugmentConfig:
 
     Backgrounds: with ``p_background_swap`` the background is another pair's raw crop, with
     ``p_background_noise`` random colour noise; otherwise it is cleaned to black by the mask (what
-    :func:`coordar.preprocess.zoom_in` does at inference), or left raw when
+    :func:`coordar.views.crops.zoom_in` does at inference), or left raw when
     ``clean_background`` is False.
     """
 

@@ -13,7 +13,7 @@ from coordar.estimator import EstimatorConfig, PoseEstimator
 from coordar.geometry.transforms import make_transform
 from coordar.nn.mar import reveal_counts
 from coordar.nn.model import CoordARConfig, CoordARNet
-from coordar.tracking import track_first_frame
+from coordar.bench.tracking import track_first_frame
 from coordar.types import PoseEstimate
 from tests.synthetic import asymmetric_object, camera_pose_on_sphere, render_view
 

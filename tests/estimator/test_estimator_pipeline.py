@@ -87,7 +87,7 @@ def test_icp_onto_the_fused_references_corrects_a_rotated_roc_map(views):
 
 
 def test_virtual_views_add_hypotheses_for_a_single_reference_only(views):
-    from coordar.virtual_views import virtual_references
+    from coordar.views.virtual import virtual_references
 
     refs, query, T_gt = views
     turned = virtual_references(refs[0], 2, angle_deg=40, roll_deg=90)  # 2 turned, 2 rolled

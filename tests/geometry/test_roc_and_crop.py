@@ -8,7 +8,7 @@ from coordar.geometry.roc import (
     ROC_BACKGROUND, RocFrame, estimate_diameter, query_roc_map, reference_roc_map,
 )
 from coordar.geometry.transforms import invert, make_transform, axis_angle_to_matrix
-from coordar.preprocess import zoom_in
+from coordar.views.crops import zoom_in
 from coordar.types import RGBDView
 
 K = np.array([[200.0, 0, 63.5], [0, 200.0, 47.5], [0, 0, 1]])

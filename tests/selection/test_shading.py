@@ -5,7 +5,7 @@ from coordar.geometry.transforms import axis_angle_to_matrix, make_transform, tr
 from coordar.selection import (
     color_agreement, fused_color_terms, fused_reference_surface, pixels_of, select,
 )
-from coordar.shading import lambertian_shading, shading_free_rgb
+from coordar.selection.shading import lambertian_shading, shading_free_rgb
 from coordar.types import Hypothesis
 from tests.synthetic import camera_pose_on_sphere, render_view
 

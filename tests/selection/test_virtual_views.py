@@ -3,7 +3,7 @@ import pytest
 
 from coordar.errors import InputError
 from coordar.geometry.transforms import axis_angle_to_matrix, rotation_angle
-from coordar.virtual_views import turned_view, virtual_references
+from coordar.views.virtual import turned_view, virtual_references
 from tests.synthetic import asymmetric_object, camera_pose_on_sphere, render_view
 
 

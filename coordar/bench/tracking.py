@@ -12,7 +12,7 @@ a miss at every threshold (error ``inf``).
 Example::
 
     from coordar.estimator import PoseEstimator
-    from coordar.tracking import track_first_frame
+    from coordar.bench.tracking import track_first_frame
     result = track_first_frame(PoseEstimator.from_pretrained(), frames[0], frames[1:],
                                [T_gt for each later frame], model_points, diameter_m)
     result.summary()["auc_add"]

@@ -24,7 +24,7 @@ in [0, 1] and multiplied:
   diameter), their colours in the references are correlated with the query's there, since on an
   object that looks alike in shape from two sides a hypothesis turned the wrong way round still
   puts the texture in the wrong place. Every view's shading is divided out of its colours
-  first (``coordar.shading``: each view has its own lights, and a raw correlation rewarded
+  first (``coordar.selection.shading``: each view has its own lights, and a raw correlation rewarded
   putting the references' bright faces on the query's bright faces). The term counts by how
   textured the references are (:func:`texture_weight`): on a texture-less object the
   correlation only measures what is left of the shading;
@@ -54,7 +54,7 @@ from scipy.spatial import cKDTree
 from coordar.errors import InputError
 from coordar.geometry.camera import backproject, project
 from coordar.geometry.transforms import invert, transform_points
-from coordar.shading import shading_free_rgb
+from coordar.selection.shading import shading_free_rgb
 from coordar.types import Hypothesis, RGBDView
 
 SELECTORS = ("miou", "fused", "fused+color", "confidence", "miou+confidence")
@@ -130,7 +130,7 @@ def reference_surface(reference: RGBDView, max_points: int | None = 4000, seed: 
 
     Args:
         shading_free: the colours with the view's shading divided out
-            (:func:`coordar.shading.shading_free_rgb`) instead of its RGB; the points are the
+            (:func:`coordar.selection.shading.shading_free_rgb`) instead of its RGB; the points are the
             same either way.
 
     Returns:
