@@ -11,7 +11,7 @@ One trial (:func:`run_trial`), for a given object, seed and pose source:
 1. a :class:`sim_scenes.scene.TabletopScene` is built with the target among distractors (the
    table surface is z = 0; distractors the target leans on are removed, so it rests on the
    table alone); the Panda stands on the table 0.5 m behind the target; a target spot is chosen
-   on free table within reach and marked;
+   on free table within reach (no distractor within the hand's span of it) and marked;
 2. the robot's camera renders a full-frame RGB-D view with the target mask (depth noise on),
    moving to another viewpoint (up to ``camera_tries``) when the target is hidden;
 3. :class:`graspkit.pipeline.GraspPipeline` (built once per object from its reference views,
@@ -80,6 +80,8 @@ class TrialConfig:
         robot_distance_m: horizontal distance from the robot base to the target.
         spot_radius_m: (min, max) distance of the target spot from the target.
         spot_clearance_m: the spot keeps this distance from every object's footprint.
+        place_free_radius_m: distractors closer than this (plus their radius) to the spot are
+            removed, so the hand can be lowered there in any orientation.
         snapshots: how many trials (the first ones) keep snapshot images.
         task: ``pick`` or ``reorient`` (see :mod:`graspkit.tasks`).
         reorient: the reorient task's target range and tolerances.
@@ -100,6 +102,7 @@ class TrialConfig:
     robot_distance_m: float = 0.5
     spot_radius_m: tuple[float, float] = (0.18, 0.30)
     spot_clearance_m: float = 0.05
+    place_free_radius_m: float = 0.12
     snapshots: int = 3
     task: str = PICK
     reorient: ReorientConfig = ReorientConfig()
@@ -218,6 +221,14 @@ def build_world(record, pool: Sequence, rng: np.random.Generator, config: TrialC
             break
     if spot is None:
         spot = target_xy + np.array([0.0, 0.25 if rng.random() < 0.5 else -0.25])
+    # The open hand spans about 10 cm on each side of the gripper: a distractor that close to
+    # the spot would stop the lowering early and the object would be dropped from above.
+    for body in list(scene.distractors):
+        xy = np.array(p.getBasePositionAndOrientation(body.body_id,
+                                                      physicsClientId=scene.client)[0][:2])
+        if np.linalg.norm(xy - spot) < config.place_free_radius_m + body.record.diameter_m / 2:
+            p.removeBody(body.body_id, physicsClientId=scene.client)
+            scene.distractors.remove(body)
     vis = p.createVisualShape(p.GEOM_CYLINDER, radius=0.03, length=0.001,
                               rgbaColor=[0.9, 0.1, 0.1, 1.0], physicsClientId=scene.client)
     spot_body = p.createMultiBody(0, -1, vis, basePosition=[spot[0], spot[1], 0.0005],
