@@ -117,3 +117,17 @@ def test_cli_refuses_an_unknown_pose_source(box_folder, tmp_path, capsys):
                  "gt,nonexistent", "--out", str(tmp_path / "x")])
     assert code == 2
     assert "nonexistent" in capsys.readouterr().err
+
+
+def test_sensitivity_injects_the_binned_error_into_the_ground_truth(box_folder, pool):
+    from graspkit.sensitivity import SensitivityConfig, run_sensitivity
+
+    objects = library(box_folder).objects
+    config = SensitivityConfig(rotation_deg=(0.0, 90.0), translation_mm=(), trials_per_bin=1,
+                               tasks=("reorient",))
+    results = run_sensitivity(objects, config, FAST, seed=3, distractor_pool=pool)
+    exact, turned = results["rows"]
+    assert (exact["rotation_deg"], turned["rotation_deg"]) == (0.0, 90.0)
+    assert exact["mean_injected_rot_deg"] < 1e-3 and exact["success_rate"] == 100.0
+    assert abs(turned["mean_injected_rot_deg"] - 90.0) < 1e-3  # as measured by the trial
+    assert turned["success_rate"] == 0.0 and turned["failure_reasons"]
