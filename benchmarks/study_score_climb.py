@@ -30,7 +30,8 @@ from coordar.estimator import PoseEstimator
 from coordar.geometry.roc import estimate_diameter
 from coordar.geometry.transforms import axis_angle_to_matrix
 from coordar.metrics.pose_error import add
-from coordar.selection import fused_color_scores, fused_reference_surface
+from coordar.selection.fused_color import fused_color_scores
+from coordar.selection.surface import fused_reference_surface
 from coordar.types import Hypothesis
 
 #: (turn in degrees, shift as a fraction of the diameter) of each scale, coarse to fine.

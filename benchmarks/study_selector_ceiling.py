@@ -31,7 +31,7 @@ from coordar.estimator import PoseEstimator
 from coordar.geometry.transforms import invert
 from coordar.metrics.render import MeshDepthRenderer
 from coordar.pose.icp import icp_refine_batch, surface_normals
-from coordar.selection import query_points
+from coordar.selection.surface import query_points
 from coordar.types import RGBDView
 
 ICP_STAGES = (0.05, 0.02, 0.01)

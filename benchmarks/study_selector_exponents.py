@@ -1,7 +1,7 @@
 """Study: would other exponents on the ``fused+color`` factors, or more factors, choose better?
 
 The shipped score is the plain product of the factors of
-:func:`coordar.selection.fused_color_terms`. This study fits exponents to them (and, as
+:func:`coordar.selection.fused_color.fused_color_terms`. This study fits exponents to them (and, as
 candidates, to a few more per-hypothesis signals) by a conditional logit: over every case, the
 softmax of ``sum_j w_j log f_j`` across the case's hypotheses should put its mass on the right
 ones (ADD(-S) under 0.1 d), with an L2 pull of ``--lam`` towards the shipped exponents (1 on the
@@ -35,10 +35,10 @@ from coordar.errors import EstimationError
 from coordar.estimator import PoseEstimator
 from coordar.geometry.roc import estimate_diameter
 from coordar.metrics import evaluate_pose
-from coordar.selection import (
-    FUSED_COLOR_TERMS, fused_color_terms, fused_reference_surface, fused_scores, miou_scores,
-    query_points, surface_fit,
-)
+from coordar.selection.consistency import fused_scores
+from coordar.selection.fused_color import FUSED_COLOR_TERMS, fused_color_terms, surface_fit
+from coordar.selection.miou import miou_scores
+from coordar.selection.surface import fused_reference_surface, query_points
 
 #: Candidate signals beside the factors: the ``fused`` score (silhouette IoU x depth
 #: agreement), the paper's ``miou``, the fraction of query points within 2 % of the diameter of

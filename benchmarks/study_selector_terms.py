@@ -2,7 +2,7 @@
 
 Each case runs ``estimate()`` once with its single reference and, with ``--refs K``, once with
 all K references (the default estimator: virtual views, symmetry flips). Every hypothesis then
-gets the factors of :func:`coordar.selection.fused_color_terms`, and the selection is re-read
+gets the factors of :func:`coordar.selection.fused_color.fused_color_terms`, and the selection is re-read
 with all factors (the shipped selector), with each factor left out in turn, and with the oracle
 (the best hypothesis on offer). Prints ADD(-S) recall at 0.1 d per row::
 
@@ -21,7 +21,7 @@ from coordar.bench.cases import BenchCase
 from coordar.errors import EstimationError
 from coordar.estimator import PoseEstimator
 from coordar.metrics import evaluate_pose
-from coordar.selection import FUSED_COLOR_TERMS, fused_color_terms
+from coordar.selection.fused_color import FUSED_COLOR_TERMS, fused_color_terms
 
 
 def choices(terms: dict[str, np.ndarray]) -> dict[str, int]:

@@ -27,7 +27,9 @@ from coordar.errors import EstimationError
 from coordar.estimator import PoseEstimator
 from coordar.geometry.transforms import axis_angle_to_matrix
 from coordar.metrics import evaluate_pose
-from coordar.selection import fused_color_scores, fused_reference_surface, fused_scores
+from coordar.selection.consistency import fused_scores
+from coordar.selection.fused_color import fused_color_scores
+from coordar.selection.surface import fused_reference_surface
 from coordar.types import Hypothesis
 from coordar.views.virtual import turned_view
 

@@ -26,10 +26,11 @@ from coordar.pose.icp import surface_normals
 from coordar.pose.ransac import RansacConfig
 from coordar.pose.roc_solver import RocSolution, refine_solution_icp, solve_pose_from_roc
 from coordar.views.crops import CroppedView, zoom_in
-from coordar.selection import (
-    check_selector, fused_reference_cloud, fused_reference_surface, fused_scores, query_points,
-    select, selection_margin,
-)
+from coordar.selection import check_selector, select
+from coordar.selection.config import SelectionConfig
+from coordar.selection.consistency import fused_scores
+from coordar.selection.margin import selection_margin
+from coordar.selection.surface import fused_reference_cloud, fused_reference_surface, query_points
 from coordar.types import Hypothesis, PoseEstimate, RGBDView
 
 #: The checkpoint shipped in the repository (``.safetensors`` weights + ``.json`` config).
@@ -56,10 +57,13 @@ class EstimatorConfig:
         ransac: the robust fit; its threshold is a fraction of the estimated diameter.
         refine_icp: point-to-plane ICP of the query points onto the fused points of all
             references after RANSAC, accepted only when it raises the geometric consistency
-            score (``coordar.selection.consistency_score``): ungated ICP helps small
+            score (``coordar.selection.consistency``): ungated ICP helps small
             rotations and hurts large ones, where it locks onto the wrong overlap.
         min_mask_prob: pixels whose decoded mask probability is below this are not used.
         selector: default selector among references (``coordar.selection.SELECTORS``).
+        selection: the selectors' tolerances, in units of the diameter
+            (:class:`~coordar.selection.config.SelectionConfig`; also those of the ICP gate,
+            the confidence and the margin).
         virtual_views: with a single usable reference, this many virtual views of it turned
             by ``virtual_angle_deg`` (``coordar.views.virtual``) also go through the network,
             each adding a hypothesis for the selector; 0 = off. Several references already
@@ -87,6 +91,7 @@ class EstimatorConfig:
     refine_icp: bool = True
     min_mask_prob: float = 0.5
     selector: str = "fused+color"
+    selection: SelectionConfig = field(default_factory=SelectionConfig)
     virtual_views: int = 4
     virtual_angle_deg: float = 75.0
     virtual_roll_deg: float = 90.0
@@ -176,9 +181,10 @@ class PoseEstimator:
         """Pose from one prediction; ICP-refined when configured and when it helps.
 
         ICP aligns the query points with the fused surface of all posed ``references`` (default:
-        just ``reference``; ``cloud_obj`` is their :func:`~coordar.selection.fused_reference_cloud`
-        when the caller has it): with several views the object is seen from more sides than any
-        one reference shows, so ICP has more of the query's surface to lock onto.
+        just ``reference``; ``cloud_obj`` is their
+        :func:`~coordar.selection.surface.fused_reference_cloud` when the caller has it): with
+        several views the object is seen from more sides than any one reference shows, so ICP
+        has more of the query's surface to lock onto.
         """
         sol = solve_pose_from_roc(
             pred.roc, pred.valid, pred.query_crop.depth, pred.query_crop.K, pred.frame,
@@ -187,14 +193,15 @@ class PoseEstimator:
         if not self.config.refine_icp:
             return sol
         posed = [reference] if references is None else references
-        cloud_obj = fused_reference_cloud(posed) if cloud_obj is None else cloud_obj
+        cloud_obj = (fused_reference_cloud(posed, self.config.selection) if cloud_obj is None
+                     else cloud_obj)
         refined = refine_solution_icp(
             sol, pred.valid, pred.query_crop.depth, pred.query_crop.K, pred.frame,
             reference.T_cam_obj, transform_points(reference.T_cam_obj, cloud_obj))
         # the gate: keep ICP only if the pose explains the query better than before
         before, after = fused_scores(
             [Hypothesis(sol.T_query_obj, 0, 0, 0), Hypothesis(refined.T_query_obj, 0, 0, 0)],
-            query, posed, cloud=cloud_obj)
+            query, posed, cloud=cloud_obj, config=self.config.selection)
         return refined if after > before else sol
 
     def _sources(self, refs: list[RGBDView], usable: list[int]
@@ -278,7 +285,8 @@ class PoseEstimator:
         posed = [refs[i] for i in usable]
         # points (object frame) and their colours, each view's shading divided out for the
         # one selector that compares colours (the fit is ~20 ms a view; the rest use points)
-        surface = fused_reference_surface(posed, shading_free=selector == "fused+color")
+        surface = fused_reference_surface(posed, shading_free=selector == "fused+color",
+                                          config=self.config.selection)
         cloud_obj = surface[0]
         for (i, k, view), pred in zip(sources, preds):
             try:
@@ -301,17 +309,19 @@ class PoseEstimator:
             best = 0
             hypotheses[0].score = hypotheses[0].token_confidence * hypotheses[0].inlier_ratio
         else:
-            best = select(hypotheses, query, posed, selector, surface)
+            best = select(hypotheses, query, posed, selector, surface, self.config.selection)
         timing["select"] = (time.perf_counter() - t2) * 1e3
         timing["total"] = (time.perf_counter() - t0) * 1e3
         h = hypotheses[best]
         # confidence: how well the pose explains the query, geometrically (the fused reference
         # cloud rendered through it: silhouette IoU x depth agreement, in [0, 1])
         confidence = (h.score if selector == "fused"
-                      else float(fused_scores([h], query, posed, cloud=cloud_obj)[0]))
+                      else float(fused_scores([h], query, posed, cloud=cloud_obj,
+                                              config=self.config.selection)[0]))
         # margin: how clearly it beats the best different answer
         margin = selection_margin(
-            hypotheses, best, cloud_obj, estimate_diameter(query.depth, query.mask, query.K))
+            hypotheses, best, cloud_obj, estimate_diameter(query.depth, query.mask, query.K),
+            self.config.selection)
         return PoseEstimate(
             T_cam_obj=h.T_cam_obj, reference_index=h.reference_index,
             confidence=float(np.clip(confidence, 0.0, 1.0)), margin=margin,

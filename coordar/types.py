@@ -119,10 +119,10 @@ class PoseEstimate:
         reference_index: the reference the chosen hypothesis came from.
         confidence: in [0, 1], how well the pose explains the query: the references' fused
             points rendered through it, silhouette IoU with the query mask x the fraction of
-            overlapping pixels whose depth agrees (see ``coordar.selection.consistency_score``).
+            overlapping pixels whose depth agrees (see ``coordar.selection.consistency``).
         inlier_ratio: RANSAC inlier fraction of the chosen hypothesis.
         margin: in [0, 1], how clearly the chosen pose beats the best-scored hypothesis that
-            is a different answer (``coordar.selection.selection_margin``): near 0 when a pose
+            is a different answer (``coordar.selection.margin``): near 0 when a pose
             turned another way explains the views as well (a near-symmetric object); 1 when no
             other answer was on offer.
             ``confidence * margin`` tells right from wrong better than the confidence alone.

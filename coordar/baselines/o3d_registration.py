@@ -28,7 +28,9 @@ from coordar.errors import EstimationError
 from coordar.geometry.camera import backproject
 from coordar.geometry.roc import estimate_diameter
 from coordar.geometry.transforms import invert
-from coordar.selection import fused_reference_cloud, select, selection_margin
+from coordar.selection import select
+from coordar.selection.margin import selection_margin
+from coordar.selection.surface import fused_reference_cloud
 from coordar.types import Hypothesis, PoseEstimate, RGBDView
 
 

@@ -158,7 +158,7 @@ def confidence_rows(records: Iterable[dict]) -> list[dict]:
     Each row: ``method``, ``steps``, ``refs``, ``selector``, ``n``, ``correct`` (percent),
     ``auroc`` (:func:`coordar.metrics.auroc`, NaN when all are right or all wrong),
     ``auroc_margin``, the AUROC of the confidence times the estimate's ``margin``
-    (:func:`coordar.selection.selection_margin`; NaN when a record has none), and ``bins``,
+    (:func:`coordar.selection.margin.selection_margin`; NaN when a record has none), and ``bins``,
     ``(low, high, n, percent correct)`` per bin of :data:`CONFIDENCE_BIN_EDGES`.
     """
     scored = [r for r in latest_records(records)

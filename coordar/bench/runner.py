@@ -37,7 +37,9 @@ from coordar.errors import InputError
 from coordar.geometry.roc import estimate_diameter
 from coordar.geometry.transforms import transform_points
 from coordar.metrics import BOP19_VSD_TAUS, MeshDepthRenderer, PoseErrors, evaluate_pose, vsd
-from coordar.selection import fused_reference_cloud, select, selection_margin
+from coordar.selection import select
+from coordar.selection.margin import selection_margin
+from coordar.selection.surface import fused_reference_cloud
 
 #: Selectors of the K-reference rows, in row order (``fitness`` only for o3d; ``oracle`` is the
 #: bench's choice with the ground truth, :func:`choose`).

@@ -3,9 +3,7 @@
 Every view is lit by its own lights. On a textured object the shading (which faces are bright)
 often varies more than the texture does, and a raw colour correlation between a reference and
 the query then rewards a pose that puts the references' bright faces on the query's bright faces
-rather than their texture where it belongs: in the development-set misses of the ``fused+color``
-selector on textured objects the true pose's colour correlation was 0.25-0.56 against 0.74-0.88
-for the chosen wrong pose.
+rather than their texture where it belongs.
 
 The model is the simplest that explains most of the shading of a rendered object: the luminance
 of each object pixel is ``albedo x (a + b . n)``, an ambient level plus a light linear in the
@@ -13,7 +11,8 @@ surface normal ``n`` (the first-order spherical-harmonic approximation of distan
 with ``n`` from the view's own depth. ``a`` and ``b`` are fitted by least squares
 over the object's pixels, the texture acting as noise, and the colours are divided by the fitted
 shading. Colours compared this way ignore a gain per view (as the correlation already did) and
-how each face is lit.
+how each face is lit. The smoothing window of the normals and the floor of the shading are
+fields of :class:`~coordar.selection.config.SelectionConfig`.
 """
 
 from __future__ import annotations
@@ -21,21 +20,17 @@ from __future__ import annotations
 import numpy as np
 
 from coordar.geometry.camera import normal_map
+from coordar.selection.config import SelectionConfig
 from coordar.types import RGBDView
 
-#: The normals are smoothed over this fraction of the object's extent in the image (its mask's
-#: larger bounding-box side): about the 0.06 x diameter neighbourhood radius of the first trial.
-NORMAL_WINDOW_FRACTION = 0.12
-#: The shading is floored at this fraction of the mean luminance, so that a face lit edge-on
-#: (or a normal gone wrong) does not blow its colours up.
-SHADING_FLOOR_FRACTION = 0.05
 
-
-def lambertian_shading(view: RGBDView) -> np.ndarray:
+def lambertian_shading(view: RGBDView, config: SelectionConfig = SelectionConfig()
+                       ) -> np.ndarray:
     """HxW float64 fitted shading ``a + b . n`` of the view's object pixels (1 elsewhere).
 
     Args:
         view: any view; its mask and depth say where the object is.
+        config: ``normal_window_box`` (the normals' smoothing window) and ``shading_floor``.
 
     Returns:
         The shading in the units of the luminance (mean of R, G, B in [0, 1]); 1 outside the
@@ -47,7 +42,7 @@ def lambertian_shading(view: RGBDView) -> np.ndarray:
     if len(v) < 16:
         return shading
     extent = max(np.ptp(v), np.ptp(u)) + 1
-    window = max(3, int(round(NORMAL_WINDOW_FRACTION * extent)) | 1)
+    window = max(3, int(round(config.normal_window_box * extent)) | 1)
     # the normals of the object's box alone (the filters cost by the pixel): K moves with it
     v0, u0 = max(v.min() - window, 0), max(u.min() - window, 0)
     v1, u1 = v.max() + window + 1, u.max() + window + 1
@@ -59,12 +54,12 @@ def lambertian_shading(view: RGBDView) -> np.ndarray:
     luminance = view.rgb[v, u].astype(np.float64).mean(axis=1) / 255.0
     design = np.concatenate([np.ones((len(v), 1)), normals], axis=1)
     coef, *_ = np.linalg.lstsq(design, luminance, rcond=None)
-    floor = SHADING_FLOOR_FRACTION * max(float(luminance.mean()), 1e-3)
+    floor = config.shading_floor * max(float(luminance.mean()), 1e-3)
     shading[v, u] = np.maximum(design @ coef, floor)
     return shading
 
 
-def shading_free_rgb(view: RGBDView) -> np.ndarray:
+def shading_free_rgb(view: RGBDView, config: SelectionConfig = SelectionConfig()) -> np.ndarray:
     """HxWx3 float64 colours with the view's :func:`lambertian_shading` divided out.
 
     On the object's pixels, RGB in [0, 1] divided by the shading: about 1 where the albedo is
@@ -72,5 +67,5 @@ def shading_free_rgb(view: RGBDView) -> np.ndarray:
     """
     rgb = view.rgb / 255.0
     valid = view.mask & (view.depth > 0)
-    rgb[valid] /= lambertian_shading(view)[valid][:, None]
+    rgb[valid] /= lambertian_shading(view, config)[valid][:, None]
     return rgb

@@ -19,7 +19,8 @@ from scipy.ndimage import binary_erosion
 
 from coordar.errors import InputError
 from coordar.geometry.transforms import axis_angle_to_matrix, make_transform, transform_points
-from coordar.selection import reference_surface, render_points
+from coordar.selection.render import render_points
+from coordar.selection.surface import reference_surface
 from coordar.types import RGBDView
 
 
@@ -88,7 +89,8 @@ def turned_view(reference: RGBDView, R_vcam_cam: np.ndarray, splat_px: int = 1,
 
 def _turned(reference: RGBDView, surface: tuple[np.ndarray, np.ndarray], R_vcam_cam: np.ndarray,
             splat_px: int = 1, fill_px: int = 3) -> RGBDView:
-    """:func:`turned_view` from the reference's :func:`~coordar.selection.reference_surface`."""
+    """:func:`turned_view` from the reference's
+    :func:`~coordar.selection.surface.reference_surface`."""
     points_obj, colors = surface
     center = transform_points(reference.T_cam_obj, points_obj.mean(axis=0)[None])[0]
     T_vcam_cam = make_transform(R_vcam_cam, center - R_vcam_cam @ center)

@@ -33,6 +33,13 @@ def test_gt_roc_network_recovers_pose_through_crops(views):
     # the three references' exact hypotheses are one answer: nothing different on offer
     assert est.margin == 1.0
     assert set(est.timing_ms) >= {"network", "pose", "select", "total"}
+    # the selection tolerances are the estimator's: none agrees to a nanometre, so the exact
+    # pose explains nothing
+    from coordar.selection.config import SelectionConfig
+
+    strict = PoseEstimator(net).with_config(refine_icp=False,
+                                            selection=SelectionConfig(depth_tol_d=1e-8))
+    assert strict.estimate(query, refs, selector="miou").confidence < 0.01 < est.confidence
 
 
 def test_reference_without_pose_is_skipped_with_reason(views):

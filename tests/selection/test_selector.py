@@ -6,10 +6,11 @@ from coordar.geometry.transforms import axis_angle_to_matrix, make_transform
 from scipy.spatial import cKDTree
 
 from coordar.geometry.transforms import transform_points
-from coordar.selection import (
-    FUSED_COLOR_TERMS, color_agreement, fused_color_terms, nearest_depth, pixels_of, render_point_depth, render_points, seen_through,
-    SELECTORS, select, surface_fit, texture_weight,
-)
+from coordar.selection import SELECTORS, select
+from coordar.selection.color import color_agreement, texture_weight
+from coordar.selection.free_space import nearest_depth, seen_through
+from coordar.selection.fused_color import FUSED_COLOR_TERMS, fused_color_terms, surface_fit
+from coordar.selection.render import pixels_of, render_point_depth, render_points
 from coordar.types import Hypothesis, RGBDView
 from tests.synthetic import asymmetric_object, camera_pose_on_sphere, render_view
 
@@ -200,7 +201,7 @@ def test_fused_color_leaves_a_textureless_flip_to_the_geometry():
 
 def test_fused_color_does_not_count_faces_no_reference_saw_against_the_pose():
     from coordar.geometry.camera import backproject
-    from coordar.selection import fused_reference_cloud
+    from coordar.selection.surface import fused_reference_cloud
 
     box = _centred_box()
     plain = lambda points: np.tile(np.array([[180, 120, 40]], np.uint8), (len(points), 1))
@@ -251,7 +252,7 @@ def test_render_points_equals_drawing_every_square(splat):
 
 
 def test_selection_margin_against_the_best_different_answer():
-    from coordar.selection import selection_margin
+    from coordar.selection.margin import selection_margin
 
     # a 10 cm bar along x: a half turn about z moves its points 2.5 cm on average (a different
     # answer at 0.1 d), a 1 mm shift does not

@@ -2,9 +2,11 @@ import numpy as np
 import pytest
 
 from coordar.geometry.transforms import axis_angle_to_matrix, make_transform, transform_points
-from coordar.selection import (
-    color_agreement, fused_color_terms, fused_reference_surface, pixels_of, select,
-)
+from coordar.selection import select
+from coordar.selection.color import color_agreement
+from coordar.selection.fused_color import fused_color_terms
+from coordar.selection.render import pixels_of
+from coordar.selection.surface import fused_reference_surface
 from coordar.selection.shading import lambertian_shading, shading_free_rgb
 from coordar.types import Hypothesis
 from tests.synthetic import camera_pose_on_sphere, render_view
