@@ -4,10 +4,8 @@
 #   bash scripts/measure_all.sh                      # all: bench resting-poses seed1 latency trials track demo
 #   WHAT="bench" CKPT=runs/estimator2/model OUT=bench_out/v2 bash scripts/measure_all.sh
 #   WHAT=dev bash scripts/measure_all.sh             # the three development sets (tuning only)
-#   WHAT=ceiling bash scripts/measure_all.sh         # after bench: the true-mesh selector ceiling
-#   WHAT=climb bash scripts/measure_all.sh           # after dev: the score-climb study (not shipped)
 # About 100 minutes on 2 cores (estimated; the two-resting-pose run and the second draw add about 25
-# each, the ceiling study 15); the bench's rendered cases are cached in OUT/cases.
+# each); the bench's rendered cases are cached in OUT/cases.
 # The figures of docs/results.md are rendered from docs/results/NN_*.json by scripts/results_tables.py.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -25,8 +23,6 @@ for part in $WHAT; do
                --methods coordar+flips,o3d $ckpt_flag --out "$OUT-two-resting-poses" ;;
     seed1) $C bench --objects test --pairs 100 --refs 8 --seed 1 \
              --methods coordar+flips,o3d $ckpt_flag --out "$OUT-seed1" ;;
-    ceiling) .venv/bin/python benchmarks/study_selector_ceiling.py "$OUT"/cases/* --refs 8 \
-               $ckpt_flag ;;
     steps) $C bench --objects test --pairs 40 --refs 1 --seed 0 --methods coordar --steps 1,4,16 \
              $ckpt_flag --out "$OUT-steps" ;;
     latency) .venv/bin/python benchmarks/bench_latency.py $ckpt_flag ;;
@@ -40,11 +36,7 @@ for part in $WHAT; do
            $C bench --objects "$1" --dev --pairs "$2" --refs 8 --seed "$3" --methods o3d --out "$d"
            .venv/bin/python benchmarks/study_settings.py "$d"/cases/* --refs 8 \
              --config symmetry_flips=True $ckpt_flag
-           .venv/bin/python benchmarks/study_selector_terms.py "$d"/cases/* --refs 8 $ckpt_flag
          done ;;
-    climb) for d in bench_out/dev-train-seed1 bench_out/dev-train-seed2 bench_out/dev-train-uniform-seed3; do
-             .venv/bin/python benchmarks/study_score_climb.py "$d"/cases/* --refs 8 $ckpt_flag
-           done ;;
     *) echo "unknown part $part" >&2; exit 2 ;;
   esac
 done
