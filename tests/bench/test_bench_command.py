@@ -24,6 +24,7 @@ def clean_run(tmp_path_factory):
     return out, argv
 
 
+@pytest.mark.slow
 def test_results_json_is_well_formed_with_every_key(clean_run):
     out, _ = clean_run
     data = json.loads((out / "results.json").read_text())
@@ -52,6 +53,7 @@ def test_results_json_is_well_formed_with_every_key(clean_run):
     assert "| gt-roc |" in (out / "results.md").read_text()
 
 
+@pytest.mark.slow
 def test_gt_roc_on_clean_depth_scores_100(clean_run):
     out, _ = clean_run
     rows = json.loads((out / "results.json").read_text())["rows"]
@@ -61,6 +63,7 @@ def test_gt_roc_on_clean_depth_scores_100(clean_run):
             assert r["ar_mssd"] > 90.0
 
 
+@pytest.mark.slow
 def test_cases_are_recorded_cached_and_resumable(clean_run):
     out, argv = clean_run
     lines = (out / "cases.jsonl").read_text().splitlines()
@@ -97,6 +100,7 @@ def _render_case(argv: list[str], case_id: int) -> BenchCase:
         builder.close()
 
 
+@pytest.mark.slow
 def test_case_rendering_is_deterministic_by_seed(clean_run):
     out, argv = clean_run
     fresh = _render_case(argv, 1)
@@ -106,6 +110,7 @@ def test_case_rendering_is_deterministic_by_seed(clean_run):
     np.testing.assert_allclose(fresh.T_cam_obj_gt, cached.T_cam_obj_gt)
 
 
+@pytest.mark.slow
 def test_resting_poses_split_the_references_and_keep_one_pose_caches(clean_run):
     from coordar.commands.bench import _hash, case_options
     from coordar.cli import build_parser
@@ -124,6 +129,7 @@ def test_resting_poses_split_the_references_and_keep_one_pose_caches(clean_run):
     assert np.degrees(rotation_angle(T_world_obj[0], T_world_obj[1])) > 10.0
 
 
+@pytest.mark.slow
 def test_coordar_methods_with_a_tiny_untrained_checkpoint(tmp_path):
     from coordar.nn.model import CoordARConfig, CoordARNet
 

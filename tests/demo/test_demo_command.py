@@ -20,6 +20,7 @@ def _check_pictures(out, names):
         assert img is not None and img.shape[0] > 50 and img.shape[1] > 50, name
 
 
+@pytest.mark.slow
 def test_demo_quick_writes_pictures_and_report(tiny_checkpoint, tmp_path, capsys):
     out = tmp_path / "demo"
     assert main(["demo", "--quick", "--checkpoint", tiny_checkpoint, "--out", str(out)]) == 0
@@ -40,6 +41,7 @@ def test_demo_quick_writes_pictures_and_report(tiny_checkpoint, tmp_path, capsys
         assert len(hyps) >= 1 and all(np.isfinite(h["score"]) for h in hyps)
 
 
+@pytest.mark.slow
 def test_demo_with_the_true_pose_picks_and_places(tiny_checkpoint, tmp_path, monkeypatch):
     """The grasp half of the demo on its own: the network's answer replaced by the truth."""
     import graspkit.trials
@@ -78,6 +80,7 @@ def test_demo_without_a_checkpoint_says_what_to_do(tmp_path, capsys):
     assert "--checkpoint" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_track_quick_writes_plot_and_json(tiny_checkpoint, tmp_path, capsys):
     out = tmp_path / "track"
     assert main(["track", "--quick", "--checkpoint", tiny_checkpoint, "--out", str(out)]) == 0
@@ -91,6 +94,7 @@ def test_track_quick_writes_plot_and_json(tiny_checkpoint, tmp_path, capsys):
     assert angles == sorted(angles)  # the camera moves steadily away from the reference
 
 
+@pytest.mark.slow
 def test_demo_reports_a_failed_estimate_and_still_draws(tiny_checkpoint, tmp_path, monkeypatch):
     from coordar.errors import EstimationError
     from coordar.estimator import PoseEstimator

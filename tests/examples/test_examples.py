@@ -29,6 +29,7 @@ def test_every_example_is_covered():
     assert sorted(p.name for p in EXAMPLES.glob("[0-9][0-9]_*.py")) == sorted(CASES)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", sorted(CASES))
 def test_example_runs_in_quick_mode(name, tiny_checkpoint, tmp_path, capsys):
     extra, outputs = CASES[name]
@@ -43,6 +44,7 @@ def test_example_runs_in_quick_mode(name, tiny_checkpoint, tmp_path, capsys):
         assert "chosen reference by selector" in printed
 
 
+@pytest.mark.slow
 def test_an_example_runs_as_a_script(tiny_checkpoint, tmp_path):
     env = dict(os.environ, OMP_NUM_THREADS="1")
     proc = subprocess.run(

@@ -9,6 +9,7 @@ import re
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 README = Path(__file__).resolve().parents[2] / "README.md"
 
@@ -26,6 +27,7 @@ def test_the_readme_example_is_short():
     assert len(readme_example().strip().splitlines()) <= 12
 
 
+@pytest.mark.slow
 def test_the_readme_example_runs_and_finds_the_pose(tmp_path, monkeypatch):
     from coordar.geometry.transforms import rotation_angle, translation_distance
     from sim_scenes import build_scene, camera_intrinsics, library, orbit_pose

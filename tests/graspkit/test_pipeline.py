@@ -64,6 +64,7 @@ def test_collision_checker_finds_the_table_and_leaves_the_state_untouched(box_wo
     np.testing.assert_allclose(robot.arm_q(), q_home, atol=1e-12)
 
 
+@pytest.mark.slow
 def test_gt_pose_grasp_of_a_box_succeeds(box_world, box_refs, kin):
     """The whole chain on a 5 x 4 x 6 cm box: references -> candidates -> GT pose -> grasp ->
     pick (>= 10 cm, held 1 s) -> place within 3 cm."""
@@ -85,6 +86,7 @@ def test_gt_pose_grasp_of_a_box_succeeds(box_world, box_refs, kin):
     assert result.failure is None
 
 
+@pytest.mark.slow
 def test_pipeline_declines_low_confidence_and_estimator_failure(box_world, box_refs, kin):
     query = box_world.query()
 
@@ -113,6 +115,7 @@ def test_pipeline_declines_an_object_too_wide_for_the_gripper(kin):
         world.close()
 
 
+@pytest.mark.slow
 def test_pipeline_validates_inputs(box_refs, kin):
     with pytest.raises(InputError, match="estimator"):
         GraspPipeline(box_refs, estimator=42)
@@ -122,6 +125,7 @@ def test_pipeline_validates_inputs(box_refs, kin):
         pipeline.plan(replace(box_refs[0], T_world_cam=None))
 
 
+@pytest.mark.slow
 def test_wrong_pose_closes_on_air_and_is_counted_as_missed_grasp(box_world, box_refs, kin):
     """A pose 8 cm off: the plan is made for where the box is believed to be, the fingers close
     on nothing, and the executor reports ``missed_grasp`` instead of crashing."""

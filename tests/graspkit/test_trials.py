@@ -52,6 +52,7 @@ def pool(box_folder):
     return library(box_folder).objects
 
 
+@pytest.mark.slow
 def test_gt_trials_pick_and_place_a_box(box_folder, pool):
     objects = library(box_folder).objects
     rows, records = run_trials(objects, 2, ["gt"], seed=3, config=FAST, distractor_pool=pool)
@@ -62,6 +63,7 @@ def test_gt_trials_pick_and_place_a_box(box_folder, pool):
         assert r.rot_err_deg < 1e-3 and r.trans_err_mm < 1e-3
 
 
+@pytest.mark.slow
 def test_gt_reorient_puts_a_box_down_at_the_target(box_folder, pool):
     objects = library(box_folder).objects
     config = replace(FAST, task=REORIENT)
@@ -82,6 +84,7 @@ def test_object_too_wide_is_a_counted_failure_not_a_crash(wide_folder, pool):
     assert all(r.failure == NO_GRASP_CANDIDATES for r in records)
 
 
+@pytest.mark.slow
 def test_trials_are_deterministic_under_a_seed(box_folder, pool):
     objects = library(box_folder).objects
     config = TrialConfig(refs=6, distractors=(2, 3), snapshots=0)
@@ -92,6 +95,7 @@ def test_trials_are_deterministic_under_a_seed(box_folder, pool):
         assert a.lift_m == b.lift_m and a.place_error_m == b.place_error_m
 
 
+@pytest.mark.slow
 def test_cli_writes_results_summary_and_snapshots(box_folder, tmp_path):
     out = str(tmp_path / "run")
     code = main(["trials", "--objects", box_folder, "--trials", "1", "--pose-source", "gt",
@@ -119,6 +123,7 @@ def test_cli_refuses_an_unknown_pose_source(box_folder, tmp_path, capsys):
     assert "nonexistent" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_sensitivity_injects_the_binned_error_into_the_ground_truth(box_folder, pool):
     from graspkit.sensitivity import SensitivityConfig, run_sensitivity
 

@@ -94,6 +94,7 @@ def test_gt_consistency_query_roc_equals_reference_coordinates(dataset):
     assert checked >= 10
 
 
+@pytest.mark.slow
 def test_deterministic_across_workers_and_runs(dataset, tmp_path):
     out = tmp_path / "w2"
     assert main(["generate", *ARGS, "--out", str(out), "--workers", "2"]) == 0

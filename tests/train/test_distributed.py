@@ -3,6 +3,7 @@
 import socket
 
 import numpy as np
+import pytest
 import torch
 import torch.multiprocessing as mp
 
@@ -51,6 +52,7 @@ def _train_and_dump(rank: int, world: int, port: int, out_dir: str) -> None:
     dist.destroy_process_group()
 
 
+@pytest.mark.slow
 def test_two_cpu_processes_stay_in_sync(tmp_path):
     mp.spawn(_train_and_dump, args=(2, _free_port(), str(tmp_path)), nprocs=2, join=True)
     for kind in ("tokenizer", "coordar"):

@@ -56,12 +56,14 @@ def test_tokenizer_resume_continues_step_count(tokenizer_run, tmp_path):
         train_tokenizer(ARRAYS, tmp_path / "empty", cfg, resume=True)
 
 
+@pytest.mark.slow
 def test_budget_stops_cleanly_with_checkpoint(tmp_path):
     cfg = TokenizerTrainConfig(loop=replace(FAST, minutes=0.05), model="tiny")
     train_tokenizer(ARRAYS, tmp_path, cfg, val_count=0)  # 3 s budget, no step limit
     load_tokenizer(tmp_path / "model")
 
 
+@pytest.mark.slow
 def test_estimator_overfits_a_handful_of_pairs(tokenizer_run, tmp_path):
     run, _ = tokenizer_run
     arrays = {k: v[:4] for k, v in ARRAYS.items()}
@@ -79,6 +81,7 @@ def test_estimator_overfits_a_handful_of_pairs(tokenizer_run, tmp_path):
     assert net.config.width == 64
 
 
+@pytest.mark.slow
 def test_cli_tokenizer_then_estimator_then_init_and_regression(tmp_path):
     data = tmp_path / "pairs.npz"
     save_pairs(data, ARRAYS)
@@ -220,6 +223,7 @@ def _toy_trainer(run_dir, loop):
                    device=torch.device("cpu"))
 
 
+@pytest.mark.slow
 def test_plan_minutes_spans_the_cosine_over_the_planned_campaign(tmp_path):
     loop = replace(FAST, minutes=0.02, warmup_steps=1, lr=1e-3, min_lr_frac=0.1, log_every=1)
     short = _toy_trainer(tmp_path / "short", loop)
