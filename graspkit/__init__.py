@@ -17,8 +17,10 @@ Modules, in pipeline order: :mod:`~graspkit.kinematics` (Pinocchio FK, Jacobians
 :mod:`~graspkit.robot` (the Panda in PyBullet, gripper), :mod:`~graspkit.grasps` (model-free
 antipodal grasps from reference views), :mod:`~graspkit.collision` (gripper vs points, plane,
 PyBullet world), :mod:`~graspkit.pipeline`, :mod:`~graspkit.execution` (pick, hold, place),
-:mod:`~graspkit.pose_sources` (gt / coordar / o3d), :mod:`~graspkit.trials`, :mod:`~graspkit.cli`
-(``graspkit trials ...``).
+:mod:`~graspkit.pose_sources` (gt / coordar / o3d), :mod:`~graspkit.tasks` (``pick`` and
+``reorient``, where the pose matters, and their success criteria), :mod:`~graspkit.trials`,
+:mod:`~graspkit.sensitivity` (success against injected pose error), :mod:`~graspkit.cli`
+(``graspkit trials ...``, ``graspkit sensitivity ...``).
 """
 
 from graspkit.grasps import GraspCandidate, GraspConfig, fuse_reference_points, synthesize_grasps
