@@ -120,3 +120,23 @@ def split_indices(n: int, val_count: int, seed: int = 0) -> tuple[torch.Tensor, 
     perm = torch.randperm(n, generator=g)
     k = min(val_count, n // 10)
     return perm[k:].sort().values, perm[:k].sort().values
+
+
+def rotation_deg(T_ref_query: torch.Tensor) -> torch.Tensor:
+    """(N,) rotation angles in degrees of (N, 4, 4) relative poses."""
+    R = T_ref_query[:, :3, :3].double()
+    cos = ((R.diagonal(dim1=1, dim2=2).sum(-1) - 1) / 2).clamp(-1, 1)
+    return torch.rad2deg(torch.arccos(cos))
+
+
+def within_rotation(pairs: "PairTensors", indices: torch.Tensor, rot_max_deg: float
+                    ) -> torch.Tensor:
+    """The ``indices`` (sorted, int64) of pairs whose relative rotation is <= ``rot_max_deg``."""
+    if not 0 < rot_max_deg <= 180:
+        raise InputError(f"rot_max_deg: must be in (0, 180], got {rot_max_deg}")
+    if rot_max_deg >= 180:
+        return indices
+    keep = rotation_deg(pairs.tensors["T_ref_query"][indices]) <= rot_max_deg
+    if not bool(keep.any()):
+        raise InputError(f"rot_max_deg: no pair within {rot_max_deg} degrees")
+    return indices[keep]

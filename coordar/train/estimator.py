@@ -29,7 +29,7 @@ from coordar.nn.model import HEADS, MODEL_KIND, PRESETS, CoordARConfig, CoordARN
 from coordar.nn.tokenizer import load_tokenizer
 from coordar.train.augment import prepare_batch
 from coordar.train.config import AugmentConfig, EstimatorTrainConfig, config_to_dict
-from coordar.train.data import PairTensors, split_indices
+from coordar.train.data import PairTensors, split_indices, within_rotation
 from coordar.train.loop import (
     Prefetcher, Trainer, batch_generator, locked_hooks, start_process,
 )
@@ -168,6 +168,8 @@ def train_estimator(arrays: dict, run_dir: str | Path, tokenizer_path: str | Non
     head = net.config.head
     pairs = PairTensors(arrays)
     train_idx, val_idx = split_indices(len(pairs), val_count, seed=loop.seed)
+    train_idx = within_rotation(pairs, train_idx, cfg.rot_max_deg)
+    val_idx = within_rotation(pairs, val_idx, cfg.rot_max_deg) if len(val_idx) else val_idx
     gen, gen_hooks = batch_generator(loop, dist_info)
     gen_lock = threading.Lock()
     gen_hooks = locked_hooks(gen_hooks, gen_lock)

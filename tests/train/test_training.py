@@ -1,13 +1,15 @@
 """Training runs end to end on a tiny analytic dataset: budget, checkpoints, resume, overfit."""
 
 import json
+
+import numpy as np
 from dataclasses import replace
 
 import pytest
 import torch
 
 from coordar.cli import main as cli_main
-from coordar.errors import CheckpointError
+from coordar.errors import CheckpointError, InputError
 from coordar.nn.model import CoordARConfig, CoordARNet
 from coordar.nn.tokenizer import load_tokenizer
 from coordar.train.config import (
@@ -299,3 +301,24 @@ def test_sigterm_stops_after_the_step_with_a_checkpoint(tmp_path):
     assert metrics["step"] == 5
     assert json.loads((tmp_path / "state.json").read_text())["meta"]["step"] == 5
     assert signal.getsignal(signal.SIGTERM) is before
+
+
+def test_rotation_filter_keeps_the_pairs_within_the_angle():
+    from coordar.geometry.transforms import axis_angle_to_matrix, make_transform
+    from coordar.train.data import PairTensors, rotation_deg, within_rotation
+
+    arrays = {k: v.copy() for k, v in make_pairs(4, seed=3).items()}
+    angles = [10.0, 80.0, 100.0, 170.0]
+    for i, a in enumerate(angles):  # query pose = reference pose turned by a about an axis
+        R = axis_angle_to_matrix(np.array([1.0, 2.0, -0.5]), np.deg2rad(a))
+        arrays["qry_T_cam_obj"][i] = make_transform(R, [0, 0, 0.5]) @ arrays["ref_T_cam_obj"][i]
+    pairs = PairTensors(arrays)
+    np.testing.assert_allclose(rotation_deg(pairs.tensors["T_ref_query"]).numpy(), angles,
+                               atol=1e-3)
+    idx = torch.arange(4)
+    assert within_rotation(pairs, idx, 90.0).tolist() == [0, 1]
+    assert within_rotation(pairs, idx, 180.0).tolist() == [0, 1, 2, 3]
+    with pytest.raises(InputError, match="rot_max_deg"):
+        within_rotation(pairs, idx, 5.0)
+    with pytest.raises(InputError, match="rot_max_deg"):
+        within_rotation(pairs, idx, 0.0)
