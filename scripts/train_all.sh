@@ -11,10 +11,12 @@
 #   Stage 4: the paper's "w/o tokenization" ablation (measured, not shipped): a continuous
 #            regression head on the stage-2 encoders (fresh decoder), both sets, 100 minutes;
 #            writes RUNS/reg/model. Bench it with `coordar bench --checkpoint RUNS/reg/model`.
-#   Campaign: the long fine-tune of the shipped estimator on broad data: 0-180 degree pairs with
-#            depth noise of the train split and of the procedural train families, one cosine
-#            schedule over PLAN_MIN minutes spread across as many resumed runs as it takes
-#            (CAMPAIGN_MIN each; SIGTERM stops a run cleanly), snapshots every 30 minutes for
+#   Campaign: the long fine-tune of the shipped estimator on broad data: pairs with depth
+#            noise of the train split and of the procedural train families, of which it trains
+#            on those within ROT_MAX degrees (default 90: 0-180 at once undoes the network's
+#            small-rotation skill; widen ROT_MAX over the runs), one cosine schedule over
+#            PLAN_MIN minutes spread across as many resumed runs as it takes (CAMPAIGN_MIN each;
+#            SIGTERM stops a run cleanly), snapshots every 15 minutes for
 #            scripts/learning_curve.py. Keep RUNS and the data outside the work tree:
 #   RUNS=~/coordar-runs DATA2=~/coordar-runs/data/train180 DATAP=~/coordar-runs/data/proc180 \
 #     CAMPAIGN_MIN=120 STAGES=campaign bash scripts/train_all.sh
@@ -32,6 +34,7 @@ DEC_MIN=${DEC_MIN:-25}
 REG_MIN=${REG_MIN:-100}
 CAMPAIGN_MIN=${CAMPAIGN_MIN:-120}
 PLAN_MIN=${PLAN_MIN:-600}
+ROT_MAX=${ROT_MAX:-90}
 DATAP=${DATAP:-data/proc180}
 STAGES=${STAGES:-1 3}
 DATA=${DATA:-data/train}
@@ -103,8 +106,9 @@ if [[ " $STAGES " == *" campaign "* ]]; then
   generate "$DATA2" 2 --rot-max 180 --noise on
   OBJECTS=procedural:train generate "$DATAP" 4 --rot-max 180 --noise on
   $C train estimator --data "$DATA2" "$DATAP" --init "$INIT" --out "$RUNS/campaign" \
-     --minutes "$CAMPAIGN_MIN" --plan-minutes "$PLAN_MIN" --lr 3e-4 --warmup-steps 100 \
-     --threads "${THREADS:-1}" $(native_bf16) --checkpoint-minutes 10 --snapshot-minutes 30 \
+     --minutes "$CAMPAIGN_MIN" --plan-minutes "$PLAN_MIN" --lr 1e-4 --warmup-steps 200 \
+     --rot-max-deg "$ROT_MAX" --threads "${THREADS:-1}" $(native_bf16) \
+     --checkpoint-minutes 10 --snapshot-minutes 15 \
      $(resume_flag "$RUNS/campaign")
   echo "trained: $RUNS/campaign/model (learning curve: python scripts/learning_curve.py $RUNS/campaign)"
 fi
