@@ -25,7 +25,10 @@ Where things are (the pipeline in order; docs/architecture.md tells it in full):
     baselines/     the Open3D registration peer
     bench/         the benchmark (cases, runner, ceilings and oracle, reports, tracking)
     bop/, data/, train/   the BOP format; the pair datasets; training
-    cli, commands/, viz   the command line (demo, bench, track, ...) and its pictures
+    viz            pictures of views, ROC maps and poses
+
+The command-line tools (``coordar ...``, ``graspkit ...``) wire this package to the simulator
+and the robot; they live apart, in the ``coordar_cli`` package.
 """
 
 from coordar.errors import CoordARError, InputError

@@ -19,8 +19,8 @@ antipodal grasps from reference views), :mod:`~graspkit.collision` (gripper vs p
 PyBullet world), :mod:`~graspkit.pipeline`, :mod:`~graspkit.execution` (pick, hold, place),
 :mod:`~graspkit.pose_sources` (gt / coordar / o3d), :mod:`~graspkit.tasks` (``pick`` and
 ``reorient``, where the pose matters, and their success criteria), :mod:`~graspkit.trials`,
-:mod:`~graspkit.sensitivity` (success against injected pose error), :mod:`~graspkit.cli`
-(``graspkit trials ...``, ``graspkit sensitivity ...``).
+:mod:`~graspkit.sensitivity` (success against injected pose error). The ``graspkit`` command
+(``graspkit trials ...``, ``graspkit sensitivity ...``) is :mod:`coordar_cli.graspkit_main`.
 """
 
 from graspkit.grasps import GraspCandidate, GraspConfig, fuse_reference_points, synthesize_grasps

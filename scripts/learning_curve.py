@@ -93,7 +93,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--png", type=Path, default=Path("docs/images/learning_curve.png"))
     p.add_argument("--json", type=Path, default=Path("docs/results/learning_curve.json"))
     args = p.parse_args(argv)
-    from coordar.cli import main as coordar_main
+    from coordar_cli.main import main as coordar_main
 
     points = snapshots(args.run)
     if not points:

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from coordar.bench.cases import BenchCase
-from coordar.cli import main
+from coordar_cli.main import main
 
 ROW_KEYS = {"method", "steps", "refs", "selector", "n", "add_01d", "adds_01d", "adds_auc",
             "add_auc", "ar", "ar_vsd", "ar_mssd", "ar_mspd", "ms_per_query", "by_rotation_bin"}
@@ -88,8 +88,8 @@ def test_cases_are_recorded_cached_and_resumable(clean_run):
 
 def _render_case(argv: list[str], case_id: int) -> BenchCase:
     """Case ``case_id`` of the bench command line ``argv``, rendered afresh (no cache)."""
-    from coordar.commands.bench import CaseBuilder, case_options
-    from coordar.cli import build_parser
+    from coordar_cli.commands.bench import CaseBuilder, case_options
+    from coordar_cli.main import build_parser
     from sim_scenes.objects import library
 
     objects = library("test").objects
@@ -112,8 +112,8 @@ def test_case_rendering_is_deterministic_by_seed(clean_run):
 
 @pytest.mark.slow
 def test_resting_poses_split_the_references_and_keep_one_pose_caches(clean_run):
-    from coordar.commands.bench import _hash, case_options
-    from coordar.cli import build_parser
+    from coordar_cli.commands.bench import _hash, case_options
+    from coordar_cli.main import build_parser
     from coordar.geometry.transforms import rotation_angle
 
     out, argv = clean_run

@@ -8,7 +8,7 @@ import pytest
 from coordar.bench.bop_cases import BopCaseSource, BopProtocol, plan_cases, spread
 from coordar.bop.dataset import BopDataset
 from coordar.bop.results import read_bop19_csv
-from coordar.cli import main
+from coordar_cli.main import main
 from coordar.errors import InputError
 from tests.bop._tiny import OBJ_ID, write_tiny
 

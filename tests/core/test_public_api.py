@@ -55,3 +55,28 @@ def test_the_estimator_loads_no_simulator(statement):
 def test_importing_the_package_alone_leaves_the_estimator_unloaded():
     loaded = _modules_after("import coordar")
     assert "coordar.estimator" not in loaded and "coordar.types" in loaded
+
+
+def test_the_libraries_never_import_the_command_line_layer():
+    import ast
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[2]
+    offenders = []
+    for package in ("coordar", "sim_scenes", "graspkit"):
+        for path in sorted((root / package).rglob("*.py")):
+            for node in ast.walk(ast.parse(path.read_text())):
+                names = ([a.name for a in node.names] if isinstance(node, ast.Import) else
+                         [node.module or ""] if isinstance(node, ast.ImportFrom) else [])
+                offenders += [f"{path.relative_to(root)}: {n}" for n in names
+                              if n.split(".")[0] == "coordar_cli"]
+    assert not offenders, offenders
+    # and the estimator's package imports neither the simulator nor the robot anywhere
+    coordar_imports = set()
+    for path in (root / "coordar").rglob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Import):
+                coordar_imports |= {a.name.split(".")[0] for a in node.names}
+            elif isinstance(node, ast.ImportFrom) and node.module and not node.level:
+                coordar_imports.add(node.module.split(".")[0])
+    assert not coordar_imports & {"sim_scenes", "graspkit", "pybullet", "pinocchio"}

@@ -10,8 +10,8 @@ import cv2
 import numpy as np
 import pytest
 
-from coordar.cli import main
-from coordar.commands import demo, track
+from coordar_cli.main import main
+from coordar_cli.commands import demo, track
 
 
 def _check_pictures(out, names):
@@ -137,7 +137,7 @@ def test_commands_refuse_bad_counts(argv, message, capsys):
 def test_estimator_flags_map_onto_config_overrides():
     import argparse
 
-    from coordar.commands._shared import add_estimator_arguments, estimator_overrides
+    from coordar_cli.commands._shared import add_estimator_arguments, estimator_overrides
 
     parser = argparse.ArgumentParser()
     add_estimator_arguments(parser)
@@ -155,7 +155,7 @@ def test_estimate_command_writes_the_pose_and_flags_a_doubtful_one(tiny_checkpoi
                                                                     monkeypatch, capsys):
     import dataclasses
 
-    from coordar.commands.estimate import CLOSE_CALL_MARGIN, DOUBTFUL_CONFIDENCE
+    from coordar_cli.commands.estimate import CLOSE_CALL_MARGIN, DOUBTFUL_CONFIDENCE
     from coordar.estimator import PoseEstimator
     from tests.synthetic import asymmetric_object, camera_pose_on_sphere, render_view
 

@@ -11,7 +11,7 @@ from coordar.errors import InputError
 from coordar.geometry.transforms import (
     axis_angle_to_matrix, invert, make_transform, random_rotation, rotation_angle,
 )
-from graspkit.cli import _reorient_config, build_parser, summary_markdown
+from coordar_cli.graspkit_main import _reorient_config, build_parser, summary_markdown
 from graspkit.sensitivity import (
     SensitivityConfig, perturb_pose, plot_sensitivity, random_unit, source_median_errors,
 )

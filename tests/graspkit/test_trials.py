@@ -6,7 +6,7 @@ import os
 
 import pytest
 
-from graspkit.cli import main
+from coordar_cli.graspkit_main import main
 from dataclasses import replace
 
 from graspkit.pipeline import NO_GRASP_CANDIDATES

@@ -8,7 +8,7 @@ import pytest
 
 from coordar.bop.dataset import BopDataset
 from coordar.bop.format import model_path
-from coordar.cli import main
+from coordar_cli.main import main
 from coordar.metrics import MeshDepthRenderer
 from sim_scenes import library
 

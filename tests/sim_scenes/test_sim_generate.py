@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from scipy.spatial import cKDTree
 
-from coordar.cli import main
+from coordar_cli.main import main
 from coordar.data.pairs import DEPTH_UNIT_M, PairDataset
 from coordar.geometry.camera import backproject, project
 from coordar.geometry.roc import estimate_roc_frame, query_roc_map, reference_roc_map

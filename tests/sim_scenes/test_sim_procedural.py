@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from scipy.spatial import ConvexHull
 
-from coordar.cli import main
+from coordar_cli.main import main
 from coordar.errors import InputError
 from sim_scenes import procedural_library as plib
 from sim_scenes.mesh import load_mesh

@@ -8,7 +8,7 @@ from dataclasses import replace
 import pytest
 import torch
 
-from coordar.cli import main as cli_main
+from coordar_cli.main import main as cli_main
 from coordar.errors import CheckpointError, InputError
 from coordar.nn.model import CoordARConfig, CoordARNet
 from coordar.nn.tokenizer import load_tokenizer

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import argparse
 
-from coordar.commands._shared import add_estimator_arguments, estimator_overrides
+from coordar_cli.commands._shared import add_estimator_arguments, estimator_overrides
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

@@ -56,7 +56,7 @@ def run(args: argparse.Namespace) -> int:
     if args.pairs <= 0:
         print("error: --pairs must be positive", file=sys.stderr)
         return 2
-    from coordar.commands._shared import load_library
+    from coordar_cli.commands._shared import load_library
 
     lib = load_library(args.objects, millimetres=args.mm, scale=args.scale)
     if lib is None:

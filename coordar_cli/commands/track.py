@@ -22,7 +22,7 @@ import argparse
 import sys
 import time
 
-from coordar.commands._shared import add_estimator_arguments, estimator_overrides, int_at_least
+from coordar_cli.commands._shared import add_estimator_arguments, estimator_overrides, int_at_least
 
 #: The keys of ``track.json``.
 REPORT_KEYS = ("object", "seed", "frames", "checkpoint", "camera", "summary", "per_frame",

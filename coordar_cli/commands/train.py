@@ -7,7 +7,7 @@ Examples::
         --minutes 120
     coordar train estimator ... --resume             # continue runs/est/state.*
     coordar train estimator ... --init coordar/checkpoints/coordar_small   # fine-tune
-    torchrun --nproc_per_node 2 -m coordar.cli train estimator ...       # data parallel
+    torchrun --nproc_per_node 2 -m coordar_cli.main train estimator ...       # data parallel
 
 Every flag maps onto a field of :mod:`coordar.train.config` (same name, same default). The run
 folder gets ``model.safetensors``/``model.json`` (fp16, usable at any time), ``state.*`` (for

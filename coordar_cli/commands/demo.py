@@ -31,7 +31,7 @@ import argparse
 import sys
 import time
 
-from coordar.commands._shared import add_estimator_arguments, estimator_overrides, positive_int
+from coordar_cli.commands._shared import add_estimator_arguments, estimator_overrides, positive_int
 
 #: The keys of ``report.json`` (tests check them).
 REPORT_KEYS = ("object", "seed", "refs", "checkpoint", "estimator", "pose", "selection", "grasp",

@@ -44,7 +44,7 @@ from __future__ import annotations
 
 import argparse
 
-from coordar.commands._shared import load_library, positive_int
+from coordar_cli.commands._shared import load_library, positive_int
 import sys
 
 METHODS = ("coordar", "coordar+icp", "coordar+views", "coordar+flips", "o3d", "tokenizer-oracle",

@@ -1,4 +1,4 @@
-"""``coordar`` command line: one subcommand per module in :mod:`coordar.commands`.
+"""``coordar`` command line: one subcommand per module in :mod:`coordar_cli.commands`.
 
 Each command module defines ``add_arguments(parser)`` and ``run(args) -> int``; modules are
 imported only when their command runs, so ``coordar --help`` stays fast.
@@ -10,7 +10,7 @@ import argparse
 import importlib
 import sys
 
-#: subcommand -> (module under coordar.commands, one-line help)
+#: subcommand -> (module under coordar_cli.commands, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
     "generate": ("generate", "render reference/query pair datasets with sim_scenes"),
     "export-bop": ("export_bop", "render tabletop scenes as a BOP-format dataset"),
@@ -30,9 +30,9 @@ def build_parser() -> argparse.ArgumentParser:
         p = sub.add_parser(name, help=help_text, description=help_text)
         p.set_defaults(_module=module)
         try:
-            importlib.import_module(f"coordar.commands.{module}").add_arguments(p)
+            importlib.import_module(f"coordar_cli.commands.{module}").add_arguments(p)
         except ModuleNotFoundError as exc:  # a command not yet available in this build
-            if exc.name != f"coordar.commands.{module}":
+            if exc.name != f"coordar_cli.commands.{module}":
                 raise
             p.set_defaults(_missing=True)
     return parser
@@ -43,7 +43,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if getattr(args, "_missing", False):
         parser.error(f"command {args.command!r} is not available in this build")
-    module = importlib.import_module(f"coordar.commands.{args._module}")
+    module = importlib.import_module(f"coordar_cli.commands.{args._module}")
     try:
         return int(module.run(args) or 0)
     except KeyboardInterrupt:

@@ -26,7 +26,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from coordar.commands._shared import load_library, positive_int
+from coordar_cli.commands._shared import load_library, positive_int
 
 
 def _on_off(text: str) -> bool:
