@@ -24,6 +24,21 @@ def int_at_least(minimum: int) -> Callable[[str], int]:
 positive_int = int_at_least(1)
 
 
+def on_off(text: str) -> bool:
+    """An ``on|off`` flag value as a bool."""
+    if text not in ("on", "off"):
+        raise argparse.ArgumentTypeError("expected on or off")
+    return text == "on"
+
+
+def fraction(text: str) -> float:
+    """A flag value in [0, 1]."""
+    value = float(text)
+    if not 0.0 <= value <= 1.0:
+        raise argparse.ArgumentTypeError(f"expected a value in [0, 1], got {value}")
+    return value
+
+
 def roll_angle(text: str) -> float:
     """argparse type: an angle in degrees in [0, 180) (0 = off)."""
     try:

@@ -44,7 +44,7 @@ from __future__ import annotations
 
 import argparse
 
-from coordar_cli.commands._shared import load_library, positive_int
+from coordar_cli.commands._shared import fraction, load_library, on_off, positive_int
 import sys
 
 METHODS = ("coordar", "coordar+icp", "coordar+views", "coordar+flips", "o3d", "tokenizer-oracle",
@@ -73,21 +73,6 @@ def _steps(text: str) -> list[int]:
     if any(s < 1 for s in steps):
         raise argparse.ArgumentTypeError("steps must be >= 1")
     return sorted(set(steps))
-
-
-def _on_off(text: str) -> bool:
-    if text not in ("on", "off"):
-        raise argparse.ArgumentTypeError("expected on or off")
-    return text == "on"
-
-
-
-
-def _fraction(text: str) -> float:
-    value = float(text)
-    if not 0.0 <= value <= 1.0:
-        raise argparse.ArgumentTypeError(f"expected a value in [0, 1], got {value}")
-    return value
 
 
 def _ablation(text: str) -> tuple[str, str]:
@@ -132,12 +117,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="also run the checkpoint CKPT as method NAME (repeatable), e.g. "
                              "coordar-rgb=runs/rgb/model")
     parser.add_argument("--out", required=True, help="output folder")
-    parser.add_argument("--noise", type=_on_off, default=True,
+    parser.add_argument("--noise", type=on_off, default=True,
                         help="depth-sensor noise model on query and reference depth (on|off, "
                              "default on)")
-    parser.add_argument("--occlusion-rate", type=_fraction, default=0.3,
+    parser.add_argument("--occlusion-rate", type=fraction, default=0.3,
                         help="probability that a query gets an occluder in front of the object")
-    parser.add_argument("--min-visib", type=_fraction, default=0.3,
+    parser.add_argument("--min-visib", type=fraction, default=0.3,
                         help="fewest visible fraction of the query object")
     parser.add_argument("--width", type=positive_int, default=640, help="image width (px)")
     parser.add_argument("--height", type=positive_int, default=480, help="image height (px)")

@@ -26,20 +26,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from coordar_cli.commands._shared import load_library, positive_int
-
-
-def _on_off(text: str) -> bool:
-    if text not in ("on", "off"):
-        raise argparse.ArgumentTypeError("expected on or off")
-    return text == "on"
-
-
-def _fraction(text: str) -> float:
-    value = float(text)
-    if not 0.0 <= value <= 1.0:
-        raise argparse.ArgumentTypeError(f"expected a value in [0, 1], got {value}")
-    return value
+from coordar_cli.commands._shared import fraction, load_library, on_off, positive_int
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -52,9 +39,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, default=0, help="dataset seed")
     parser.add_argument("--out", required=True, help="dataset folder (created)")
     parser.add_argument("--split", default="test", help="split folder (default test)")
-    parser.add_argument("--noise", type=_on_off, default=True,
+    parser.add_argument("--noise", type=on_off, default=True,
                         help="depth-sensor noise model (on|off, default on)")
-    parser.add_argument("--occlusion-rate", type=_fraction, default=0.3,
+    parser.add_argument("--occlusion-rate", type=fraction, default=0.3,
                         help="share of frames with an occluder in front of the target")
     parser.add_argument("--width", type=positive_int, default=640, help="image width (px)")
     parser.add_argument("--height", type=positive_int, default=480, help="image height (px)")
