@@ -162,7 +162,7 @@ def run_sensitivity(objects: Sequence, config: SensitivityConfig = SensitivityCo
     records: dict[tuple[str, int], list] = {(t, b): [] for t in config.tasks for b in range(len(bins))}
     order = np.random.default_rng(seed).permutation(len(objects))
     t0 = time.perf_counter()
-    from graspkit.trials import run_trial
+    from graspkit.trials import failure_counts, run_trial
 
     for i in range(config.trials_per_bin):
         record = objects[int(order[i % len(objects)])]
@@ -183,10 +183,7 @@ def run_sensitivity(objects: Sequence, config: SensitivityConfig = SensitivityCo
     for task in config.tasks:
         for b, (sweep, rot_deg, trans_mm) in enumerate(bins):
             recs = records[(task, b)]
-            reasons: dict[str, int] = {}
-            for r in recs:
-                if r.failure is not None:
-                    reasons[r.failure] = reasons.get(r.failure, 0) + 1
+            reasons = failure_counts(recs)
             pos = [r.final_pos_err_cm for r in recs if r.final_pos_err_cm is not None]
             rot = [r.final_rot_err_deg for r in recs if r.final_rot_err_deg is not None]
             inj = [r.rot_err_deg for r in recs if r.rot_err_deg is not None]

@@ -416,6 +416,15 @@ def _stat(values: list, fn) -> float | None:
     return float(fn(values)) if values else None
 
 
+def failure_counts(records: Sequence[TrialRecord]) -> dict[str, int]:
+    """Failure reason -> number of the ``records`` that failed for it (successes left out)."""
+    reasons: dict[str, int] = {}
+    for r in records:
+        if r.failure is not None:
+            reasons[r.failure] = reasons.get(r.failure, 0) + 1
+    return reasons
+
+
 def summarize(records: Sequence[TrialRecord], source: str) -> dict:
     """One results row for a pose source (rates in percent; ``place_rate`` is among the
     picked trials; estimate errors are means over trials that produced a pose; final-pose
@@ -423,10 +432,7 @@ def summarize(records: Sequence[TrialRecord], source: str) -> dict:
     rows = [r for r in records if r.pose_source == source]
     n = len(rows)
     picked = sum(r.picked for r in rows)
-    reasons: dict[str, int] = {}
-    for r in rows:
-        if r.failure is not None:
-            reasons[r.failure] = reasons.get(r.failure, 0) + 1
+    reasons = failure_counts(rows)
     rot = [r.rot_err_deg for r in rows if r.rot_err_deg is not None]
     trans = [r.trans_err_mm for r in rows if r.trans_err_mm is not None]
     final_pos = [r.final_pos_err_cm for r in rows if r.final_pos_err_cm is not None]
