@@ -1,0 +1,439 @@
+"""Reference onboarding from the robot's own kinematics: a wrist camera moved by the arm.
+
+The object rests on the table at a pose nobody knows. The arm moves its wrist camera through
+K reachable, collision-free viewpoints around it and records an RGB-D view with the object's
+mask at each. Every view's camera pose comes from forward kinematics (Pinocchio) of the
+measured joint angles composed with the hand-eye transform :data:`T_HAND_CAM`; the object frame
+is fixed by the first view; so each reference's ``T_cam_obj`` is known without any object pose
+from outside::
+
+    T_base_cam = FK(q_measured, "panda_hand") @ T_hand_cam
+    T_base_obj = translation to the centroid of view 0's masked points (base-frame axes)
+    T_cam_obj  = inv(T_base_cam) @ T_base_obj
+
+The object frame's axes are those of the robot base (z up, against gravity), its origin the
+centroid of the first view's back-projected masked points. It is not the mesh frame (there is
+no mesh): every consumer of the references (the estimator, grasp synthesis from the fused
+reference cloud) works in this frame.
+
+Viewpoints: ``candidates`` directions over a band of the upper hemisphere around the object's
+observed centre (found from a survey view straight down on the search point), visited in
+farthest-point order from the one nearest the robot, each at the distance where the object
+fills ``fill`` of the image height. A viewpoint is skipped when no camera roll of
+``rolls_deg`` has an IK solution, when the arm would touch an obstacle (the table, the object
+itself), or when too little of the object is seen.
+
+The sensor is anything with ``capture() -> (rgb, depth, mask)`` for the wrist camera where it
+physically is (:class:`SimWristCamera` renders PyBullet from the hand link's simulated state
+and takes the mask from the simulator's segmentation, as a user's segmenter would give it).
+
+A set is saved as a folder: ``view_000.npz ...`` (:meth:`coordar.types.RGBDView.save`) and
+``onboarding.json`` (the frame definition, hand-eye transform, joint angles per view, the
+number of views, intrinsics ``K`` and image size); :func:`load_onboarding` reads it back.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass, field
+from typing import Protocol, Sequence
+
+import numpy as np
+import pybullet as p
+
+from coordar.errors import InputError
+from coordar.geometry.camera import backproject, intrinsics_from_fov
+from coordar.geometry.transforms import invert, look_at, make_transform, transform_points
+from coordar.types import RGBDView
+from coordar.validation import check_transform
+from graspkit.collision import PyBulletCollisionChecker
+from graspkit.kinematics import IKConfig, PandaKinematics
+from graspkit.robot import HAND_LINK, MAX_OPENING_M, PandaRobot
+
+#: Frame the wrist camera is mounted on (Pinocchio name; PyBullet link :data:`HAND_LINK`).
+HAND_FRAME = "panda_hand"
+
+#: The hand-eye transform: the wrist camera (OpenCV axes) in the ``panda_hand`` frame, metres.
+#: The camera looks along the hand's approach axis (camera z = hand z); it sits 6 cm off the
+#: fingers' plane along hand x and 4 cm forward of the flange, so the fingers and the palm stay
+#: below the bottom edge of the image (camera y = -hand x, x = hand y).
+T_HAND_CAM = make_transform(np.array([[0.0, -1.0, 0.0],
+                                      [1.0, 0.0, 0.0],
+                                      [0.0, 0.0, 1.0]]), [0.06, 0.0, 0.04])
+
+FRAME_ORIGIN = "centroid of the first view's back-projected masked points"
+FRAME_AXES = "robot base (panda_link0) axes, z up"
+ONBOARDING_JSON = "onboarding.json"
+
+
+@dataclass(frozen=True)
+class WristCamera:
+    """The wrist-mounted RGB-D camera.
+
+    Attributes:
+        width, height: image size in pixels.
+        fov_y_deg: vertical field of view (square pixels, principal point at the centre).
+    """
+
+    width: int = 320
+    height: int = 240
+    fov_y_deg: float = 50.0
+
+    @property
+    def K(self) -> np.ndarray:
+        """3x3 intrinsics in pixels."""
+        return intrinsics_from_fov(self.width, self.height, self.fov_y_deg)
+
+
+@dataclass(frozen=True)
+class OnboardConfig:
+    """Viewpoint planning settings (metres, degrees where named).
+
+    Attributes:
+        views: K, the reference views to record.
+        elevation_deg: (min, max) elevation of the viewpoints above the horizontal plane
+            through the object's observed centre.
+        candidates: viewpoint directions planned over that band (more give IK more chances).
+        fill: the object's estimated diameter over the image height at the viewing distance.
+        distance_m: (min, max) camera distance from the observed centre.
+        rolls_deg: camera rolls about the optical axis tried, in order, until IK succeeds.
+        survey_height_m: height of the survey camera above the search point (looking down).
+        min_mask_px: a view seeing fewer object pixels than this is skipped.
+        settle_steps: physics steps the arm is held at a viewpoint before the joints are read.
+        collision_margin_m: the arm keeps this far from the table and the object.
+        ik: IK settings of the viewpoints.
+    """
+
+    views: int = 8
+    elevation_deg: tuple[float, float] = (20.0, 70.0)
+    candidates: int = 32
+    fill: float = 0.45
+    distance_m: tuple[float, float] = (0.15, 0.55)
+    rolls_deg: tuple[float, ...] = (0.0, 180.0, 90.0, -90.0)
+    survey_height_m: float = 0.45
+    min_mask_px: int = 200
+    settle_steps: int = 24
+    collision_margin_m: float = 0.005
+    ik: IKConfig = IKConfig(restarts=3)
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.views, (int, np.integer)) or self.views < 1:
+            raise InputError(f"views: must be an integer >= 1, got {self.views!r}")
+        if self.candidates < self.views:
+            raise InputError(f"candidates: must be >= views ({self.views}), got "
+                             f"{self.candidates}")
+        lo, hi = self.elevation_deg
+        if not 0.0 < lo <= hi < 90.0:
+            raise InputError(f"elevation_deg: need 0 < min <= max < 90, got {self.elevation_deg}")
+        if not 0.0 < self.fill <= 1.0:
+            raise InputError(f"fill: must be in (0, 1], got {self.fill}")
+        if not 0.0 < self.distance_m[0] <= self.distance_m[1]:
+            raise InputError(f"distance_m: need 0 < min <= max, got {self.distance_m}")
+        if not self.rolls_deg:
+            raise InputError("rolls_deg: give at least one roll")
+
+
+class WristSensor(Protocol):
+    """The wrist camera as a user's driver gives it: an image where the camera is now."""
+
+    def capture(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(rgb HxWx3 uint8, depth HxW float32 metres, object mask HxW bool)."""
+
+
+@dataclass
+class Onboarding:
+    """A reusable reference set recorded by the arm.
+
+    Attributes:
+        views: the K reference views, each with ``T_cam_obj`` (onboarded object frame) and
+            ``T_world_cam``.
+        joint_q: (K, 7) measured arm joint angles of each view (radians).
+        T_base_obj: 4x4 onboarded object frame in the robot base (translation only).
+        T_world_base: 4x4 robot base in the world at onboarding (metres).
+        T_hand_cam: 4x4 hand-eye transform used.
+        frame: how the object frame was defined (origin, axes, the view that fixed it).
+        skipped: viewpoints given up, by reason (``ik``, ``collision``, ``not_visible``).
+    """
+
+    views: list[RGBDView]
+    joint_q: np.ndarray
+    T_base_obj: np.ndarray
+    T_world_base: np.ndarray
+    T_hand_cam: np.ndarray
+    frame: dict = field(default_factory=dict)
+    skipped: dict[str, int] = field(default_factory=dict)
+
+    @property
+    def T_world_obj(self) -> np.ndarray:
+        """4x4 onboarded object frame in the world at onboarding."""
+        return self.T_world_base @ self.T_base_obj
+
+
+# ------------------------------------------------------------------------------ geometry
+def camera_pose_from_joints(kinematics: PandaKinematics, q: np.ndarray,
+                            T_hand_cam: np.ndarray = T_HAND_CAM) -> np.ndarray:
+    """``T_base_cam`` (4x4, metres): FK of the hand at joint angles ``q`` (7,) rad composed
+    with the hand-eye transform."""
+    return kinematics.forward(q, HAND_FRAME) @ check_transform(T_hand_cam, "T_hand_cam")
+
+
+def frame_from_view(depth: np.ndarray, mask: np.ndarray, K: np.ndarray,
+                    T_base_cam: np.ndarray) -> np.ndarray:
+    """The onboarded object frame ``T_base_obj`` (4x4): base-frame axes, origin at the
+    centroid of the masked points of ``depth`` (HxW metres) back-projected with ``K`` and
+    placed in the base by ``T_base_cam``."""
+    points_cam, _ = backproject(depth, K, mask)
+    if len(points_cam) == 0:
+        raise InputError("mask: no valid depth inside the mask of the first view")
+    points_base = transform_points(check_transform(T_base_cam, "T_base_cam"), points_cam)
+    return make_transform(np.eye(3), points_base.mean(axis=0))
+
+
+def viewpoint_directions(n: int, elevation_deg: tuple[float, float],
+                         first_azimuth: float) -> np.ndarray:
+    """(n, 3) unit directions from the object to the camera over an elevation band, in
+    farthest-point order starting from the one nearest azimuth ``first_azimuth`` (radians,
+    base frame) at the lowest elevation."""
+    from sim_scenes.station import hemisphere_viewpoints
+
+    pairs = hemisphere_viewpoints(n, elevation_deg)
+    d = np.array([[np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)]
+                  for az, el in pairs])                                     # (n, 3)
+    start = np.array([np.cos(first_azimuth), np.sin(first_azimuth), 0.0])
+    order = [int(np.argmax(d @ start))]
+    nearest = d @ d[order[0]]                                               # (n,) cosines
+    while len(order) < n:
+        nearest[order] = np.inf
+        nxt = int(np.argmin(nearest))                                       # farthest away
+        order.append(nxt)
+        nearest = np.maximum(nearest, d @ d[nxt])
+    return d[order]
+
+
+# ----------------------------------------------------------------------------- the robot
+class SimWristCamera:
+    """The simulated wrist camera: renders a scene from where the hand link is in PyBullet.
+
+    The mask is the simulator's segmentation of ``object_body``, as a segmenter would give it.
+
+    Args:
+        scene: a :class:`sim_scenes.scene.TabletopScene` (anything with ``render(T_world_cam,
+            K, width, height)`` returning ``rgb``, ``depth``, ``seg``).
+        robot: the robot carrying the camera.
+        object_body: PyBullet body id of the object.
+        camera: the camera model.
+        T_hand_cam: where the camera is mounted.
+        noise: optional :class:`sim_scenes.noise.DepthNoise`, with ``rng``.
+    """
+
+    def __init__(self, scene, robot: PandaRobot, object_body: int,
+                 camera: WristCamera = WristCamera(), T_hand_cam: np.ndarray = T_HAND_CAM,
+                 noise=None, rng: np.random.Generator | None = None) -> None:
+        self.scene, self.robot, self.object_body = scene, robot, int(object_body)
+        self.camera, self.T_hand_cam = camera, check_transform(T_hand_cam, "T_hand_cam")
+        self.noise, self.rng = noise, rng or np.random.default_rng(0)
+
+    def capture(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        T_world_cam = self.robot.link_pose(HAND_LINK) @ self.T_hand_cam
+        out = self.scene.render(T_world_cam, self.camera.K, self.camera.width,
+                                self.camera.height)
+        depth = out.depth if self.noise is None else self.noise.apply(out.depth, self.rng)
+        return out.rgb, depth, (out.seg == self.object_body) & (depth > 0)
+
+
+def _hold_at(robot: PandaRobot, q: np.ndarray, steps: int) -> np.ndarray:
+    """Put the arm at ``q`` (fingers open), hold it there with its motors for ``steps``
+    physics steps and return the measured joint angles (7,)."""
+    robot.reset(q, MAX_OPENING_M)
+    for _ in range(steps):
+        p.stepSimulation(physicsClientId=robot.client)
+    return robot.arm_q()
+
+
+def _plan_view(kin: PandaKinematics, checker: PyBulletCollisionChecker, center_base: np.ndarray,
+               eye_base: np.ndarray, config: OnboardConfig, T_hand_cam: np.ndarray,
+               reasons: dict[str, int]) -> np.ndarray | None:
+    """Arm angles (7,) that put the camera at ``eye_base`` looking at ``center_base`` (one of
+    the rolls), collision-free; None (with the reason counted) when there are none."""
+    T_cam_hand = invert(T_hand_cam)
+    reached = False
+    for roll in np.deg2rad(config.rolls_deg):
+        T_base_cam = look_at(eye_base, center_base)
+        c, s = np.cos(roll), np.sin(roll)
+        T_base_cam[:3, :3] = T_base_cam[:3, :3] @ np.array([[c, -s, 0], [s, c, 0], [0, 0, 1.0]])
+        result = kin.inverse(T_base_cam @ T_cam_hand, q_init=kin.home_q, frame=HAND_FRAME,
+                             config=config.ik)
+        if not result.success:
+            continue
+        reached = True
+        if not checker.collides(result.q, MAX_OPENING_M):
+            return result.q
+    key = "collision" if reached else "ik"
+    reasons[key] = reasons.get(key, 0) + 1
+    return None
+
+
+def onboard(robot: PandaRobot, sensor: WristSensor, search_point_base: np.ndarray,
+            obstacles: Sequence[int], kinematics: PandaKinematics | None = None,
+            config: OnboardConfig = OnboardConfig(), camera: WristCamera = WristCamera(),
+            T_hand_cam: np.ndarray = T_HAND_CAM) -> Onboarding:
+    """Record K reference views of the object near ``search_point_base`` with the wrist camera.
+
+    Args:
+        robot: the Panda (its PyBullet world holds the object).
+        sensor: the wrist camera's driver (``capture() -> (rgb, depth, mask)``).
+        search_point_base: (3,) where the object roughly is, in the robot base (metres; a
+            point on the table): the survey camera looks straight down on it.
+        obstacles: PyBullet bodies the arm must not touch (the table, the object itself).
+        kinematics: the robot model (default :class:`PandaKinematics`).
+        config: viewpoint planning settings.
+        camera: the wrist camera model (its ``K`` goes into every view).
+        T_hand_cam: the hand-eye transform.
+
+    Returns:
+        :class:`Onboarding`; no object pose from outside is used.
+
+    Raises:
+        InputError: bad arguments; the survey view does not see the object; fewer than
+            ``config.views`` viewpoints were reachable, collision-free and saw the object.
+    """
+    T_hand_cam = check_transform(T_hand_cam, "T_hand_cam")
+    search = np.asarray(search_point_base, dtype=np.float64).reshape(-1)
+    if search.shape != (3,) or not np.all(np.isfinite(search)):
+        raise InputError(f"search_point_base: expected 3 finite values, got {search_point_base}")
+    kin = kinematics or PandaKinematics()
+    checker = PyBulletCollisionChecker(robot, obstacles, margin_m=config.collision_margin_m)
+    K = camera.K
+    reasons: dict[str, int] = {}
+
+    # Survey: straight down on the search point, to find the object's centre and size.
+    q = _plan_view(kin, checker, search, search + [0.0, 0.0, config.survey_height_m],
+                   config, T_hand_cam, reasons)
+    if q is None:
+        raise InputError(f"search_point_base: no collision-free survey pose above {search} "
+                         f"({reasons})")
+    q_meas = _hold_at(robot, q, config.settle_steps)
+    _, depth, mask = sensor.capture()
+    if int(mask.sum()) < config.min_mask_px:
+        raise InputError(f"search_point_base: the survey view sees {int(mask.sum())} object "
+                         f"pixels (< {config.min_mask_px}); is the object near {search}?")
+    points = transform_points(camera_pose_from_joints(kin, q_meas, T_hand_cam),
+                              backproject(depth, K, mask)[0])
+    center = points.mean(axis=0)
+    diameter = float(np.clip(2.0 * np.linalg.norm(points - center, axis=1).max(), 0.02, 0.5))
+    distance = float(np.clip(diameter * K[1, 1] / (config.fill * camera.height),
+                             *config.distance_m))
+
+    # The views, nearest the robot first (the base is at the origin of its own frame).
+    views_q, frames, images = [], [], []
+    first_azimuth = float(np.arctan2(-center[1], -center[0]))
+    for direction in viewpoint_directions(config.candidates, config.elevation_deg,
+                                          first_azimuth):
+        q = _plan_view(kin, checker, center, center + distance * direction, config,
+                       T_hand_cam, reasons)
+        if q is None:
+            continue
+        q_meas = _hold_at(robot, q, config.settle_steps)
+        rgb, depth, mask = sensor.capture()
+        if int((mask & (depth > 0)).sum()) < config.min_mask_px:
+            reasons["not_visible"] = reasons.get("not_visible", 0) + 1
+            continue
+        views_q.append(q_meas)
+        frames.append(camera_pose_from_joints(kin, q_meas, T_hand_cam))      # T_base_cam
+        images.append((rgb, depth, mask))
+        if len(views_q) == config.views:
+            break
+    robot.reset(kin.home_q)
+    if len(views_q) < config.views:
+        raise InputError(f"config.views: only {len(views_q)} of {config.views} viewpoints "
+                         f"were reachable, collision-free and saw the object (skipped: "
+                         f"{reasons}); lower the number of views or move the object closer")
+
+    _, depth0, mask0 = images[0]
+    T_base_obj = frame_from_view(depth0, mask0, K, frames[0])
+    views = [RGBDView(rgb, depth, mask, K, T_cam_obj=invert(T_base_cam) @ T_base_obj,
+                      T_world_cam=robot.T_world_base @ T_base_cam)
+             for (rgb, depth, mask), T_base_cam in zip(images, frames)]
+    frame = {"origin": FRAME_ORIGIN, "axes": FRAME_AXES, "defined_by_view": 0,
+             "hand_frame": HAND_FRAME, "survey_center_base": center.tolist(),
+             "estimated_diameter_m": diameter, "view_distance_m": distance}
+    return Onboarding(views, np.array(views_q), T_base_obj, robot.T_world_base.copy(),
+                      T_hand_cam.copy(), frame, reasons)
+
+
+# ----------------------------------------------------------------------------------- I/O
+def save_onboarding(onboarding: Onboarding, folder: str | os.PathLike) -> str:
+    """Write the set to ``folder``: ``view_000.npz ...`` and ``onboarding.json``; returns the
+    JSON path."""
+    if not onboarding.views:
+        raise InputError("onboarding: has no views")
+    os.makedirs(folder, exist_ok=True)
+    names = []
+    for i, view in enumerate(onboarding.views):
+        names.append(f"view_{i:03d}.npz")
+        view.save(os.path.join(folder, names[-1]))
+    height, width = onboarding.views[0].shape
+    meta = {
+        "views": names, "num_views": len(names), "image_size": [width, height],
+        "K": onboarding.views[0].K.tolist(),
+        "frame": {**onboarding.frame, "T_base_obj": onboarding.T_base_obj.tolist()},
+        "T_world_base": onboarding.T_world_base.tolist(),
+        "T_hand_cam": onboarding.T_hand_cam.tolist(),
+        "joint_q": np.asarray(onboarding.joint_q).tolist(),
+        "skipped": onboarding.skipped,
+    }
+    path = os.path.join(folder, ONBOARDING_JSON)
+    with open(path, "w") as f:
+        json.dump(meta, f, indent=1)
+    return path
+
+
+def load_onboarding(folder: str | os.PathLike) -> Onboarding:
+    """Read a set written by :func:`save_onboarding`."""
+    path = os.path.join(folder, ONBOARDING_JSON)
+    if not os.path.exists(path):
+        raise InputError(f"folder: no {ONBOARDING_JSON} in {folder}")
+    with open(path) as f:
+        meta = json.load(f)
+    views = [RGBDView.load(os.path.join(folder, name)) for name in meta["views"]]
+    if any(v.T_cam_obj is None for v in views):
+        raise InputError(f"folder: a view in {folder} has no T_cam_obj")
+    frame = dict(meta["frame"])
+    T_base_obj = np.array(frame.pop("T_base_obj"))
+    return Onboarding(views, np.array(meta["joint_q"]), T_base_obj,
+                      np.array(meta["T_world_base"]), np.array(meta["T_hand_cam"]), frame,
+                      dict(meta.get("skipped", {})))
+
+
+# ----------------------------------------------------------------------- in a simulation
+def onboard_in_sim(record, seed: int = 0, config: OnboardConfig = OnboardConfig(),
+                   camera: WristCamera = WristCamera(), robot_distance_m: float = 0.5,
+                   kinematics: PandaKinematics | None = None,
+                   ) -> tuple[Onboarding, np.ndarray]:
+    """Onboard ``record`` in a scene of its own: the object dropped at a seeded resting pose
+    on a table (surface z = 0, near the origin), the Panda ``robot_distance_m`` behind it.
+
+    The robot is told only where to search (the point on the table in front of it).
+
+    Returns:
+        (onboarding, T_mesh_obj): the set, and for evaluation only the onboarded frame in the
+        object's mesh frame (``inv(T_world_mesh) @ T_world_obj``, from the simulator's truth
+        after the views were taken), which maps the onboarded frame onto the mesh.
+    """
+    from graspkit.robot import configure_physics
+    from sim_scenes.scene import SceneConfig, TabletopScene
+
+    scene = TabletopScene(SceneConfig(distractors=(0, 0)))
+    try:
+        scene.build(record, np.random.default_rng([seed, 7]))
+        configure_physics(scene.client)
+        T_world_base = make_transform(np.eye(3), [-robot_distance_m, 0.0, 0.0])
+        robot = PandaRobot(scene.client, T_world_base)
+        sensor = SimWristCamera(scene, robot, scene.target.body_id, camera)
+        result = onboard(robot, sensor, np.array([robot_distance_m, 0.0, 0.0]),
+                         [scene.table_id, scene.target.body_id], kinematics, config, camera)
+        T_mesh_obj = invert(scene.object_pose(scene.target)) @ result.T_world_obj
+        return result, T_mesh_obj
+    finally:
+        scene.close()
