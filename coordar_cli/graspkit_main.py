@@ -4,7 +4,9 @@ Usage::
 
     graspkit trials --objects test --trials 40 --pose-source gt,o3d --refs 8 --seed 0 --out out/t
     graspkit trials --task reorient --sources gt,coordar --trials 50 --out out/r
+    graspkit trials --references onboard --sources gt --trials 10 --out out/o
     graspkit sensitivity --trials-per-bin 4 --out out/s
+    graspkit onboard --objects test --object random_urdfs/130 --views 8 --out out/refs
 
 ``trials`` writes ``DIR/results.json`` (``{"config": {...}, "rows": [...]}``, one row per pose
 source with ``pose_source, task, trials, success_rate, pick_rate, place_rate, failure_reasons,
@@ -12,7 +14,10 @@ mean_rot_err_deg, mean_trans_err_mm, mean_final_pos_err_cm, median_final_pos_err
 mean_final_rot_err_deg, median_final_rot_err_deg, s_per_trial``; the final-pose errors are
 those of the ``reorient`` task, None for ``pick``), ``DIR/trials.json`` (every trial),
 ``DIR/summary.md`` and ``DIR/snapshots/*.png`` (the camera view with the target mask, and the
-scene after the place). ``sensitivity``: see :mod:`graspkit.sensitivity`.
+scene after the place). ``--references onboard`` takes each object's references with the
+arm's wrist camera (:mod:`graspkit.onboard`) instead of the registration station.
+``sensitivity``: see :mod:`graspkit.sensitivity`. ``onboard`` records an object's reference
+set with the wrist camera and writes it to ``DIR`` (``view_000.npz ...``, ``onboarding.json``).
 """
 
 from __future__ import annotations
@@ -26,9 +31,11 @@ from dataclasses import asdict, replace
 
 import numpy as np
 
+from graspkit.onboard import OnboardConfig
 from graspkit.pose_sources import PoseSourceUnavailable, make_pose_source, pose_source_names
 from graspkit.sensitivity import SensitivityConfig
 from graspkit.tasks import PICK, REORIENT, TASKS, ReorientConfig
+from graspkit.trials import REFERENCE_SOURCES, STATION
 
 SENSITIVITY = SensitivityConfig()
 
@@ -109,6 +116,21 @@ def build_parser() -> argparse.ArgumentParser:
                    default=["gt"],
                    help=f"comma-separated pose sources (known: {', '.join(pose_source_names())})")
     t.add_argument("--snapshots", type=int, default=3, help="trials that save snapshot PNGs")
+    t.add_argument("--references", choices=REFERENCE_SOURCES, default=STATION,
+                   help="station: references from the registration station (knows the "
+                        "object's pose); onboard: from the arm's wrist camera, frames from its "
+                        "kinematics, in a scene of the object's own before its trials")
+    o = sub.add_parser("onboard", help="record an object's reference views with the arm's "
+                                       "wrist camera (frames from forward kinematics)")
+    o.add_argument("--objects", default="test",
+                   help="'test' (the held-out split) or a folder of OBJ/STL/URDF objects")
+    o.add_argument("--millimetres", action="store_true",
+                   help="meshes of an --objects folder are in millimetres")
+    o.add_argument("--object", required=True, help="name of the object in --objects")
+    o.add_argument("--views", type=_positive_int, default=OnboardConfig().views,
+                   help="reference views to record (K)")
+    o.add_argument("--seed", type=int, default=0, help="seed of the object's resting pose")
+    o.add_argument("--out", required=True, help="output folder of the reference set")
     s = sub.add_parser("sensitivity",
                        help="task success against pose error injected into the ground truth")
     _add_scene_arguments(s)
@@ -211,7 +233,8 @@ def run_trials_command(args: argparse.Namespace) -> int:
     pool = library("test").objects
     config = TrialConfig(refs=args.refs, distractors=tuple(args.distractors),
                          depth_noise=not args.no_depth_noise, snapshots=max(0, args.snapshots),
-                         task=args.task, reorient=_reorient_config(args))
+                         task=args.task, reorient=_reorient_config(args),
+                         references=args.references)
     os.makedirs(os.path.join(args.out, "snapshots"), exist_ok=True)
     t0 = time.perf_counter()
 
@@ -227,7 +250,8 @@ def run_trials_command(args: argparse.Namespace) -> int:
     run_config = {
         "task": args.task, "reorient": _jsonable(asdict(config.reorient)),
         "objects": args.objects, "trials": args.trials, "pose_sources": args.pose_source,
-        "refs": args.refs, "seed": args.seed, "distractors": list(args.distractors),
+        "refs": args.refs, "references": args.references, "seed": args.seed,
+        "distractors": list(args.distractors),
         "no_depth_noise": args.no_depth_noise, "objects_skipped": lib.skipped,
         "wall_s": wall, "trial_config": _jsonable(asdict(config)),
     }
@@ -307,6 +331,34 @@ def run_sensitivity_command(args: argparse.Namespace) -> int:
     return 0
 
 
+def run_onboard_command(args: argparse.Namespace) -> int:
+    from sim_scenes.objects import library
+
+    from coordar.errors import InputError
+    from graspkit.onboard import onboard_in_sim, save_onboarding
+
+    lib = library(args.objects, millimetres=args.millimetres)
+    records = [r for r in lib.objects if r.name == args.object]
+    if not records:
+        names = ", ".join(r.name for r in lib.objects[:8])
+        print(f"graspkit onboard: no object {args.object!r} in {args.objects!r} "
+              f"(for example: {names})", file=sys.stderr)
+        return 2
+    t0 = time.perf_counter()
+    try:
+        onboarding, _ = onboard_in_sim(records[0], seed=args.seed,
+                                       config=replace(OnboardConfig(), views=args.views))
+    except InputError as exc:
+        print(f"graspkit onboard: {exc}", file=sys.stderr)
+        return 1
+    path = save_onboarding(onboarding, args.out)
+    print(f"{args.object}: {len(onboarding.views)} views in {time.perf_counter() - t0:.1f} s, "
+          f"object frame origin {np.round(onboarding.T_base_obj[:3, 3], 4).tolist()} m in the "
+          f"robot base ({onboarding.frame['origin']}), viewpoints skipped "
+          f"{onboarding.skipped or 'none'}; wrote {path}")
+    return 0
+
+
 def _reorient_config(args: argparse.Namespace) -> ReorientConfig:
     return replace(ReorientConfig(), position_tol_m=args.position_tol_m,
                    rotation_tol_deg=args.rotation_tol_deg)
@@ -328,6 +380,8 @@ def main(argv: list[str] | None = None) -> int:
         return run_trials_command(args)
     if args.command == "sensitivity":
         return run_sensitivity_command(args)
+    if args.command == "onboard":
+        return run_onboard_command(args)
     return 2  # pragma: no cover - argparse enforces the sub-command
 
 

@@ -14,9 +14,15 @@ One trial (:func:`run_trial`), for a given object, seed and pose source:
    on free table within reach (no distractor within the hand's span of it) and marked;
 2. the robot's camera renders a full-frame RGB-D view with the target mask (depth noise on),
    moving to another viewpoint (up to ``camera_tries``) when the target is hidden;
-3. :class:`graspkit.pipeline.GraspPipeline` (built once per object from its reference views,
-   taken at sim_scenes' registration station in two sessions with different resting poses)
-   estimates the pose with the pose source and picks a reachable, collision-free grasp;
+3. :class:`graspkit.pipeline.GraspPipeline` (built once per object from its reference views)
+   estimates the pose with the pose source and picks a reachable, collision-free grasp. The
+   references come from sim_scenes' registration station (``references="station"``, sessions
+   with different resting poses, in the mesh frame) or from onboarding with the arm's wrist
+   camera in a scene of the object's own (``references="onboard"``,
+   :func:`graspkit.onboard.onboard_in_sim`, in the onboarded frame). With onboarded
+   references the simulator's truth maps the onboarded frame onto the mesh for evaluation
+   only: the pose-error columns, the ``gt`` source's pose and the reorient target are
+   expressed in the references' frame; the grasp uses the estimate alone;
 4. :class:`graspkit.execution.Executor` runs it and judges pick and place; for ``reorient``
    the place pose is :func:`graspkit.tasks.place_pose` and the final object pose is judged by
    :func:`graspkit.tasks.reorient_success` (a miss is ``missed_target``).
@@ -46,6 +52,7 @@ from coordar.types import RGBDView
 from graspkit.collision import PyBulletCollisionChecker
 from graspkit.execution import MISSED_TARGET, ExecutionConfig, Executor
 from graspkit.kinematics import PandaKinematics
+from graspkit.onboard import OnboardConfig, onboard_in_sim
 from graspkit.pipeline import GraspPipeline, PipelineConfig
 from graspkit.pose_sources import GROUND_TRUTH, make_pose_source
 from graspkit.robot import PandaRobot, PhysicsConfig, configure_physics
@@ -56,6 +63,10 @@ from graspkit.tasks import (
 
 TARGET_NOT_VISIBLE = "target_not_visible"
 ERROR = "error"
+#: Where the reference views come from (``TrialConfig.references``).
+STATION = "station"
+ONBOARD = "onboard"
+REFERENCE_SOURCES = (STATION, ONBOARD)
 
 
 @dataclass(frozen=True)
@@ -64,8 +75,11 @@ class TrialConfig:
 
     Attributes:
         refs: reference views per object.
-        ref_size_px: (width, height) of the reference images.
+        references: ``station`` (sim_scenes' registration station, which knows the object's
+            pose) or ``onboard`` (the arm's wrist camera, frames from its kinematics).
+        ref_size_px: (width, height) of the reference images (station).
         ref_sessions: registration-station sessions (resting poses) the views are split over.
+        onboard: onboarding settings (its ``views`` is replaced by ``refs``).
         camera_size_px: (width, height) of the robot camera.
         camera_fov_deg: its vertical field of view.
         camera_distance_m: (min, max) camera distance from the target.
@@ -88,8 +102,10 @@ class TrialConfig:
     """
 
     refs: int = 8
+    references: str = STATION
     ref_size_px: tuple[int, int] = (320, 240)
     ref_sessions: int = 4
+    onboard: OnboardConfig = OnboardConfig()
     camera_size_px: tuple[int, int] = (320, 240)
     camera_fov_deg: float = 50.0
     camera_distance_m: tuple[float, float] = (0.45, 0.65)
@@ -287,32 +303,54 @@ class ObjectPlanner:
         self.estimators = estimators
         self.kin = kinematics
         self.seed = seed
-        # object name -> (references, pipeline whose build the others share, per source)
+        # object name -> (references, pipeline whose build the others share, per source,
+        # T_mesh_ref: the references' frame in the mesh frame, for evaluation only)
         self._cache: dict[str, tuple[list[RGBDView], list[GraspPipeline],
-                                     dict[str, GraspPipeline]]] = {}
+                                     dict[str, GraspPipeline], np.ndarray]] = {}
 
     def with_config(self, config: TrialConfig) -> "ObjectPlanner":
         """A planner with other trial settings (e.g. another task) sharing this one's cache;
         ``config`` must keep the reference and pipeline settings."""
-        if (config.refs, config.ref_size_px, config.ref_sessions, config.pipeline) != (
-                self.config.refs, self.config.ref_size_px, self.config.ref_sessions,
-                self.config.pipeline):
+        if (config.refs, config.references, config.ref_size_px, config.ref_sessions,
+                config.onboard, config.pipeline) != (
+                self.config.refs, self.config.references, self.config.ref_size_px,
+                self.config.ref_sessions, self.config.onboard, self.config.pipeline):
             raise InputError("config: references and pipeline settings must match to share")
         other = ObjectPlanner(config, self.estimators, self.kin, self.seed)
         other._cache = self._cache
         return other
 
+    def _references(self, record) -> tuple[list[RGBDView], np.ndarray]:
+        """The reference views of ``record`` and their frame in the mesh frame (4x4)."""
+        seed = self.seed * 100_003 + record.object_id
+        if self.config.references == ONBOARD:
+            onboarding, T_mesh_ref = onboard_in_sim(
+                record, seed=seed, config=replace(self.config.onboard, views=self.config.refs),
+                robot_distance_m=self.config.robot_distance_m, kinematics=self.kin)
+            return onboarding.views, T_mesh_ref
+        refs = render_references(record, self.config.refs, self.config.ref_size_px, seed=seed,
+                                 sessions=self.config.ref_sessions)
+        return refs, np.eye(4)
+
+    def reference_frame(self, record) -> np.ndarray:
+        """``T_mesh_ref`` (4x4): the frame of ``record``'s references in its mesh frame, from
+        the simulator's truth (identity for the station). For evaluation only: it maps the
+        simulator's poses into the frame the pipeline works in."""
+        return self._entry(record)[3]
+
+    def _entry(self, record):
+        """The cache entry of ``record``, made (references taken) when missing."""
+        if record.name not in self._cache:
+            refs, T_mesh_ref = self._references(record)
+            self._cache.clear()  # one object at a time: keeps memory flat
+            self._cache[record.name] = (refs, [], {}, T_mesh_ref)
+        return self._cache[record.name]
+
     def pipeline(self, record, source: str, estimator: object | None = None) -> GraspPipeline:
         """The pipeline of ``record`` with the estimator of ``source``, or with ``estimator``
         (a one-off stand-in, not cached) when given. Every pipeline of an object shares one
         set of references, fused cloud and grasp candidates."""
-        if record.name not in self._cache:
-            refs = render_references(record, self.config.refs, self.config.ref_size_px,
-                                     seed=self.seed * 100_003 + record.object_id,
-                                     sessions=self.config.ref_sessions)
-            self._cache.clear()  # one object at a time: keeps memory flat
-            self._cache[record.name] = (refs, [], {})
-        refs, built, pipelines = self._cache[record.name]
+        refs, built, pipelines, _ = self._entry(record)
         if estimator is None and source in pipelines:
             return pipelines[source]
         chosen = self.estimators[source] if estimator is None else estimator
@@ -348,10 +386,12 @@ def run_trial(trial: int, record, pool: Sequence, source: str, planner: ObjectPl
             out.failure = TARGET_NOT_VISIBLE
             out.detail = f"fewer than {cfg.min_visible_px} px from {cfg.camera_tries} cameras"
             return out
-        T_cam_obj_gt = query.T_cam_obj
-        if source != GROUND_TRUTH:  # only the ground-truth source may see the pose
-            query = replace(query, T_cam_obj=None)
         pipeline = planner.pipeline(record, source, estimator)
+        # The true pose in the references' frame (evaluation, and the gt source, only).
+        T_mesh_ref = planner.reference_frame(record)
+        T_cam_obj_gt = query.T_cam_obj @ T_mesh_ref
+        # only the ground-truth source may see the pose
+        query = replace(query, T_cam_obj=T_cam_obj_gt if source == GROUND_TRUTH else None)
         obstacles = [world.scene.table_id] + [b.body_id for b in world.scene.distractors]
         checker = PyBulletCollisionChecker(world.robot, obstacles)
         plan = pipeline.plan(query, q_current=world.robot.arm_q(), T_world_base=world.robot.T_world_base,
@@ -375,7 +415,8 @@ def run_trial(trial: int, record, pool: Sequence, source: str, planner: ObjectPl
             T_world_obj_target = target_pose(T_world_obj_start, center_obj, world.place_xy,
                                              np.deg2rad(yaw))
             # The grasp-in-object transform as estimated: a wrong estimate turns the object.
-            T_world_grip_place = place_pose(T_world_obj_target, plan.T_world_obj,
+            # The target (a task given in the mesh frame) is put in the references' frame.
+            T_world_grip_place = place_pose(T_world_obj_target @ T_mesh_ref, plan.T_world_obj,
                                             plan.T_world_grip)
         executor = Executor(world.robot, planner.kin, cfg.execution, cfg.physics.timestep_s)
         result = executor.execute(plan.T_world_grip, plan.opening_m, world.scene.target.body_id,
@@ -480,6 +521,9 @@ def run_trials(objects: Sequence, n_trials: int, pose_sources: Sequence[str], se
     if n_trials <= 0:
         raise InputError(f"n_trials: must be positive, got {n_trials}")
     check_task(config.task, "config.task")
+    if config.references not in REFERENCE_SOURCES:
+        raise InputError(f"config.references: expected one of {', '.join(REFERENCE_SOURCES)}, "
+                         f"got {config.references!r}")
     if not objects:
         raise InputError("objects: the object list is empty")
     if not pose_sources:

@@ -195,3 +195,24 @@ def test_cli_onboard_writes_a_reference_set(tmp_path):
     assert len(load_onboarding(out).views) == 3
     assert main(["onboard", "--objects", str(folder), "--object", "nope", "--out",
                  str(out)]) == 2
+
+
+@pytest.mark.slow
+def test_trials_with_onboarded_references_pick_a_box(tmp_path):
+    """The trial pipeline works in the onboarded frame: the gt pose handed to it is the truth
+    mapped into that frame, so its error is zero and the box is picked and placed."""
+    from dataclasses import replace
+
+    from graspkit.trials import ONBOARD, TrialConfig, run_trials
+    from sim_scenes.objects import library
+    from tests.graspkit.test_trials import FAST as FAST_TRIALS, write_box_obj
+
+    write_box_obj(str(tmp_path / "box.obj"), (0.045, 0.035, 0.05))
+    objects = library(str(tmp_path)).objects
+    config = replace(FAST_TRIALS, references=ONBOARD, refs=4, snapshots=0)
+    rows, records = run_trials(objects, 1, ["gt"], seed=3, config=config,
+                               distractor_pool=objects)
+    assert rows[0]["success_rate"] == 100.0, [r.detail or r.failure for r in records]
+    assert records[0].rot_err_deg < 1e-3 and records[0].trans_err_mm < 1e-3
+    with pytest.raises(InputError, match="config.references"):
+        run_trials(objects, 1, ["gt"], config=replace(config, references="nope"))
