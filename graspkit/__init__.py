@@ -19,15 +19,28 @@ antipodal grasps from reference views), :mod:`~graspkit.collision` (gripper vs p
 PyBullet world), :mod:`~graspkit.pipeline`, :mod:`~graspkit.execution` (pick, hold, place),
 :mod:`~graspkit.pose_sources` (gt / coordar / o3d), :mod:`~graspkit.tasks` (``pick`` and
 ``reorient``, where the pose matters, and their success criteria), :mod:`~graspkit.trials`,
-:mod:`~graspkit.sensitivity` (success against injected pose error). The ``graspkit`` command
-(``graspkit trials ...``, ``graspkit sensitivity ...``) is :mod:`coordar_cli.graspkit_main`.
+:mod:`~graspkit.sensitivity` (success against injected pose error), and
+:mod:`~graspkit.onboard` (reference views taken by a wrist camera on the hand, their poses
+from the arm's kinematics)::
+
+    from graspkit.onboard import load_onboarding, onboard
+    onboarding = onboard(robot, sensor, search_point_base, obstacles)  # K views, T_cam_obj set
+    references = load_onboarding("refs/").views                       # a saved set
+
+The ``graspkit`` command (``graspkit trials ...``, ``graspkit sensitivity ...``,
+``graspkit onboard ...``) is :mod:`coordar_cli.graspkit_main`.
 """
 
 from graspkit.grasps import GraspCandidate, GraspConfig, fuse_reference_points, synthesize_grasps
 from graspkit.kinematics import IKConfig, IKResult, PandaKinematics
+from graspkit.onboard import (
+    T_HAND_CAM, OnboardConfig, Onboarding, WristCamera, load_onboarding, save_onboarding,
+)
 from graspkit.pipeline import GraspPipeline, GraspPlan, PipelineConfig
 
 __all__ = [
     "GraspCandidate", "GraspConfig", "GraspPipeline", "GraspPlan", "IKConfig", "IKResult",
-    "PandaKinematics", "PipelineConfig", "fuse_reference_points", "synthesize_grasps",
+    "OnboardConfig", "Onboarding", "PandaKinematics", "PipelineConfig", "T_HAND_CAM",
+    "WristCamera", "fuse_reference_points", "load_onboarding", "save_onboarding",
+    "synthesize_grasps",
 ]
