@@ -308,11 +308,12 @@ def onboard(robot: PandaRobot, sensor: WristSensor, search_point_base: np.ndarra
     reasons: dict[str, int] = {}
 
     # Survey: straight down on the search point, to find the object's centre and size.
+    survey: dict[str, int] = {}
     q = _plan_view(kin, checker, search, search + [0.0, 0.0, config.survey_height_m],
-                   config, T_hand_cam, reasons)
+                   config, T_hand_cam, survey)
     if q is None:
-        raise InputError(f"search_point_base: no collision-free survey pose above {search} "
-                         f"({reasons})")
+        raise InputError(f"search_point_base: no survey pose above {search} "
+                         f"({', '.join(survey)}); is it within the arm's reach?")
     q_meas = _hold_at(robot, q, config.settle_steps)
     _, depth, mask = sensor.capture()
     if int(mask.sum()) < config.min_mask_px:
