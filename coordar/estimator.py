@@ -12,17 +12,20 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field, replace
+from functools import cached_property
 from pathlib import Path
 
 import numpy as np
 
 from coordar.errors import EstimationError, InputError
 from coordar.geometry.roc import RocFrame, estimate_diameter
-from coordar.geometry.transforms import transform_points
+from coordar.geometry.transforms import invert, transform_points
 from coordar.pose.flips import (
     check_flip_axes, distinct_poses, flipped_poses, principal_flips,
 )
-from coordar.pose.icp import surface_normals
+from coordar.pose.icp import (
+    ICP_CELL_FRACTION, ICP_DISTANCE_FRACTION, NearestPointGrid, icp_refine_batch, surface_normals,
+)
 from coordar.pose.ransac import RansacConfig
 from coordar.pose.roc_solver import RocSolution, refine_solution_icp, solve_pose_from_roc
 from coordar.views.crops import CroppedView, zoom_in
@@ -79,6 +82,9 @@ class EstimatorConfig:
             ``cube`` (13: the principal axes of the references' surface and the ten diagonals
             of a cube aligned with them) or ``principal`` (those 3 alone; with
             one reference less than half the time, 1.25 against 2.6 s in the latency bench).
+        flip_top: a staged search: the hypotheses are scored by the selector first and only
+            the ``flip_top`` best distinct ones are turned (then scored too); 0 = every
+            distinct hypothesis.
     """
 
     padding: float = 1.4
@@ -97,9 +103,40 @@ class EstimatorConfig:
     virtual_roll_deg: float = 90.0
     symmetry_flips: bool = True
     flip_axes: str = "cube"
+    flip_top: int = 0
+    batched_icp: bool = False
 
     def __post_init__(self) -> None:
         check_flip_axes(self.flip_axes, "flip_axes")
+        if isinstance(self.flip_top, bool) or not isinstance(self.flip_top, int) \
+                or self.flip_top < 0:
+            raise InputError(f"flip_top: expected an integer >= 0, got {self.flip_top!r}")
+
+
+#: Named settings, shared by ``PoseEstimator.from_pretrained(preset=...)``, the command lines'
+#: ``--preset`` and the benchmark's methods of the same names:
+#:
+#: - ``fast``: the network, the robust fit and the gated ICP (no virtual views, no flips);
+#: - ``default``: ``EstimatorConfig()``, what ``estimate()`` does with no arguments;
+#: - ``thorough``: the widest search (every distinct hypothesis turned about 13 axes).
+PRESETS: dict[str, EstimatorConfig] = {
+    "fast": EstimatorConfig(virtual_views=0, symmetry_flips=False),
+    "default": EstimatorConfig(),
+    "thorough": EstimatorConfig(virtual_views=4, virtual_roll_deg=90.0, symmetry_flips=True,
+                                flip_axes="cube", flip_top=0),
+}
+
+
+def preset_config(name: str, **overrides) -> EstimatorConfig:
+    """The :data:`PRESETS` entry ``name`` with ``overrides`` (fields of
+    :class:`EstimatorConfig`) applied.
+
+    Raises:
+        InputError: an unknown preset name.
+    """
+    if name not in PRESETS:
+        raise InputError(f"preset: unknown {name!r}, choose one of {tuple(PRESETS)}")
+    return replace(PRESETS[name], **overrides)
 
 
 @dataclass
@@ -114,6 +151,27 @@ class PairPrediction:
     pixel_confidence: np.ndarray  # (R, R)
     token_confidence: np.ndarray  # (g, g)
     token_ids: np.ndarray      # (g, g)
+
+
+class _QueryFit:
+    """What the ICP steps of one estimate share: the query's points (at most ``max_points``,
+    seeded: enough for the fit, and the selectors score the full query anyway), the
+    references' fused surface ``cloud`` (object frame), its normals and nearest-point grid at
+    the query's ``diameter``, each made once, when first needed."""
+
+    def __init__(self, query: RGBDView, posed: list[RGBDView], cloud: np.ndarray,
+                 diameter: float, seed: int, max_points: int = 2000):
+        self.query, self.posed, self.cloud, self.diameter = query, posed, cloud, diameter
+        self.points = query_points(query, max_points, seed)
+
+    @cached_property
+    def normals(self) -> np.ndarray:
+        return surface_normals(self.cloud, self.diameter)
+
+    @cached_property
+    def grid(self) -> NearestPointGrid:
+        return NearestPointGrid(self.cloud, ICP_CELL_FRACTION * self.diameter,
+                                ICP_DISTANCE_FRACTION * self.diameter)
 
 
 class PoseEstimator:
@@ -132,21 +190,24 @@ class PoseEstimator:
 
     @classmethod
     def from_pretrained(cls, path: str | Path | None = None, device: str = "cpu",
-                        **overrides) -> "PoseEstimator":
+                        preset: str = "default", **overrides) -> "PoseEstimator":
         """Load the shipped checkpoint (no argument) or another one written by training.
 
         Args:
             path: checkpoint name (``.safetensors`` / ``.json`` pair), default the shipped one.
             device: torch device for the network.
-            **overrides: fields of :class:`EstimatorConfig`.
+            preset: a name of :data:`PRESETS` (``fast``, ``default``, ``thorough``).
+            **overrides: fields of :class:`EstimatorConfig`, applied to the preset.
 
         Raises:
             CheckpointError: missing, truncated or mismatched checkpoint files.
+            InputError: an unknown preset.
         """
+        config = preset_config(preset, **overrides)
         from coordar.nn.model import CoordARNet
 
         net = CoordARNet.from_checkpoint(SHIPPED_CHECKPOINT if path is None else path, device)
-        return cls(net, replace(EstimatorConfig(), **overrides))
+        return cls(net, config)
 
     def with_config(self, **overrides) -> "PoseEstimator":
         """The same network with other runtime knobs."""
@@ -176,15 +237,18 @@ class PoseEstimator:
 
     # --- step 4: pose -------------------------------------------------------------------
     def solve(self, pred: PairPrediction, reference: RGBDView, query: RGBDView,
-              references: list[RGBDView] | None = None, cloud_obj: np.ndarray | None = None
+              references: list[RGBDView] | None = None, cloud_obj: np.ndarray | None = None,
+              normals_obj: np.ndarray | None = None, diameter: float | None = None
               ) -> RocSolution:
         """Pose from one prediction; ICP-refined when configured and when it helps.
 
         ICP aligns the query points with the fused surface of all posed ``references`` (default:
         just ``reference``; ``cloud_obj`` is their
-        :func:`~coordar.selection.surface.fused_reference_cloud` when the caller has it): with
-        several views the object is seen from more sides than any one reference shows, so ICP
-        has more of the query's surface to lock onto.
+        :func:`~coordar.selection.surface.fused_reference_cloud` when the caller has it, and
+        ``normals_obj`` its normals at the radius of ``pred.frame.diameter``): with several
+        views the object is seen from more sides than any one reference shows, so ICP has more
+        of the query's surface to lock onto. ``diameter``: the query's estimated diameter, for
+        the gate's tolerance, when the caller has it.
         """
         sol = solve_pose_from_roc(
             pred.roc, pred.valid, pred.query_crop.depth, pred.query_crop.K, pred.frame,
@@ -195,13 +259,15 @@ class PoseEstimator:
         posed = [reference] if references is None else references
         cloud_obj = (fused_reference_cloud(posed, self.config.selection) if cloud_obj is None
                      else cloud_obj)
+        R_ref_obj = reference.T_cam_obj[:3, :3]
         refined = refine_solution_icp(
             sol, pred.valid, pred.query_crop.depth, pred.query_crop.K, pred.frame,
-            reference.T_cam_obj, transform_points(reference.T_cam_obj, cloud_obj))
+            reference.T_cam_obj, transform_points(reference.T_cam_obj, cloud_obj),
+            None if normals_obj is None else normals_obj @ R_ref_obj.T)
         # the gate: keep ICP only if the pose explains the query better than before
         before, after = fused_scores(
             [Hypothesis(sol.T_query_obj, 0, 0, 0), Hypothesis(refined.T_query_obj, 0, 0, 0)],
-            query, posed, cloud=cloud_obj, config=self.config.selection)
+            query, posed, cloud=cloud_obj, config=self.config.selection, diameter=diameter)
         return refined if after > before else sol
 
     def _sources(self, refs: list[RGBDView], usable: list[int]
@@ -220,23 +286,35 @@ class PoseEstimator:
             sources += [(i, k + 1, v) for k, v in enumerate(turned)]
         return sources
 
-    def _flips(self, hypotheses: list[Hypothesis], query: RGBDView, cloud_obj: np.ndarray,
-               max_points: int = 2000) -> list[Hypothesis]:
-        """Each distinct hypothesis turned about the ``config.flip_axes`` of the references'
-        fused surface ``cloud_obj`` and ICP-refined on the query's points
-        (``coordar.pose.flips``)."""
-        # at most max_points for the ICP's cost; the selector scores the full query anyway
-        points = query_points(query, max_points, self.config.seed)
-        if len(points) < 3 or len(cloud_obj) < 3:  # nothing to fit or no axes to turn about
+    def _gated_icp(self, hypotheses: list[Hypothesis], fit: "_QueryFit") -> None:
+        """Every hypothesis refined by one batched point-to-plane ICP of the query's points
+        onto the references' fused surface, each kept only where it raises the geometric
+        consistency score (in place)."""
+        if len(fit.points) < 3 or len(fit.cloud) < 3:
+            return
+        starts = np.array([invert(h.T_cam_obj) for h in hypotheses])  # T_obj_cam
+        refined = [invert(T) for T in icp_refine_batch(
+            fit.points, fit.cloud, fit.normals, starts, fit.diameter, grid=fit.grid)]
+        moved = [replace(h, T_cam_obj=T) for h, T in zip(hypotheses, refined)]
+        scores = fused_scores(hypotheses + moved, fit.query, fit.posed, cloud=fit.cloud,
+                              config=self.config.selection, diameter=fit.diameter)
+        for j, h in enumerate(hypotheses):
+            if scores[len(hypotheses) + j] > scores[j]:
+                h.T_cam_obj = refined[j]
+
+    def _flips(self, hypotheses: list[Hypothesis], fit: "_QueryFit", top: int = 0
+               ) -> list[Hypothesis]:
+        """Each distinct hypothesis (the first ``top`` distinct ones, 0 = all) turned about the
+        ``config.flip_axes`` of the references' fused surface and ICP-refined on the query's
+        points (``coordar.pose.flips``)."""
+        if len(fit.points) < 3 or len(fit.cloud) < 3:  # nothing to fit or no axes to turn about
             return []
-        diameter = estimate_diameter(query.depth, query.mask, query.K)
-        # the axes and the normals depend on the cloud alone: once for every hypothesis
-        flips = principal_flips(cloud_obj, self.config.flip_axes)
-        normals = surface_normals(cloud_obj, diameter)
+        flips = principal_flips(fit.cloud, self.config.flip_axes)
         chosen = [hypotheses[i] for i in
-                  distinct_poses([h.T_cam_obj for h in hypotheses], diameter)]
-        poses = flipped_poses(np.array([h.T_cam_obj for h in chosen]), cloud_obj, points,
-                              diameter, normals, flips)
+                  distinct_poses([h.T_cam_obj for h in hypotheses], fit.diameter)]
+        chosen = chosen[:top] if top else chosen
+        poses = flipped_poses(np.array([h.T_cam_obj for h in chosen]), fit.cloud, fit.points,
+                              fit.diameter, fit.normals, flips, fit.grid)
         return [replace(h, T_cam_obj=poses[i * len(flips) + k], flip=k + 1, score=float("nan"))
                 for i, h in enumerate(chosen) for k in range(len(flips))]
 
@@ -281,35 +359,59 @@ class PoseEstimator:
         preds = self.predict(query, [view for _, _, view in sources])
         timing["network"] = (time.perf_counter() - t0) * 1e3
         t1 = time.perf_counter()
+        c = self.config
         hypotheses, failures = [], {}
         posed = [refs[i] for i in usable]
-        # points (object frame) and their colours, each view's shading divided out for the
-        # one selector that compares colours (the fit is ~20 ms a view; the rest use points)
+        # what every later step shares: the query's diameter, the references' fused points
+        # (object frame) and their colours, each view's shading divided out for the one
+        # selector that compares colours (the fit is ~20 ms a view), and the normals of those
+        # points per ICP radius
+        diameter = estimate_diameter(query.depth, query.mask, query.K)
         surface = fused_reference_surface(posed, shading_free=selector == "fused+color",
-                                          config=self.config.selection)
+                                          config=c.selection)
         cloud_obj = surface[0]
+        normals: dict[float, np.ndarray] = {}
+        one_by_one = c.refine_icp and not c.batched_icp
         for (i, k, view), pred in zip(sources, preds):
+            r = pred.frame.diameter
+            if one_by_one and r not in normals and len(cloud_obj) >= 3:
+                normals[r] = surface_normals(cloud_obj, r)
             try:
-                sol = self.solve(pred, view, query, posed, cloud_obj)
+                sol = (self.solve(pred, view, query, posed, cloud_obj, normals.get(r), diameter)
+                       if one_by_one else self.with_config(refine_icp=False).solve(pred, view, query))
             except EstimationError as exc:
                 failures.setdefault(i, str(exc))
                 continue
             hypotheses.append(Hypothesis(
                 T_cam_obj=sol.T_query_obj, reference_index=i, inlier_ratio=sol.inlier_ratio,
                 token_confidence=float(pred.token_confidence.mean()), roc_map=pred.roc, view=k))
-        if self.config.symmetry_flips and selector in FLIP_SELECTORS and hypotheses:
-            hypotheses += self._flips(hypotheses, query, cloud_obj)
+        fit = _QueryFit(query, posed, cloud_obj, diameter, c.seed)
+        if c.refine_icp and c.batched_icp and hypotheses:
+            self._gated_icp(hypotheses, fit)
         made = {h.reference_index for h in hypotheses}
         skipped.update({i: why for i, why in failures.items() if i not in made})
-        timing["pose"] = (time.perf_counter() - t1) * 1e3
         if not hypotheses:
             raise EstimationError(f"no reference gave a pose hypothesis: {skipped}")
+        flip = c.symmetry_flips and selector in FLIP_SELECTORS
+        scored = 0  # hypotheses[:scored] have their selection score
+        if flip and c.flip_top and len(hypotheses) > 1:
+            # staged: score the network's hypotheses, turn only the best few
+            select(hypotheses, query, posed, selector, surface, c.selection, diameter)
+            scored = len(hypotheses)
+            ranked = sorted(hypotheses, key=lambda h: -h.score)
+            hypotheses += self._flips(ranked, fit, c.flip_top)
+        elif flip:
+            hypotheses += self._flips(hypotheses, fit)
+        timing["pose"] = (time.perf_counter() - t1) * 1e3
         t2 = time.perf_counter()
         if len(hypotheses) == 1:
             best = 0
             hypotheses[0].score = hypotheses[0].token_confidence * hypotheses[0].inlier_ratio
         else:
-            best = select(hypotheses, query, posed, selector, surface, self.config.selection)
+            if scored < len(hypotheses):
+                select(hypotheses[scored:], query, posed, selector, surface, c.selection,
+                       diameter)
+            best = int(np.argmax([h.score for h in hypotheses]))
         timing["select"] = (time.perf_counter() - t2) * 1e3
         timing["total"] = (time.perf_counter() - t0) * 1e3
         h = hypotheses[best]
@@ -317,11 +419,9 @@ class PoseEstimator:
         # cloud rendered through it: silhouette IoU x depth agreement, in [0, 1])
         confidence = (h.score if selector == "fused"
                       else float(fused_scores([h], query, posed, cloud=cloud_obj,
-                                              config=self.config.selection)[0]))
+                                              config=c.selection, diameter=diameter)[0]))
         # margin: how clearly it beats the best different answer
-        margin = selection_margin(
-            hypotheses, best, cloud_obj, estimate_diameter(query.depth, query.mask, query.K),
-            self.config.selection)
+        margin = selection_margin(hypotheses, best, cloud_obj, diameter, c.selection)
         return PoseEstimate(
             T_cam_obj=h.T_cam_obj, reference_index=h.reference_index,
             confidence=float(np.clip(confidence, 0.0, 1.0)), margin=margin,

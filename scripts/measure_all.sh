@@ -17,12 +17,12 @@ for part in $WHAT; do
   echo "== $part"
   case $part in
     bench) $C bench --objects test --pairs 100 --refs 8 --seed 0 \
-             --methods coordar,coordar+icp,coordar+views,coordar+flips,o3d,tokenizer-oracle,gt-roc \
+             --methods coordar,fast,default,thorough,o3d,tokenizer-oracle,gt-roc \
              --steps 1 $ckpt_flag --out "$OUT" ;;
     resting-poses) $C bench --objects test --pairs 100 --refs 8 --resting-poses 2 --seed 0 \
-               --methods coordar+flips,o3d $ckpt_flag --out "$OUT-two-resting-poses" ;;
+               --methods default,o3d $ckpt_flag --out "$OUT-two-resting-poses" ;;
     seed1) $C bench --objects test --pairs 100 --refs 8 --seed 1 \
-             --methods coordar+flips,o3d $ckpt_flag --out "$OUT-seed1" ;;
+             --methods default,o3d $ckpt_flag --out "$OUT-seed1" ;;
     steps) $C bench --objects test --pairs 40 --refs 1 --seed 0 --methods coordar --steps 1,4,16 \
              $ckpt_flag --out "$OUT-steps" ;;
     latency) .venv/bin/python benchmarks/bench_latency.py $ckpt_flag ;;

@@ -90,13 +90,13 @@ def row_label(row: dict) -> str:
 
 
 def row_role(row: dict) -> str | None:
-    """The row's line in the summary: its ``role``, else by method and selector (the default
-    pipeline ``coordar+flips`` alone or with ``fused+color``; the network alone, ``coordar``,
+    """The row's line in the summary: its ``role``, else by method and selector (the preset
+    ``default`` alone or with ``fused+color``; the network alone, ``coordar``,
     alone or with the paper's ``miou``; Open3D alone or by its ``fitness``), else None."""
     if row.get("role"):
         return row["role"]
     single = row["selector"] == "single"
-    if row["method"] == "coordar+flips" and (single or row["selector"] == "fused+color"):
+    if row["method"] == "default" and (single or row["selector"] == "fused+color"):
         return "default"
     if row["method"] == "coordar" and (single or row["selector"] == "miou"):
         return "network"

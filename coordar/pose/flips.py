@@ -86,7 +86,7 @@ def principal_flips(points_obj: np.ndarray, axes: str = "principal") -> np.ndarr
 
 def flipped_poses(T_cam_obj: np.ndarray, points_obj: np.ndarray, query_points_cam: np.ndarray,
                   diameter: float, normals_obj: np.ndarray | None = None,
-                  flips: np.ndarray | None = None) -> list[np.ndarray]:
+                  flips: np.ndarray | None = None, grid=None) -> list[np.ndarray]:
     """``T_cam_obj`` turned about each axis of ``flips``, each refined by ICP.
 
     Args:
@@ -99,6 +99,8 @@ def flipped_poses(T_cam_obj: np.ndarray, points_obj: np.ndarray, query_points_ca
         flips: (K, 4, 4) half turns, e.g. :func:`principal_flips` of ``points_obj`` (they
             depend on the cloud alone, so callers compute them once); None takes the three
             principal ones.
+        grid: the ICP's :class:`~coordar.pose.icp.NearestPointGrid` of ``points_obj`` when the
+            caller has it.
 
     Returns:
         K 4x4 poses ``T_cam_obj @ flip`` for each flip (P * K, pose-major, for P poses), each
@@ -112,7 +114,7 @@ def flipped_poses(T_cam_obj: np.ndarray, points_obj: np.ndarray, query_points_ca
     flips = principal_flips(points_obj) if flips is None else flips
     starts = np.array([invert(T @ flip) for T in poses for flip in flips])  # T_obj_cam
     refined = icp_refine_batch(query_points_cam, points_obj, normals_obj, starts, diameter,
-                               iterations=FLIP_ICP_ITERATIONS)
+                               iterations=FLIP_ICP_ITERATIONS, grid=grid)
     return [invert(T_obj_cam) for T_obj_cam in refined]
 
 

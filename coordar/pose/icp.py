@@ -15,6 +15,12 @@ from coordar.geometry.transforms import axis_angles_to_matrices
 from coordar.validation import check_points, check_positive, check_transform
 
 
+#: :func:`icp_refine_batch`'s defaults, in units of the diameter: the correspondence distance
+#: and the side of the nearest-point grid's cells (what a grid shared between calls is built with)
+ICP_DISTANCE_FRACTION = 0.05
+ICP_CELL_FRACTION = 0.02
+
+
 def surface_normals(points: np.ndarray, diameter: float) -> np.ndarray:
     """(M, 3) unit normals of a point cloud (M, 3) in metres, each fitted to the neighbours
     within 0.1 x ``diameter`` (at most 30), unoriented (point-to-plane ICP ignores the sign).
@@ -79,11 +85,15 @@ class NearestPointGrid:
     cloud point nearest to its centre, so a lookup is one array index per query point, and many
     poses can share one table: what makes :func:`icp_refine_batch` cheap. The point found is
     the one nearest the cell's centre, at most one cell diagonal farther from the query point
-    than its true nearest; points outside the grid find none.
+    than its true nearest; points outside the grid find none, and neither do cells with no
+    cloud point within ``margin_m`` plus one cell diagonal of their centre (no query point in
+    them is within ``margin_m`` of the cloud; skipping them makes building the table several
+    times faster).
 
     Args:
         points: (M, 3) the cloud, metres. cell_m: cell side, metres. margin_m: how far beyond
-            the cloud's bounds the grid reaches (the ICP's correspondence distance).
+            the cloud's bounds the grid reaches, and the farthest match that counts (the
+            ICP's correspondence distance).
         max_cells: a cloud so spread out (stray points far from the object) that the grid would
             need more cells than this gets coarser cells instead (``cell_m`` then reads the
             side used), so memory stays bounded.
@@ -103,18 +113,22 @@ class NearestPointGrid:
             self.shape = np.ceil(extent / self.cell_m).astype(np.int64) + 1
         axes = [self.origin[i] + self.cell_m * (np.arange(self.shape[i]) + 0.5) for i in range(3)]
         centres = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
-        self.nearest = cKDTree(self.points).query(centres, workers=-1)[1].astype(np.int32)
+        reach = margin_m + np.sqrt(3.0) * self.cell_m
+        nearest = cKDTree(self.points).query(centres, distance_upper_bound=reach, workers=-1)[1]
+        self.nearest = np.where(nearest < len(self.points), nearest, -1).astype(np.int32)
 
     def lookup(self, query: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Nearest cloud point of each query point (..., 3) metres.
 
         Returns:
-            index: (...) int index into the cloud (0 where outside). inside: (...) bool.
+            index: (...) int index into the cloud (0 where none). inside: (...) bool, a point
+            was found.
         """
         cell = np.floor((query - self.origin) / self.cell_m).astype(np.int64)
         inside = np.all((cell >= 0) & (cell < self.shape), axis=-1)
         flat = np.ravel_multi_index(np.moveaxis(cell, -1, 0), self.shape, mode="clip")
-        return np.where(inside, self.nearest[flat], 0), inside
+        index = np.where(inside, self.nearest[flat], -1)
+        return np.maximum(index, 0), index >= 0
 
 
 def _small_motion(x: np.ndarray) -> np.ndarray:
@@ -128,8 +142,9 @@ def _small_motion(x: np.ndarray) -> np.ndarray:
 
 def icp_refine_batch(src: np.ndarray, dst: np.ndarray, dst_normals: np.ndarray,
                      T_dst_src_inits: np.ndarray, diameter: float,
-                     max_distance_fraction: float = 0.05, iterations: int = 30,
-                     cell_fraction: float = 0.02, tolerance: float = 1e-6) -> np.ndarray:
+                     max_distance_fraction: float = ICP_DISTANCE_FRACTION, iterations: int = 30,
+                     cell_fraction: float = ICP_CELL_FRACTION, tolerance: float = 1e-6,
+                     grid: NearestPointGrid | None = None) -> np.ndarray:
     """Point-to-plane ICP of one cloud ``src`` onto ``dst`` from many starting poses at once.
 
     The same objective as :func:`icp_refine` (Gauss-Newton on the point-to-plane distances of
@@ -144,6 +159,9 @@ def icp_refine_batch(src: np.ndarray, dst: np.ndarray, dst_normals: np.ndarray,
         dst_normals: (M, 3) unit normals of ``dst`` (:func:`surface_normals`).
         T_dst_src_inits: (B, 4, 4) starting transforms.
         diameter: object diameter, metres. iterations: Gauss-Newton steps at most.
+        grid: the :class:`NearestPointGrid` of ``dst`` (cells of ``cell_fraction`` x
+            ``diameter``, margin the correspondence distance) when the caller has it, e.g. to
+            share one between several calls on the same cloud.
 
     Returns:
         (B, 4, 4) refined ``T_dst_src``.
@@ -158,7 +176,8 @@ def icp_refine_batch(src: np.ndarray, dst: np.ndarray, dst_normals: np.ndarray,
     if T.ndim != 3:
         raise InputError(f"T_dst_src_inits: expected (B, 4, 4), got {np.shape(T_dst_src_inits)}")
     max_distance = max_distance_fraction * check_positive(diameter, "diameter")
-    grid = NearestPointGrid(dst, cell_fraction * diameter, max_distance)
+    if grid is None:
+        grid = NearestPointGrid(dst, cell_fraction * diameter, max_distance)
     normals = np.asarray(dst_normals, np.float64)
     active = np.ones(len(T), bool)
     for _ in range(int(iterations)):

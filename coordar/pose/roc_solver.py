@@ -91,15 +91,17 @@ def solve_pose_from_roc(
 
 def refine_solution_icp(solution: RocSolution, valid: np.ndarray, query_depth: np.ndarray,
                         query_K: np.ndarray, frame: RocFrame, T_ref_obj: np.ndarray,
-                        icp_points_ref: np.ndarray) -> RocSolution:
+                        icp_points_ref: np.ndarray, icp_normals_ref: np.ndarray | None = None
+                        ) -> RocSolution:
     """``solution`` refined by point-to-plane ICP of the query points (the ``valid`` pixels of
-    the crop depth) onto ``icp_points_ref`` ((M, 3) reference-camera object points, metres);
+    the crop depth) onto ``icp_points_ref`` ((M, 3) reference-camera object points, metres;
+    ``icp_normals_ref`` their (M, 3) normals when the caller has them, else estimated here);
     unchanged when fewer than 3 points are given."""
     if len(icp_points_ref) < 3:
         return solution
     points_query = depth_to_xyz_map(query_depth, query_K)[valid & (query_depth > 0)]
     T_ref_query, _, _ = icp_refine(points_query, icp_points_ref, solution.T_ref_query,
-                                   frame.diameter)
+                                   frame.diameter, dst_normals=icp_normals_ref)
     return RocSolution(T_query_obj=invert(T_ref_query) @ T_ref_obj, T_ref_query=T_ref_query,
                        inlier_ratio=solution.inlier_ratio,
                        n_correspondences=solution.n_correspondences)

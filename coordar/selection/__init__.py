@@ -55,7 +55,7 @@ def confidence_scores(hypotheses: list[Hypothesis]) -> np.ndarray:
 
 def select(hypotheses: list[Hypothesis], query: RGBDView, references: list[RGBDView],
            selector: str = "miou", surface: tuple[np.ndarray, np.ndarray] | None = None,
-           config: SelectionConfig = SelectionConfig()) -> int:
+           config: SelectionConfig = SelectionConfig(), diameter: float | None = None) -> int:
     """Score every hypothesis in place (``Hypothesis.score``) and return the index of the best.
 
     Args:
@@ -66,6 +66,8 @@ def select(hypotheses: list[Hypothesis], query: RGBDView, references: list[RGBDV
         surface: the :func:`~coordar.selection.surface.fused_reference_surface` of
             ``references`` when the caller has it (``fused`` and ``fused+color`` use it).
         config: the selectors' tolerances.
+        diameter: the query's estimated diameter (metres) when the caller has it (``fused``
+            and ``fused+color``).
 
     Raises:
         InputError: an unknown selector or no hypotheses.
@@ -77,9 +79,9 @@ def select(hypotheses: list[Hypothesis], query: RGBDView, references: list[RGBDV
         scores = miou_scores(hypotheses, query, references, config)
     elif selector == "fused":
         scores = fused_scores(hypotheses, query, references,
-                              None if surface is None else surface[0], config)
+                              None if surface is None else surface[0], config, diameter)
     elif selector == "fused+color":
-        scores = fused_color_scores(hypotheses, query, references, surface, config)
+        scores = fused_color_scores(hypotheses, query, references, surface, config, diameter)
     elif selector == "confidence":
         scores = confidence_scores(hypotheses)
     else:

@@ -41,18 +41,21 @@ def consistency_score(points_obj: np.ndarray, T_cam_obj: np.ndarray, query: RGBD
 
 
 def fused_scores(hypotheses: list[Hypothesis], query: RGBDView, references: list[RGBDView],
-                 cloud: np.ndarray | None = None, config: SelectionConfig = SelectionConfig()
-                 ) -> np.ndarray:
+                 cloud: np.ndarray | None = None, config: SelectionConfig = SelectionConfig(),
+                 diameter: float | None = None) -> np.ndarray:
     """(H,) :func:`consistency_score` of the fused reference cloud with the query, per
     hypothesis, the depth tolerance ``config.depth_tol_d`` x the diameter estimated from the
     query.
 
     ``cloud``: the :func:`~coordar.selection.surface.fused_reference_cloud` of ``references``
-    when the caller has it.
+    when the caller has it; ``diameter``: the query's estimated diameter (metres) when the
+    caller has it.
     """
     cloud = fused_reference_cloud(references, config) if cloud is None else cloud
     splat = max(splat_radius(r, query, config.max_splat_px) for r in references)
-    tol = config.depth_tol_d * estimate_diameter(query.depth, query.mask, query.K)
+    if diameter is None:
+        diameter = estimate_diameter(query.depth, query.mask, query.K)
+    tol = config.depth_tol_d * diameter
     return np.array([consistency_score(cloud, h.T_cam_obj, query, splat, tol,
                                        config.occlusion_tol_m)
                      for h in hypotheses])

@@ -67,7 +67,8 @@ def surface_fit(surface_tree: cKDTree, T_cam_obj: np.ndarray, query_points_cam: 
 def fused_color_terms(hypotheses: list[Hypothesis], query: RGBDView,
                       references: list[RGBDView],
                       surface: tuple[np.ndarray, np.ndarray] | None = None,
-                      config: SelectionConfig = SelectionConfig()) -> dict[str, np.ndarray]:
+                      config: SelectionConfig = SelectionConfig(),
+                      diameter: float | None = None) -> dict[str, np.ndarray]:
     """The factors of the ``fused+color`` score of each hypothesis (the module docstring).
 
     Args:
@@ -77,6 +78,7 @@ def fused_color_terms(hypotheses: list[Hypothesis], query: RGBDView,
             as the query's are here).
         config: the tolerances (``free_space_tol_d``, ``surface_tol_d``, ``fit_tol_d`` or
             ``fit_tol_single_d``, the windows, counts and the query's ``query_points``).
+        diameter: the query's estimated diameter (metres) when the caller has it.
 
     Returns:
         ``{name: (H,) array in [0, 1]}`` for each of :data:`FUSED_COLOR_TERMS`, the colour term
@@ -85,7 +87,8 @@ def fused_color_terms(hypotheses: list[Hypothesis], query: RGBDView,
     cloud, colors = (fused_reference_surface(references, config=config) if surface is None
                      else surface)
     query_colors = shading_free_rgb(query, config)
-    diameter = estimate_diameter(query.depth, query.mask, query.K)
+    if diameter is None:
+        diameter = estimate_diameter(query.depth, query.mask, query.K)
     free_tol = config.free_space_tol_d * diameter
     surface_tol = config.surface_tol_d * diameter
     weight = texture_weight(colors, config.chroma_floor)
@@ -121,8 +124,9 @@ def fused_color_terms(hypotheses: list[Hypothesis], query: RGBDView,
 def fused_color_scores(hypotheses: list[Hypothesis], query: RGBDView,
                        references: list[RGBDView],
                        surface: tuple[np.ndarray, np.ndarray] | None = None,
-                       config: SelectionConfig = SelectionConfig()) -> np.ndarray:
+                       config: SelectionConfig = SelectionConfig(),
+                       diameter: float | None = None) -> np.ndarray:
     """(H,) the ``fused+color`` score of each hypothesis: the product of its
     :func:`fused_color_terms` (same arguments)."""
-    terms = fused_color_terms(hypotheses, query, references, surface, config)
+    terms = fused_color_terms(hypotheses, query, references, surface, config, diameter)
     return np.prod([terms[name] for name in FUSED_COLOR_TERMS], axis=0)

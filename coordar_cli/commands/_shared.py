@@ -51,13 +51,19 @@ def roll_angle(text: str) -> float:
 
 
 def add_estimator_arguments(parser: argparse.ArgumentParser) -> None:
-    """``--checkpoint``, ``--steps``, ``--virtual-views``, ``--virtual-roll-deg``,
+    """``--checkpoint``, ``--preset``, ``--steps``, ``--virtual-views``, ``--virtual-roll-deg``,
     ``--no-symmetry-flips`` and ``--flip-axes``, as every
     command that runs the estimator takes them; :func:`estimator_overrides` turns them into
     ``PoseEstimator.from_pretrained`` arguments."""
     parser.add_argument("--checkpoint", default=None,
                         help="estimator checkpoint name (default: the shipped one), e.g. "
                              "runs/estimator/model")
+    from coordar.estimator import PRESETS
+
+    parser.add_argument("--preset", choices=tuple(PRESETS), default=None,
+                        help="named estimator settings (default: default): fast (network, "
+                             "robust fit, gated ICP), default, thorough (the widest search); "
+                             "the options below override them")
     parser.add_argument("--steps", type=positive_int, default=None,
                         help="generation steps (default: the estimator's, 1)")
     parser.add_argument("--virtual-views", type=int_at_least(0), default=None,
@@ -78,8 +84,9 @@ def add_estimator_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def estimator_overrides(args: argparse.Namespace) -> dict:
-    """The ``EstimatorConfig`` overrides named on the command line (none for defaults)."""
-    names = {"steps": args.steps, "virtual_views": args.virtual_views,
+    """The ``PoseEstimator.from_pretrained`` arguments named on the command line: the preset and
+    the ``EstimatorConfig`` overrides (none for defaults)."""
+    names = {"preset": args.preset, "steps": args.steps, "virtual_views": args.virtual_views,
              "virtual_roll_deg": args.virtual_roll_deg, "symmetry_flips": args.symmetry_flips,
              "flip_axes": args.flip_axes}
     return {k: v for k, v in names.items() if v is not None}

@@ -4,9 +4,9 @@ rendered cases (the protocol: docs/architecture.md, "Evaluation").
 Example::
 
     coordar bench --objects test --pairs 100 --refs 1 --seed 0 --methods o3d,gt-roc --out runs/b
-    coordar bench --bop data/lm --split test --refs 1 --methods coordar+flips,o3d --out runs/lm
+    coordar bench --bop data/lm --split test --refs 1 --methods default,o3d --out runs/lm
     coordar bench --objects test --pairs 100 --refs 8 --seed 0 --steps 1,4,16 \\
-        --methods coordar,coordar+icp,o3d,tokenizer-oracle,gt-roc --checkpoint runs/est/model \\
+        --methods coordar,fast,o3d,tokenizer-oracle,gt-roc --checkpoint runs/est/model \\
         --ablation coordar-rgb=runs/est_rgb/model --out runs/bench8
 
 How a case is made (everything from ``numpy.random.default_rng([seed, case_id])``, so case
@@ -47,14 +47,14 @@ import argparse
 from coordar_cli.commands._shared import fraction, load_library, on_off, positive_int
 import sys
 
-METHODS = ("coordar", "coordar+icp", "coordar+views", "coordar+flips", "o3d", "tokenizer-oracle",
-           "gt-roc")
-#: ``coordar`` and ``coordar+icp`` are the network alone (no virtual views, no symmetry flips);
-#: ``coordar+views`` adds virtual views of the single reference (coordar.views.virtual: by
-#: default four turned by 75 degrees and two rolled by +/-90), its hypotheses chosen by the
-#: default selector; ``coordar+flips`` is the estimator's default
-#: single-reference pipeline: coordar+views plus the symmetry flips of every hypothesis
-#: (coordar.pose.flips)
+#: the estimator's presets (coordar.estimator.PRESETS), each exactly what
+#: ``PoseEstimator.from_pretrained(preset=NAME)`` does: ``default`` is ``estimate()`` with no
+#: arguments, whatever it is
+PRESET_METHODS = ("fast", "default", "thorough")
+METHODS = ("coordar", *PRESET_METHODS, "o3d", "tokenizer-oracle", "gt-roc")
+#: ``coordar`` is the network alone: its ROC map, RANSAC, nothing else (every K-reference
+#: selector); the presets run their own selector (and the ground-truth ``oracle`` over the same
+#: hypotheses, with K references)
 DEFAULT_METHODS = ",".join(METHODS)
 
 
@@ -323,7 +323,7 @@ def build_methods(args: argparse.Namespace):
 
     from coordar.bench.runner import O3D_SELECTORS, MethodRunner
     from coordar.errors import InputError
-    from coordar.estimator import FLIP_SELECTORS, EstimatorConfig, PoseEstimator
+    from coordar.estimator import EstimatorConfig, PoseEstimator, preset_config
 
     unknown = [m for m in args.methods if m not in METHODS]
     if unknown:
@@ -337,28 +337,21 @@ def build_methods(args: argparse.Namespace):
     # ceilings and ablations are solved by RANSAC alone, like the plain ``coordar`` rows
     base_cfg = EstimatorConfig(seed=args.seed, refine_icp=False, virtual_views=0,
                                symmetry_flips=False)
-    needs_net = any(m in args.methods for m in ("coordar", "coordar+icp", "coordar+views",
-                                                 "coordar+flips", "tokenizer-oracle"))
+    needs_net = any(m in args.methods for m in ("coordar", *PRESET_METHODS, "tokenizer-oracle"))
     main = (PoseEstimator.from_pretrained(args.checkpoint, device=args.device, seed=args.seed)
             if needs_net else None)
     runners = []
     for m in args.methods:
-        if m in ("coordar", "coordar+icp"):
+        if m == "coordar":
             for s in args.steps:
-                est = main.with_config(steps=s, refine_icp=(m == "coordar+icp"), virtual_views=0,
-                                       symmetry_flips=False)
-                runners.append(MethodRunner(m, est, steps=s))
-        elif m == "coordar+views":  # virtual views are for a single reference
+                runners.append(MethodRunner(m, PoseEstimator(main.net, replace(base_cfg, steps=s)),
+                                            steps=s))
+        elif m in PRESET_METHODS:
             for s in args.steps:
-                est = main.with_config(steps=s, refine_icp=True, symmetry_flips=False)
-                runners.append(MethodRunner(m, est, steps=s, single_only=True,
-                                            single_selector=est.config.selector))
-        elif m == "coordar+flips":  # flips need a selector that sees texture (FLIP_SELECTORS)
-            for s in args.steps:
-                est = main.with_config(steps=s, refine_icp=True, symmetry_flips=True)
-                runners.append(MethodRunner(m, est, steps=s,
-                                            selectors=(*FLIP_SELECTORS, "oracle"),
-                                            cheap_selector="fused+color"))
+                est = PoseEstimator(main.net, preset_config(m, seed=args.seed, steps=s))
+                selector = est.config.selector
+                runners.append(MethodRunner(m, est, steps=s, selectors=(selector, "oracle"),
+                                            cheap_selector=selector, single_selector=selector))
         elif m == "o3d":
             from coordar.baselines.o3d_registration import (
                 O3DRegistration, O3DRegistrationConfig,
@@ -411,14 +404,14 @@ def run(args: argparse.Namespace) -> int:
     import json
     import os
     import time
-    from dataclasses import asdict
+    from dataclasses import asdict, replace
 
     from tqdm import tqdm
 
     from coordar.bench.report import latest_records, write_report
     from coordar.bench.runner import CaseEvaluator, run_cases
     from coordar.errors import CoordARError
-    from coordar.estimator import EstimatorConfig
+    from coordar.estimator import PRESETS
     from sim_scenes.objects import library, uses_training_objects
 
     t_start = time.perf_counter()
@@ -454,10 +447,10 @@ def run(args: argparse.Namespace) -> int:
     common = {"methods": args.methods, "steps": args.steps,
               "checkpoint": None if args.checkpoint is None else os.path.abspath(args.checkpoint),
               "ablations": {n: os.path.abspath(p) for n, p in args.ablation},
-              # the settings the CoordAR methods start from (each turns off what it does not
-              # use), so that runs of different estimator defaults can be told apart and are
-              # not resumed
-              "estimator": asdict(EstimatorConfig(seed=args.seed)),
+              # the presets' settings, so that runs of different estimator defaults can be
+              # told apart and are not resumed
+              "estimator": {name: asdict(replace(cfg, seed=args.seed))
+                            for name, cfg in PRESETS.items()},
               "rotation_bins_deg": ["0-30", "30-60", "60-90", "90-180"],
               "rotation_of": "the single reference (case.single_ref_index)",
               "metrics": "ADD/ADD-S recall at 0.1 d, AUC 0-10 cm (exact), BOP19 AR "

@@ -29,10 +29,12 @@ def test_results_json_is_well_formed_with_every_key(clean_run):
     out, _ = clean_run
     data = json.loads((out / "results.json").read_text())
     assert data["config"]["pairs"] == 2 and data["config"]["refs"] == 2
-    # the estimator's defaults are recorded, with the run's seed
-    estimator = data["config"]["estimator"]
-    assert estimator["seed"] == 3 and estimator["flip_axes"] == "cube"
-    assert estimator["selector"] == "fused+color" and estimator["ransac"]["iterations"] == 256
+    # the estimator's presets are recorded, with the run's seed
+    presets = data["config"]["estimator"]
+    assert presets["default"]["seed"] == 3 and presets["thorough"]["flip_axes"] == "cube"
+    assert presets["fast"]["virtual_views"] == 0 and not presets["fast"]["symmetry_flips"]
+    assert (presets["default"]["selector"] == "fused+color"
+            and presets["default"]["ransac"]["iterations"] == 256)
     rows = data["rows"]
     got = {(r["method"], r["refs"], r["selector"]) for r in rows}
     selectors = ("miou", "fused", "fused+color", "confidence", "miou+confidence", "oracle")
@@ -137,27 +139,28 @@ def test_coordar_methods_with_a_tiny_untrained_checkpoint(tmp_path):
     CoordARNet(CoordARConfig.tiny()).save(ckpt)
     out = tmp_path / "b"
     argv = ["bench", "--objects", "test", "--pairs", "1", "--refs", "2", "--seed", "5",
-            "--methods", "coordar,coordar+icp,coordar+views,coordar+flips,tokenizer-oracle",
+            "--methods", "coordar,fast,default,thorough,tokenizer-oracle",
             "--steps", "1,2",
             "--checkpoint", str(ckpt), "--ablation", f"coordar-rgb={ckpt}", "--out", str(out),
             "--gallery", "0"]
     assert main(argv) == 0
-    rows = json.loads((out / "results.json").read_text())["rows"]
+    results = json.loads((out / "results.json").read_text())
+    rows = results["rows"]
     keys = {(r["method"], r["steps"], r["refs"], r["selector"]) for r in rows}
-    for m in ("coordar", "coordar+icp", "coordar-rgb"):
+    for m in ("coordar", "coordar-rgb"):
         for s in (1, 2):
             assert (m, s, 1, "single") in keys and (m, s, 2, "oracle") in keys
     assert ("tokenizer-oracle", None, 1, "single") in keys
-    # coordar+views: the single-reference row only (its virtual views are for one reference)
-    assert {k for k in keys if k[0] == "coordar+views"} == {("coordar+views", s, 1, "single")
-                                                           for s in (1, 2)}
-    # coordar+flips: single and the selectors that tell a pose from its flip
-    assert {k for k in keys if k[0] == "coordar+flips"} == {
-        ("coordar+flips", s, k, sel) for s in (1, 2)
-        for k, sel in ((1, "single"), (2, "fused+color"), (2, "oracle"))}
-    # 3 methods x 2 step counts x (single + 6 selectors) + tokenizer-oracle (single + 6)
-    # + coordar+views x 2 step counts + coordar+flips x 2 step counts x 3
-    assert len(rows) == 3 * 2 * 7 + 7 + 2 + 2 * 3
+    # each preset: single, its own selector and the oracle over the same hypotheses
+    for m in ("fast", "default", "thorough"):
+        assert {k for k in keys if k[0] == m} == {
+            (m, s, k, sel) for s in (1, 2)
+            for k, sel in ((1, "single"), (2, "fused+color"), (2, "oracle"))}
+    # 2 methods x 2 step counts x (single + 6 selectors) + tokenizer-oracle (single + 6)
+    # + 3 presets x 2 step counts x 3
+    assert len(rows) == 2 * 2 * 7 + 7 + 3 * 2 * 3
+    # the run config names every preset's settings, so another default is not resumed
+    assert set(results["config"]["estimator"]) == {"fast", "default", "thorough"}
     for r in rows:
         assert ROW_KEYS <= set(r) and r["n"] == 1  # an untrained net may miss: never a crash
 

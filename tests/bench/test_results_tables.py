@@ -33,11 +33,11 @@ def tiny():
     return {"config": {"objects": "test", "pairs": 4, "refs": 2, "seed": 0,
                        "command": "coordar bench --objects test --pairs 4 --refs 2"},
             "rows": [_row("coordar", 1, "single", 25.0, 30.25, 80.4),
-                     _row("coordar+flips", 1, "single", 75.0, 71.5, 2100.0),
+                     _row("default", 1, "single", 75.0, 71.5, 2100.0),
                      _row("o3d", 1, "single", 50.0, 55.0, 90.0),
                      _row("coordar", 2, "miou", 50.0, 44.0, 160.0),
                      _row("coordar", 2, "oracle", 100.0, 99.0, 160.0),
-                     _row("coordar+flips", 2, "fused+color", 100.0, 97.5, 3000.0),
+                     _row("default", 2, "fused+color", 100.0, 97.5, 3000.0),
                      _row("o3d", 2, "fitness", 75.0, 80.0, 180.0),
                      _row("gt-roc", 1, "single", 100.0, 100.0, 40.0)]}
 
@@ -60,8 +60,8 @@ def test_roles_inferred_or_given(tiny):
     roles = [row_role(r) for r in tiny["rows"]]
     assert roles == ["network", "default", "o3d", "network", None, "default", "o3d", None]
     # a given role wins, and the last row of a role is the one shown
-    tiny["rows"].append(_row("coordar+icp", 1, "single", 60.0, 61.0, 120.0, role="network"))
-    assert summary_rows(tiny)[1]["method"] == "coordar+icp"
+    tiny["rows"].append(_row("fast", 1, "single", 60.0, 61.0, 120.0, role="network"))
+    assert summary_rows(tiny)[1]["method"] == "fast"
 
 
 def test_missing_figures_render_as_dashes(tiny):

@@ -146,12 +146,14 @@ def test_nearest_point_grid_finds_a_point_within_half_a_cell_diagonal():
     grid = NearestPointGrid(cloud, cell_m=0.004, margin_m=0.01)
     query = rng.uniform(cloud.min(axis=0) - 0.009, cloud.max(axis=0) + 0.009, (5000, 3))
     index, inside = grid.lookup(query)
-    assert inside.all()
     true_distance = cKDTree(cloud).query(query)[0]
-    found = np.linalg.norm(query - cloud[index], axis=1)
+    # every point within the margin of the cloud finds one; those that find none are far
+    assert inside[true_distance < 0.01].all() and (true_distance[~inside] > 0.01).all()
+    assert 0.3 < inside.mean() < 1.0  # both kinds are really there
+    found = np.linalg.norm(query - cloud[index], axis=1)[inside]
     # the point nearest the cell centre is at most a cell diagonal further than the nearest
-    assert np.all(found <= true_distance + np.sqrt(3) * 0.004 + 1e-12)
-    assert np.mean(found - true_distance) < 0.1 * 0.004  # and on average far closer
+    assert np.all(found <= true_distance[inside] + np.sqrt(3) * 0.004 + 1e-12)
+    assert np.mean(found - true_distance[inside]) < 0.1 * 0.004  # and on average far closer
     _, inside = grid.lookup(np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 0.0]]))
     assert inside.tolist() == [False, True]
     # a stray point a metre away coarsens the cells instead of filling the memory
@@ -159,9 +161,9 @@ def test_nearest_point_grid_finds_a_point_within_half_a_cell_diagonal():
                              max_cells=100_000)
     assert np.prod(stray.shape) <= 100_000 and stray.cell_m > 0.004
     index, inside = stray.lookup(query)
-    assert inside.all()
-    found = np.linalg.norm(query - stray.points[index], axis=1)
-    assert np.all(found <= true_distance + np.sqrt(3) * stray.cell_m + 1e-12)
+    assert inside[true_distance < 0.01].all()
+    found = np.linalg.norm(query - stray.points[index], axis=1)[inside]
+    assert np.all(found <= true_distance[inside] + np.sqrt(3) * stray.cell_m + 1e-12)
 
 
 def test_batched_icp_recovers_many_offsets_like_open3d():

@@ -1,0 +1,99 @@
+"""Named estimator settings and the staged search, with a ground-truth ROC network."""
+
+import numpy as np
+import pytest
+
+from coordar.bench.oracles import GroundTruthRocNet
+from coordar.errors import InputError
+from coordar.estimator import PRESETS, EstimatorConfig, PoseEstimator, preset_config
+from coordar.geometry.transforms import axis_angle_to_matrix, rotation_angle
+from tests.synthetic import asymmetric_object, camera_pose_on_sphere, render_view
+
+
+@pytest.fixture(scope="module")
+def views():
+    mesh = asymmetric_object()
+    refs = [render_view(mesh, camera_pose_on_sphere(az, 35)) for az in (0, 120, 240)]
+    T_gt = camera_pose_on_sphere(30, 45, 0.45)
+    return refs, render_view(mesh, T_gt), T_gt
+
+
+def test_the_default_preset_is_what_estimate_does_with_no_arguments():
+    assert set(PRESETS) == {"fast", "default", "thorough"}
+    assert PRESETS["default"] == EstimatorConfig()
+    fast = PRESETS["fast"]
+    assert fast.virtual_views == 0 and not fast.symmetry_flips and fast.refine_icp
+    thorough = PRESETS["thorough"]
+    assert thorough.symmetry_flips and thorough.flip_top == 0 and thorough.flip_axes == "cube"
+    assert preset_config("fast", steps=4) == EstimatorConfig(virtual_views=0,
+                                                              symmetry_flips=False, steps=4)
+    with pytest.raises(InputError, match="preset"):
+        preset_config("quick")
+    with pytest.raises(InputError, match="flip_top"):
+        EstimatorConfig(flip_top=-1)
+
+
+def test_from_pretrained_takes_a_preset():
+    est = PoseEstimator.from_pretrained(preset="fast", steps=2)
+    assert est.config == preset_config("fast", steps=2)
+    assert PoseEstimator.from_pretrained().config == EstimatorConfig()
+    with pytest.raises(InputError, match="preset"):
+        PoseEstimator.from_pretrained(preset="quick")
+
+
+def _net(refs, T_gt):
+    net = GroundTruthRocNet(resolution=64)
+    net.set_ground_truth(T_gt, [r.T_cam_obj for r in refs])
+    return net
+
+
+def test_staged_search_turns_only_the_best_hypotheses(views):
+    refs, query, T_gt = views
+    net = _net(refs, T_gt)
+    cfg = dict(refine_icp=False, flip_axes="principal")
+    every = PoseEstimator(net, EstimatorConfig(**cfg, flip_top=0)).estimate(query, refs)
+    staged = PoseEstimator(net, EstimatorConfig(**cfg, flip_top=1)).estimate(query, refs)
+    # three exact hypotheses, one distinct answer: both turn it about the 3 principal axes
+    assert len(every.hypotheses) == len(staged.hypotheses) == 3 + 3
+    for est in (every, staged):
+        assert np.rad2deg(rotation_angle(est.T_cam_obj, T_gt)) < 0.5
+        assert all(np.isfinite(h.score) for h in est.hypotheses)
+    # the same hypotheses, scored in two stages or at once, get the same scores
+    assert np.allclose([h.score for h in every.hypotheses], [h.score for h in staged.hypotheses])
+
+
+def test_staged_search_turns_the_best_scored_hypothesis_first(views):
+    refs, query, T_gt = views
+    net = _net(refs, T_gt)
+    est = PoseEstimator(net, EstimatorConfig(refine_icp=False, flip_axes="principal",
+                                             flip_top=1))
+    preds = est.predict(query, refs)
+    # references 0 and 1 predict maps turned 40 and 70 degrees off: three distinct answers,
+    # of which only the third (exact) one should be turned
+    for pred, deg in zip(preds[:2], (40.0, 70.0)):
+        R = axis_angle_to_matrix(np.array([0.2, 1.0, 0.1]), np.deg2rad(deg))
+        pred.roc = (pred.roc - 0.5) @ R.T + 0.5
+    est.predict = lambda query, refs: preds
+    out = est.estimate(query, refs)
+    flipped = [h for h in out.hypotheses if h.flip]
+    assert len(out.hypotheses) == 3 + 3 and len(flipped) == 3
+    assert {h.reference_index for h in flipped} == {2}
+    assert out.reference_index == 2 and np.rad2deg(rotation_angle(out.T_cam_obj, T_gt)) < 0.5
+
+
+def test_batched_gated_icp_corrects_a_rotated_roc_map(views):
+    refs, query, T_gt = views
+    net = _net(refs, T_gt)
+    est = PoseEstimator(net, EstimatorConfig(batched_icp=True, symmetry_flips=False))
+    preds = est.predict(query, refs)
+    R = axis_angle_to_matrix(np.array([0.3, 1.0, 0.2]), np.deg2rad(6.0))
+    for pred in preds:
+        pred.roc = (pred.roc - 0.5) @ R.T + 0.5
+    est.predict = lambda query, refs: preds
+    raw = est.with_config(refine_icp=False)
+    raw.predict = est.predict
+    raw_err = np.rad2deg(rotation_angle(raw.estimate(query, refs).T_cam_obj, T_gt))
+    out = est.estimate(query, refs)
+    err = np.rad2deg(rotation_angle(out.T_cam_obj, T_gt))
+    assert raw_err > 4.0 and err < 0.5, (raw_err, err)
+    assert np.linalg.norm(out.T_cam_obj[:3, 3] - T_gt[:3, 3]) < 2e-3
