@@ -335,6 +335,42 @@ def plot_rotation_bins(rows: list[dict], path: str | os.PathLike) -> None:
     plt.close(fig)
 
 
+def pareto_rows(rows: list[dict]) -> list[dict]:
+    """The rows of the speed-accuracy plot: every single-reference row and every K-reference
+    ``fused+color`` row (the presets' selector, which Open3D's hypotheses also get), each with
+    its ADD(-S) and time per query; the oracle and ceiling rows are not runnable answers."""
+    return [r for r in rows
+            if (r["selector"] == "single" or r["selector"] == "fused+color")
+            and r["method"] not in ("gt-roc", "tokenizer-oracle")
+            and r.get("add_s_01d") is not None and r.get("ms_per_query")]
+
+
+def plot_speed_accuracy(rows: list[dict], path: str | os.PathLike) -> None:
+    """ADD(-S) at 0.1 d against ms per query (log scale), one point per method and step count,
+    a panel per reference count: what each preset buys for its time, beside Open3D."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    shown = pareto_rows(rows)
+    counts = sorted({r["refs"] for r in shown}) or [1]
+    fig, axes = plt.subplots(1, len(counts), figsize=(5.5 * len(counts), 4.6), squeeze=False)
+    for ax, k in zip(axes[0], counts):
+        for i, row in enumerate(r for r in shown if r["refs"] == k):
+            ax.scatter(row["ms_per_query"], row["add_s_01d"], color=_color(i), zorder=3)
+            ax.annotate(_label(row), (row["ms_per_query"], row["add_s_01d"]), fontsize=7,
+                        xytext=(4, 4), textcoords="offset points")
+        ax.set_xscale("log")
+        ax.set_xlabel("ms per query")
+        ax.set_title(f"{k} reference{'s' if k > 1 else ''}")
+        ax.set_ylim(0, 100)
+        ax.grid(alpha=0.3, which="both")
+    axes[0][0].set_ylabel("ADD(-S) at 0.1 d (%)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
 def worst_records(records: list[dict], row: dict, count: int) -> list[dict]:
     """The ``count`` records of a row with the largest ADD / diameter (misses first)."""
     recs = [r for r in latest_records(records)
@@ -451,6 +487,7 @@ def write_report(out_dir: str | os.PathLike, config: dict, records: list[dict],
     if rows:
         plot_recall_curves(records, rows, os.path.join(out_dir, "recall_vs_threshold.png"))
         plot_rotation_bins(rows, os.path.join(out_dir, "accuracy_by_rotation.png"))
+        plot_speed_accuracy(rows, os.path.join(out_dir, "speed_accuracy.png"))
         if load_case is not None and gallery > 0:
             plot_worst_cases(records, rows, load_case, os.path.join(out_dir, "worst_cases.png"),
                              per_row=gallery)

@@ -37,7 +37,8 @@ one BOP19 results CSV per results row, named ``METHOD_DATASET-SPLIT.csv`` for th
 Rendered cases are cached as ``.npz`` under ``OUT/cases/<hash of the case options>/``; per-case
 results are appended to ``OUT/cases.jsonl`` as they come (``--resume`` continues from it).
 Outputs: ``OUT/results.json``, ``OUT/results.md``, ``OUT/recall_vs_threshold.png``,
-``OUT/accuracy_by_rotation.png``, ``OUT/worst_cases.png``.
+``OUT/accuracy_by_rotation.png``, ``OUT/speed_accuracy.png`` (ADD(-S) against ms per query, a
+point per method: the presets beside Open3D), ``OUT/worst_cases.png``.
 """
 
 from __future__ import annotations

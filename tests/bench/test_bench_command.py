@@ -50,7 +50,7 @@ def test_results_json_is_well_formed_with_every_key(clean_run):
         for b in r["by_rotation_bin"].values():
             assert {"n", "add_01d", "adds_01d"} <= set(b)
     for name in ("results.md", "recall_vs_threshold.png", "accuracy_by_rotation.png",
-                 "worst_cases.png"):
+                 "speed_accuracy.png", "worst_cases.png"):
         assert (out / name).stat().st_size > 0
     assert "| gt-roc |" in (out / "results.md").read_text()
 

@@ -159,3 +159,23 @@ def test_confidence_rows_and_their_table():
     assert "| m | 1 | single | 66.7 | 0.875 | 1.000 |" in markdown({"pairs": 6}, aggregate(recs),
                                                                   recs)
     assert "Confidence" not in markdown({"pairs": 6}, aggregate(recs))
+
+
+def test_speed_accuracy_rows_are_the_runnable_answers(tmp_path):
+    from coordar.bench.report import pareto_rows, plot_speed_accuracy
+
+    recs = []
+    for method, ms in (("fast", 50.0), ("default", 400.0), ("o3d", 90.0), ("gt-roc", 40.0)):
+        recs.append(record(0, 0.001, method=method, ms=ms))
+        recs.append(record(1, 0.5, method=method, ms=3 * ms))
+        for sel in ("fused+color", "oracle"):
+            recs.append(record(0, 0.001, method=method, refs=8, selector=sel, ms=2 * ms))
+    rows = aggregate(recs)
+    shown = {(r["method"], r["refs"], r["selector"]) for r in pareto_rows(rows)}
+    # no oracle selection and no ground-truth ceiling: neither is an answer a user can get
+    assert shown == {(m, k, s) for m in ("fast", "default", "o3d")
+                     for k, s in ((1, "single"), (8, "fused+color"))}
+    fast = next(r for r in pareto_rows(rows) if r["method"] == "fast" and r["refs"] == 1)
+    assert fast["add_s_01d"] == 50.0 and fast["ms_per_query"] == pytest.approx(100.0)
+    plot_speed_accuracy(rows, tmp_path / "p.png")
+    assert (tmp_path / "p.png").stat().st_size > 1000
