@@ -12,7 +12,8 @@ here loads a simulator (PyBullet, ``sim_scenes``) or the robot package (``graspk
 
 Where things are (the pipeline in order; docs/architecture.md tells it in full)::
 
-    types, errors, validation   RGBDView, PoseEstimate, Hypothesis; the errors; input checks
+    types, errors, validation   RGBDView, PoseEstimate, Hypothesis, LookAgainPolicy; the errors;
+                   input checks
     estimator      PoseEstimator, EstimatorConfig: the pipeline, step by step
     views/         zoom-in crops (crops), virtual reference views (virtual)
     nn/            the network: ROC tokenizer (tokenizer), encoders, fusion, masked-AR decoder
@@ -32,10 +33,10 @@ and the robot; they live apart, in the ``coordar_cli`` package.
 """
 
 from coordar.errors import CoordARError, InputError
-from coordar.types import Hypothesis, PoseEstimate, RGBDView
+from coordar.types import Hypothesis, LookAgainPolicy, PoseEstimate, RGBDView
 
-__all__ = ["CoordARError", "EstimatorConfig", "Hypothesis", "InputError", "PoseEstimate",
-           "PoseEstimator", "RGBDView"]
+__all__ = ["CoordARError", "EstimatorConfig", "Hypothesis", "InputError", "LookAgainPolicy",
+           "PoseEstimate", "PoseEstimator", "RGBDView"]
 __version__ = "0.1.0"
 
 _LAZY = {"PoseEstimator": "coordar.estimator", "EstimatorConfig": "coordar.estimator"}

@@ -142,3 +142,81 @@ class PoseEstimate:
     timing_ms: dict[str, float] = field(default_factory=dict)
     hypotheses: list[Hypothesis] = field(default_factory=list)
     skipped: dict[int, str] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class LookAgainPolicy:
+    """When an estimate is sure enough to act on (grasp), and when to look again instead.
+
+    An estimate is accepted when its ``confidence``, its ``margin`` and their product reach
+    every threshold here; a refused one asks for another view (another camera pose, more
+    references). Among several accepted looks, the one with the highest :meth:`score` is best.
+
+    The defaults are calibrated on development sets (training objects, never the test split).
+
+    Re-derive them after a change to the estimator: run ``coordar bench --dev`` on the
+    development sets and ``scripts/calibrate_confidence.py`` on its output folders (it prints
+    the threshold of each score that keeps the stated precision, and this policy's own
+    precision and coverage on the same records).
+
+    Attributes:
+        min_confidence: lowest ``PoseEstimate.confidence`` accepted, in [0, 1].
+        min_margin: lowest ``PoseEstimate.margin`` accepted, in [0, 1].
+        min_product: lowest ``confidence * margin`` accepted, in [0, 1].
+    """
+
+    min_confidence: float = 0.0
+    min_margin: float = 0.0
+    min_product: float = 0.3
+
+    def __post_init__(self) -> None:
+        for name in ("min_confidence", "min_margin", "min_product"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and 0.0 <= value <= 1.0):
+                raise InputError(f"{name}: expected a value in [0, 1], got {value!r}")
+
+    @staticmethod
+    def accept_all() -> "LookAgainPolicy":
+        """The policy that accepts every estimate (no thresholds): acting on what comes."""
+        return LookAgainPolicy(min_confidence=0.0, min_margin=0.0, min_product=0.0)
+
+    @staticmethod
+    def score(estimate: PoseEstimate) -> float:
+        """``confidence * margin`` of ``estimate`` (NaN scores count as 0): the ranking of
+        accepted looks."""
+        c, m = float(estimate.confidence), float(estimate.margin)
+        return 0.0 if not (np.isfinite(c) and np.isfinite(m)) else max(c, 0.0) * max(m, 0.0)
+
+    def accepts_scores(self, confidence: float, margin: float) -> bool:
+        """True when a ``confidence`` and a ``margin`` (floats in [0, 1]) pass every threshold;
+        NaN never passes."""
+        c, m = float(confidence), float(margin)
+        return bool(c >= self.min_confidence and m >= self.min_margin
+                    and c * m >= self.min_product)
+
+    def accepts(self, estimate: PoseEstimate) -> bool:
+        """True when ``estimate`` is sure enough to act on."""
+        return self.accepts_scores(estimate.confidence, estimate.margin)
+
+    def why_not(self, estimate: PoseEstimate) -> str | None:
+        """None when ``estimate`` is accepted, else which threshold it misses, in words."""
+        c, m = float(estimate.confidence), float(estimate.margin)
+        misses = []
+        if not c >= self.min_confidence:
+            misses.append(f"confidence {c:.3f} < {self.min_confidence:g}")
+        if not m >= self.min_margin:
+            misses.append(f"margin {m:.3f} < {self.min_margin:g}")
+        if not c * m >= self.min_product:
+            misses.append(f"confidence x margin {c * m:.3f} < {self.min_product:g}")
+        return "; ".join(misses) or None
+
+    def describe(self) -> str:
+        """The rule in words, e.g. ``confidence x margin >= 0.3``."""
+        parts = [f"{name} >= {value:g}" for name, value in (
+            ("confidence", self.min_confidence), ("margin", self.min_margin),
+            ("confidence x margin", self.min_product)) if value > 0]
+        return " and ".join(parts) or "accept all"
+
+    def as_dict(self) -> dict:
+        return {"min_confidence": self.min_confidence, "min_margin": self.min_margin,
+                "min_product": self.min_product}

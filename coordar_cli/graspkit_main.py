@@ -9,13 +9,16 @@ Usage::
     graspkit onboard --objects test --object random_urdfs/130 --views 8 --out out/refs
 
 ``trials`` writes ``DIR/results.json`` (``{"config": {...}, "rows": [...]}``, one row per pose
-source with ``pose_source, task, trials, success_rate, pick_rate, place_rate, failure_reasons,
-mean_rot_err_deg, mean_trans_err_mm, mean_final_pos_err_cm, median_final_pos_err_cm,
+source with ``pose_source, task, trials, success_rate, gave_up_rate, failure_rate, mean_looks,
+pick_rate, place_rate, failure_reasons, gave_up_reasons, mean_rot_err_deg, mean_trans_err_mm, mean_final_pos_err_cm, median_final_pos_err_cm,
 mean_final_rot_err_deg, median_final_rot_err_deg, s_per_trial``; the final-pose errors are
 those of the ``reorient`` task, None for ``pick``), ``DIR/trials.json`` (every trial),
 ``DIR/summary.md`` and ``DIR/snapshots/*.png`` (the camera view with the target mask, and the
 scene after the place). ``--references onboard`` takes each object's references with the
 arm's wrist camera (:mod:`graspkit.onboard`) instead of the registration station.
+``--look-again on`` (the default) refuses estimates the pipeline's look-again policy does not
+accept and moves the camera to look again (up to ``--max-looks``), then grasps or gives up;
+``off`` acts on the first estimate whatever its scores.
 ``sensitivity``: see :mod:`graspkit.sensitivity`. ``onboard`` records an object's reference
 set with the wrist camera and writes it to ``DIR`` (``view_000.npz ...``, ``onboarding.json``).
 """
@@ -31,7 +34,9 @@ from dataclasses import asdict, replace
 
 import numpy as np
 
+from coordar_cli.commands._shared import on_off
 from graspkit.onboard import OnboardConfig
+from graspkit.pipeline import PipelineConfig
 from graspkit.pose_sources import PoseSourceUnavailable, make_pose_source, pose_source_names
 from graspkit.sensitivity import SensitivityConfig
 from graspkit.tasks import PICK, REORIENT, TASKS, ReorientConfig
@@ -120,6 +125,12 @@ def build_parser() -> argparse.ArgumentParser:
                    help="station: references from the registration station (knows the "
                         "object's pose); onboard: from the arm's wrist camera, frames from its "
                         "kinematics, in a scene of the object's own before its trials")
+    t.add_argument("--look-again", type=on_off, default=True, metavar="on|off",
+                   help="on: below the calibrated confidence x margin the robot does not grasp "
+                        "but moves the camera and estimates again, then grasps or gives up; "
+                        "off: it acts on the first estimate (default on)")
+    t.add_argument("--max-looks", type=_positive_int, default=PipelineConfig().max_looks,
+                   help="viewpoints tried with --look-again on, the first included")
     o = sub.add_parser("onboard", help="record an object's reference views with the arm's "
                                        "wrist camera (frames from forward kinematics)")
     o.add_argument("--objects", default="test",
@@ -168,9 +179,9 @@ def summary_markdown(results: dict) -> str:
     cfg = results["config"]
     task = cfg.get("task", PICK)
     reorient = task == REORIENT
-    header = ("| pose source | trials | success % | pick % | place % (of picked) | rot err (deg) "
-              "| trans err (mm) |")
-    rule = "|---|---|---|---|---|---|---|"
+    header = ("| pose source | trials | success % | gave up % | failed % | looks | pick % "
+              "| place % (of picked) | rot err (deg) | trans err (mm) |")
+    rule = "|---|---|---|---|---|---|---|---|---|---|"
     if reorient:
         header += " final pos err (cm) mean / median | final rot err (deg) mean / median |"
         rule += "---|---|"
@@ -178,12 +189,14 @@ def summary_markdown(results: dict) -> str:
         f"# graspkit trials: {task}", "",
         f"Objects `{cfg['objects']}`, {cfg['trials']} trials per pose source, {cfg['refs']} "
         f"reference views, seed {cfg['seed']}, depth noise "
-        f"{'off' if cfg['no_depth_noise'] else 'on'}; {cfg['wall_s']:.0f} s in all.", "",
+        f"{'off' if cfg['no_depth_noise'] else 'on'}, look again "
+        f"{_look_again_words(cfg)}; {cfg['wall_s']:.0f} s in all.", "",
         header + " s / trial |", rule + "---|",
     ]
     for row in results["rows"]:
         line = (f"| {row['pose_source']} | {row['trials']} | {_fmt(row['success_rate'])} | "
-                f"{_fmt(row['pick_rate'])} | {_fmt(row['place_rate'])} | "
+                f"{_fmt(row.get('gave_up_rate'))} | {_fmt(row.get('failure_rate'))} | "
+                f"{_fmt(row.get('mean_looks'), 2)} | {_fmt(row['pick_rate'])} | {_fmt(row['place_rate'])} | "
                 f"{_fmt(row['mean_rot_err_deg'], 2)} | {_fmt(row['mean_trans_err_mm'], 1)} |")
         if reorient:
             line += (f" {_fmt(row.get('mean_final_pos_err_cm'), 2)} / "
@@ -194,7 +207,11 @@ def summary_markdown(results: dict) -> str:
     lines += ["", "## Failure reasons", ""]
     for row in results["rows"]:
         reasons = ", ".join(f"{k}: {v}" for k, v in row["failure_reasons"].items()) or "none"
-        lines.append(f"- **{row['pose_source']}**: {reasons}")
+        gave_up = ", ".join(f"{k}: {v}" for k, v in (row.get("gave_up_reasons") or {}).items())
+        lines.append(f"- **{row['pose_source']}**: {reasons}"
+                     + (f"; gave up ({gave_up})" if gave_up else ""))
+    lines += ["", "Gave up: the robot refused to grasp (no estimate it trusted after its looks), "
+              "apart from the failed grasps; looks: viewpoints per trial, mean."]
     lift = ("Success: lifted at least 10 cm and held 1 s with both fingers in contact, then ")
     if reorient:
         tol = cfg.get("reorient", {})
@@ -211,6 +228,12 @@ def summary_markdown(results: dict) -> str:
             "", lift + "released within 3 cm (horizontally) of the target spot. Pose errors "
             "are means over the trials where the source produced a pose.", ""]
     return "\n".join(lines)
+
+
+def _look_again_words(cfg: dict) -> str:
+    if not cfg.get("look_again", False):
+        return "off"
+    return f"on (up to {cfg.get('max_looks', '?')} looks, accept {cfg.get('look_again_policy', '?')})"
 
 
 def run_trials_command(args: argparse.Namespace) -> int:
@@ -234,14 +257,15 @@ def run_trials_command(args: argparse.Namespace) -> int:
     config = TrialConfig(refs=args.refs, distractors=tuple(args.distractors),
                          depth_noise=not args.no_depth_noise, snapshots=max(0, args.snapshots),
                          task=args.task, reorient=_reorient_config(args),
-                         references=args.references)
+                         references=args.references, look_again=args.look_again,
+                         pipeline=PipelineConfig(max_looks=args.max_looks))
     os.makedirs(os.path.join(args.out, "snapshots"), exist_ok=True)
     t0 = time.perf_counter()
 
     def progress(rec) -> None:
-        status = "ok" if rec.success else rec.failure
+        status = "ok" if rec.success else ("gave up: " if rec.gave_up else "") + str(rec.failure)
         print(f"[{rec.pose_source}] trial {rec.trial} {rec.object_name}: {status} "
-              f"({rec.wall_s:.1f} s)", flush=True)
+              f"({rec.looks} look{'s' if rec.looks != 1 else ''}, {rec.wall_s:.1f} s)", flush=True)
 
     rows, records = run_trials(lib.objects, args.trials, args.pose_source, seed=args.seed,
                                config=config, distractor_pool=pool, estimators=estimators,
@@ -253,6 +277,8 @@ def run_trials_command(args: argparse.Namespace) -> int:
         "refs": args.refs, "references": args.references, "seed": args.seed,
         "distractors": list(args.distractors),
         "no_depth_noise": args.no_depth_noise, "objects_skipped": lib.skipped,
+        "look_again": args.look_again, "max_looks": args.max_looks,
+        "look_again_policy": config.pipeline.look_again.describe(),
         "wall_s": wall, "trial_config": _jsonable(asdict(config)),
     }
     results = {"config": run_config, "rows": rows}
@@ -275,9 +301,11 @@ def run_trials_command(args: argparse.Namespace) -> int:
         if row["median_final_rot_err_deg"] is not None:
             final = (f", final pose median {row['median_final_pos_err_cm']:.2f} cm "
                      f"{row['median_final_rot_err_deg']:.1f} deg")
-        print(f"{row['pose_source']} ({row['task']}): success {row['success_rate']:.1f}% "
-              f"(pick {row['pick_rate']:.1f}%, place {row['place_rate']:.1f}% of picked)"
-              f"{final}, {row['s_per_trial']:.2f} s/trial, failures {row['failure_reasons']}")
+        print(f"{row['pose_source']} ({row['task']}): success {row['success_rate']:.1f}%, "
+              f"gave up {row['gave_up_rate']:.1f}%, failed {row['failure_rate']:.1f}% "
+              f"(pick {row['pick_rate']:.1f}%, place {row['place_rate']:.1f}% of picked), "
+              f"{row['mean_looks']:.2f} looks{final}, {row['s_per_trial']:.2f} s/trial, "
+              f"failures {row['failure_reasons']}, gave up {row['gave_up_reasons']}")
     return 0
 
 

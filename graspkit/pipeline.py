@@ -11,10 +11,15 @@ The result, :class:`GraspPlan`, carries the pose estimate, the chosen gripper po
 the arm configurations of the pre-grasp and the grasp, or the reason it declines:
 
 - ``no_pose``: the estimator raised a (``ValueError``-derived) estimation error;
-- ``low_confidence``: the estimate's confidence is below ``min_confidence``;
+- ``low_confidence``: the estimate is not sure enough to act on (``PipelineConfig.look_again``,
+  a :class:`coordar.types.LookAgainPolicy` on its confidence and margin);
 - ``no_grasp_candidates``: no antipodal grasp fits the gripper (e.g. the object is too wide);
 - ``no_reachable_grasp``: every candidate tried is out of reach, collides with the world or
   the table, or approaches more than ``max_tilt_deg`` from straight down.
+
+:meth:`GraspPipeline.plan_looks` is the robot's loop around :meth:`GraspPipeline.plan`: while the
+estimate is refused (or the estimator fails), move the camera to another viewpoint and estimate
+again, up to ``PipelineConfig.max_looks`` looks; then grasp, or give up with the reason.
 
 Nothing here needs PyBullet; pass a ``collision_checker`` (e.g.
 :class:`graspkit.collision.PyBulletCollisionChecker`) to test the arm against the world.
@@ -38,7 +43,7 @@ import numpy as np
 
 from coordar.errors import InputError
 from coordar.geometry.transforms import invert, transform_points
-from coordar.types import PoseEstimate, RGBDView
+from coordar.types import LookAgainPolicy, PoseEstimate, RGBDView
 from coordar.validation import check_transform
 from graspkit.collision import PlaneCheck, gripper_min_heights
 from graspkit.grasps import (
@@ -75,7 +80,11 @@ class PipelineConfig:
     """Grasp selection settings.
 
     Attributes:
-        min_confidence: estimates below this confidence are declined.
+        look_again: when an estimate is sure enough to grasp on (its defaults are calibrated:
+            see :class:`coordar.types.LookAgainPolicy`); a refused one is declined with
+            ``low_confidence``, and :meth:`GraspPipeline.plan_looks` looks again.
+        max_looks: viewpoints :meth:`GraspPipeline.plan_looks` tries, the first included,
+            before it gives up.
         max_tilt_deg: approaches more than this from straight down are not considered.
         align_max_deg: candidates are turned about their closing axis toward a vertical
             approach by up to this much (the synthesis samples approaches every 30 degrees).
@@ -98,7 +107,8 @@ class PipelineConfig:
         grasp: grasp synthesis settings.
     """
 
-    min_confidence: float = 0.1
+    look_again: LookAgainPolicy = LookAgainPolicy()
+    max_looks: int = 3
     max_tilt_deg: float = 60.0
     align_max_deg: float = 20.0
     level_max_deg: float = 10.0
@@ -111,6 +121,18 @@ class PipelineConfig:
     support_clearance_m: float = 0.0025
     max_backoff_m: float = 0.015
     grasp: GraspConfig = GraspConfig()
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.look_again, LookAgainPolicy):
+            raise InputError(f"look_again: expected a LookAgainPolicy, got "
+                             f"{type(self.look_again).__name__}")
+        if not (isinstance(self.max_looks, int) and self.max_looks >= 1):
+            raise InputError(f"max_looks: expected an int >= 1, got {self.max_looks!r}")
+
+
+#: Declines that refuse to grasp for want of a trustworthy pose: after the last look they are
+#: the robot giving up, not a failed grasp.
+REFUSALS = (NO_POSE, LOW_CONFIDENCE)
 
 
 @dataclass
@@ -132,6 +154,10 @@ class GraspPlan:
         object_center_obj: (3,) the object's centre in its own frame (reference cloud's
             bounding-box centre), used to aim the place.
         timing_ms: wall time per stage.
+        T_world_cam: 4x4 camera pose of the view the plan was made from, or None.
+        looks: viewpoints looked from (:meth:`GraspPipeline.plan_looks`; 1 for :meth:`plan`).
+        look_scores: ``LookAgainPolicy.score`` (confidence x margin) of each look's estimate,
+            NaN for a look without one.
     """
 
     pose: PoseEstimate | None = None
@@ -147,10 +173,19 @@ class GraspPlan:
     tried: int = 0
     object_center_obj: np.ndarray | None = None
     timing_ms: dict[str, float] = field(default_factory=dict)
+    T_world_cam: np.ndarray | None = None
+    looks: int = 1
+    look_scores: list[float] = field(default_factory=list)
 
     @property
     def ok(self) -> bool:
         return self.decline_reason is None
+
+    @property
+    def refused(self) -> bool:
+        """True when declined for want of a trustworthy pose (:data:`REFUSALS`): the robot
+        did not grasp, as opposed to a grasp that could not be planned."""
+        return self.decline_reason in REFUSALS
 
     @property
     def T_grip_obj(self) -> np.ndarray | None:
@@ -282,7 +317,8 @@ class GraspPipeline:
     def plan(self, query: RGBDView, q_current: np.ndarray | None = None, *,
              T_world_base: np.ndarray | None = None,
              collision_checker: ConfigurationChecker | None = None,
-             support_height_m: float | None = None) -> GraspPlan:
+             support_height_m: float | None = None,
+             policy: LookAgainPolicy | None = None) -> GraspPlan:
         """Estimate the object pose in ``query`` and choose a grasp.
 
         Args:
@@ -290,10 +326,13 @@ class GraspPipeline:
             q_current: (7,) current arm joint angles, the IK seed (default the home posture).
             T_world_base, collision_checker, support_height_m: override the constructor's
                 for this call (e.g. a new scene per frame).
+            policy: overrides ``config.look_again`` for this call
+                (``LookAgainPolicy.accept_all()`` acts on every estimate).
         """
         if query.T_world_cam is None:
             raise InputError("query: T_world_cam (camera extrinsics) is required")
-        plan = GraspPlan(object_center_obj=self.cloud.center)
+        policy = self.config.look_again if policy is None else policy
+        plan = GraspPlan(object_center_obj=self.cloud.center, T_world_cam=query.T_world_cam)
         t0 = time.perf_counter()
         try:
             estimate = self._estimate(query)
@@ -304,15 +343,16 @@ class GraspPipeline:
         if not isinstance(estimate, PoseEstimate):
             raise InputError(f"estimator: returned {type(estimate).__name__}, not PoseEstimate")
         plan.pose = estimate
+        plan.look_scores = [LookAgainPolicy.score(estimate)]
         try:
             T_cam_obj = check_transform(estimate.T_cam_obj, "estimate.T_cam_obj")
         except ValueError as err:
             plan.decline_reason, plan.detail = NO_POSE, str(err)
             return plan
-        if not estimate.confidence >= self.config.min_confidence:
+        why_not = policy.why_not(estimate)
+        if why_not is not None:
             plan.decline_reason = LOW_CONFIDENCE
-            plan.detail = (f"confidence {estimate.confidence:.3f} is below "
-                           f"{self.config.min_confidence}")
+            plan.detail = f"not sure enough to grasp ({why_not}): look again"
             return plan
         plan.T_world_obj = query.T_world_cam @ T_cam_obj
         t1 = time.perf_counter()
@@ -320,6 +360,64 @@ class GraspPipeline:
                     collision_checker=collision_checker, support_height_m=support_height_m)
         plan.timing_ms["select"] = 1000 * (time.perf_counter() - t1)
         return plan
+
+    def plan_looks(self, look: Callable[[int], RGBDView | None],
+                   q_current: np.ndarray | None = None, *, max_looks: int | None = None,
+                   policy: LookAgainPolicy | None = None, **world) -> GraspPlan:
+        """Look, estimate, and while the estimate is refused look again from elsewhere.
+
+        ``look(i)`` moves the camera to its ``i``-th viewpoint (``i`` = 0 is the first) and
+        returns the view (``T_world_cam`` set), or None when the target cannot be seen from
+        there. The first look whose estimate ``policy`` accepts is planned (:meth:`plan`): it
+        is the best estimate above the threshold, since no earlier look reached it; a plan
+        that then finds no reachable grasp is returned as it is (looking again would not
+        move the object). After ``max_looks`` looks without an accepted estimate the robot
+        gives up: the plan of the best-scored look, declined with ``low_confidence`` (or
+        ``no_pose`` when no look gave an estimate), whose detail lists every look's score.
+
+        Args:
+            look: the viewpoint callback, see above.
+            q_current: (7,) current arm joint angles (IK seed).
+            max_looks: overrides ``config.max_looks`` (1 = no second look).
+            policy: overrides ``config.look_again``.
+            world: ``T_world_base``, ``collision_checker``, ``support_height_m`` as in
+                :meth:`plan`, the same for every look.
+
+        Returns:
+            the :class:`GraspPlan`, with ``looks`` (how many viewpoints were used) and
+            ``look_scores`` (confidence x margin per look, NaN when a look had no estimate).
+        """
+        max_looks = self.config.max_looks if max_looks is None else max_looks
+        if not (isinstance(max_looks, int) and max_looks >= 1):
+            raise InputError(f"max_looks: expected an int >= 1, got {max_looks!r}")
+        policy = self.config.look_again if policy is None else policy
+        if not callable(look):
+            raise InputError("look: expected a callable look(i) -> RGBDView | None")
+        scores: list[float] = []
+        best: GraspPlan | None = None
+        for i in range(max_looks):
+            query = look(i)
+            if query is None:
+                scores.append(float("nan"))
+                continue
+            plan = self.plan(query, q_current, policy=policy, **world)
+            scores.append(plan.look_scores[0] if plan.look_scores else float("nan"))
+            if not plan.refused:
+                plan.looks, plan.look_scores = i + 1, scores
+                return plan
+            if best is None or (plan.pose is not None and (
+                    best.pose is None or LookAgainPolicy.score(plan.pose)
+                    > LookAgainPolicy.score(best.pose))):
+                best = plan
+        if best is None:
+            best = GraspPlan(object_center_obj=self.cloud.center, decline_reason=NO_POSE,
+                             detail="the target was seen from no viewpoint")
+        shown = ", ".join("-" if np.isnan(x) else f"{x:.2f}" for x in scores)
+        best.detail = (f"gave up after {max_looks} look{'s' if max_looks > 1 else ''} "
+                       f"(confidence x margin: {shown}; accepted: {policy.describe()}); "
+                       f"best look: {best.detail}")
+        best.looks, best.look_scores = max_looks, scores
+        return best
 
     # ----------------------------------------------------------------------------- selection
     def _aligned(self, T_world_obj: np.ndarray, candidates: list[GraspCandidate]) -> np.ndarray:

@@ -15,7 +15,12 @@ One trial (:func:`run_trial`), for a given object, seed and pose source:
 2. the robot's camera renders a full-frame RGB-D view with the target mask (depth noise on),
    moving to another viewpoint (up to ``camera_tries``) when the target is hidden;
 3. :class:`graspkit.pipeline.GraspPipeline` (built once per object from its reference views)
-   estimates the pose with the pose source and picks a reachable, collision-free grasp. The
+   estimates the pose with the pose source and picks a reachable, collision-free grasp. With
+   ``look_again`` on, an estimate the pipeline's :class:`coordar.types.LookAgainPolicy`
+   refuses is not grasped: the camera moves to another viewpoint (drawn as in step 2) and the
+   pose is estimated again, up to ``PipelineConfig.max_looks`` looks, after which the robot
+   gives up (``gave_up``: a refused grasp, counted apart from the failures). Off, the first
+   estimate is acted on whatever its scores. The
    references come from sim_scenes' registration station (``references="station"``, sessions
    with different resting poses, in the mesh frame) or from onboarding with the arm's wrist
    camera in a scene of the object's own (``references="onboard"``,
@@ -29,9 +34,10 @@ One trial (:func:`run_trial`), for a given object, seed and pose source:
 
 The scene of trial ``i`` depends only on ``(seed, i)`` (the reorient target's yaw on
 ``(seed, i, 1)``), so every pose source and both tasks see the same scenes and a run is
-reproducible. Any failure is a counted reason (the pipeline's declines, the
-executor's failures, ``target_not_visible``, or ``error`` for an unexpected exception, whose
-message is kept in the trial record); a trial never stops the run.
+reproducible. Extra looks draw their cameras from the trial's generator after the first
+look, so the first look is the same for every source. Any failure is a counted reason (the
+pipeline's declines, the executor's failures, ``target_not_visible``, or ``error`` for an
+unexpected exception, whose message is kept in the trial record); a trial never stops the run.
 """
 
 from __future__ import annotations
@@ -46,9 +52,9 @@ import pybullet as p
 from coordar.errors import InputError
 from coordar.geometry.camera import intrinsics_from_fov
 from coordar.geometry.transforms import (
-    look_at, make_transform, rotation_angle, translation_distance,
+    invert, look_at, make_transform, rotation_angle, translation_distance,
 )
-from coordar.types import RGBDView
+from coordar.types import LookAgainPolicy, RGBDView
 from graspkit.collision import PyBulletCollisionChecker
 from graspkit.execution import MISSED_TARGET, ExecutionConfig, Executor
 from graspkit.kinematics import PandaKinematics
@@ -99,6 +105,10 @@ class TrialConfig:
         snapshots: how many trials (the first ones) keep snapshot images.
         task: ``pick`` or ``reorient`` (see :mod:`graspkit.tasks`).
         reorient: the reorient task's target range and tolerances.
+        look_again: refuse estimates the pipeline's ``look_again`` policy does not accept and
+            look again from other viewpoints (up to ``pipeline.max_looks``); off, one look and
+            its estimate is acted on whatever its scores.
+        pipeline: grasp selection and the look-again policy.
     """
 
     refs: int = 8
@@ -122,6 +132,7 @@ class TrialConfig:
     snapshots: int = 3
     task: str = PICK
     reorient: ReorientConfig = ReorientConfig()
+    look_again: bool = True
     pipeline: PipelineConfig = PipelineConfig()
     execution: ExecutionConfig = ExecutionConfig()
     physics: PhysicsConfig = PhysicsConfig()
@@ -134,7 +145,12 @@ class TrialRecord:
     ``rot_err_deg`` and ``trans_err_mm`` are the pose estimate's errors; for ``reorient``,
     ``final_pos_err_cm`` and ``final_rot_err_deg`` are those of the object's final true pose to
     the target (see :func:`graspkit.tasks.reorient_error`), recorded whenever the object was
-    put down, and ``target_yaw_deg`` is the drawn turn.
+    put down, and ``target_yaw_deg`` is the drawn turn. ``looks`` is the number of viewpoints
+    the robot looked from (0 when the target was never seen), ``look_scores`` the confidence x
+    margin of each look's estimate; ``gave_up`` marks a trial where the robot refused to grasp
+    for want of a trustworthy pose (``failure`` says why: ``low_confidence`` or ``no_pose``),
+    which is not a failed grasp. The estimate's fields are those of the look acted on (or,
+    when it gave up, of its best look).
     """
 
     trial: int
@@ -149,6 +165,10 @@ class TrialRecord:
     rot_err_deg: float | None = None
     trans_err_mm: float | None = None
     confidence: float | None = None
+    margin: float | None = None
+    looks: int = 0
+    look_scores: list = field(default_factory=list)
+    gave_up: bool = False
     grasp_width_m: float | None = None
     lift_m: float | None = None
     place_error_m: float | None = None
@@ -389,22 +409,39 @@ def run_trial(trial: int, record, pool: Sequence, source: str, planner: ObjectPl
         pipeline = planner.pipeline(record, source, estimator)
         # The true pose in the references' frame (evaluation, and the gt source, only).
         T_mesh_ref = planner.reference_frame(record)
-        T_cam_obj_gt = query.T_cam_obj @ T_mesh_ref
-        # only the ground-truth source may see the pose
-        query = replace(query, T_cam_obj=T_cam_obj_gt if source == GROUND_TRUTH else None)
+        views = {0: query}
+
+        def look(i: int) -> RGBDView | None:
+            view = views[0] if i == 0 else capture_query(world, cfg, rng)  # moves the camera
+            if view is None:
+                return None
+            views[i] = view
+            # only the ground-truth source may see the pose
+            return replace(view, T_cam_obj=view.T_cam_obj @ T_mesh_ref
+                           if source == GROUND_TRUTH else None)
+
         obstacles = [world.scene.table_id] + [b.body_id for b in world.scene.distractors]
         checker = PyBulletCollisionChecker(world.robot, obstacles)
-        plan = pipeline.plan(query, q_current=world.robot.arm_q(), T_world_base=world.robot.T_world_base,
-                             collision_checker=checker, support_height_m=0.0)
-        if plan.pose is not None:
+        plan = pipeline.plan_looks(
+            look, q_current=world.robot.arm_q(),
+            max_looks=cfg.pipeline.max_looks if cfg.look_again else 1,
+            policy=None if cfg.look_again else LookAgainPolicy.accept_all(),
+            T_world_base=world.robot.T_world_base, collision_checker=checker,
+            support_height_m=0.0)
+        out.looks, out.look_scores = plan.looks, [float(x) for x in plan.look_scores]
+        if plan.pose is not None and plan.T_world_cam is not None:
+            T_cam_obj_gt = invert(plan.T_world_cam) @ T_world_obj_start @ T_mesh_ref
             out.confidence = float(plan.pose.confidence)
+            out.margin = float(plan.pose.margin)
             out.rot_err_deg = float(np.rad2deg(rotation_angle(plan.pose.T_cam_obj, T_cam_obj_gt)))
             out.trans_err_mm = 1000 * translation_distance(plan.pose.T_cam_obj, T_cam_obj_gt)
         if keep_snapshot:
-            out.snapshot["query"] = query.rgb.copy()
-            out.snapshot["mask"] = query.mask.copy()
+            shown = views.get(plan.looks - 1, query)
+            out.snapshot["query"] = shown.rgb.copy()
+            out.snapshot["mask"] = shown.mask.copy()
         if not plan.ok:
             out.failure, out.detail = plan.decline_reason, plan.detail
+            out.gave_up = plan.refused
             return out
         out.grasp_width_m = float(plan.opening_m)
         T_world_grip_place = T_world_obj_target = None
@@ -441,7 +478,8 @@ def run_trial(trial: int, record, pool: Sequence, source: str, planner: ObjectPl
                                   f"{error.rotation_deg:.1f} deg from the target")
         if keep_snapshot:
             width, height = cfg.camera_size_px
-            out.snapshot["after"] = world.scene.render(world.T_world_cam, world.K, width,
+            T_world_cam = world.T_world_cam if plan.T_world_cam is None else plan.T_world_cam
+            out.snapshot["after"] = world.scene.render(T_world_cam, world.K, width,
                                                        height).rgb.copy()
     except Exception as exc:  # a trial never stops the run: count it and keep the message
         out.failure, out.detail = ERROR, f"{type(exc).__name__}: {exc}"
@@ -457,11 +495,13 @@ def _stat(values: list, fn) -> float | None:
     return float(fn(values)) if values else None
 
 
-def failure_counts(records: Sequence[TrialRecord]) -> dict[str, int]:
-    """Failure reason -> number of the ``records`` that failed for it (successes left out)."""
+def failure_counts(records: Sequence[TrialRecord], gave_up: bool = False) -> dict[str, int]:
+    """Failure reason -> number of the ``records`` that failed for it (successes left out);
+    the trials where the robot gave up are counted apart: only they with ``gave_up``, never
+    without."""
     reasons: dict[str, int] = {}
     for r in records:
-        if r.failure is not None:
+        if r.failure is not None and bool(r.gave_up) == gave_up:
             reasons[r.failure] = reasons.get(r.failure, 0) + 1
     return reasons
 
@@ -469,11 +509,17 @@ def failure_counts(records: Sequence[TrialRecord]) -> dict[str, int]:
 def summarize(records: Sequence[TrialRecord], source: str) -> dict:
     """One results row for a pose source (rates in percent; ``place_rate`` is among the
     picked trials; estimate errors are means over trials that produced a pose; final-pose
-    errors (``reorient``) are means and medians over trials where the object was put down)."""
+    errors (``reorient``) are means and medians over trials where the object was put down).
+
+    ``success_rate + gave_up_rate + failure_rate`` = 100: a trial either succeeds, is given up
+    (the robot refused to grasp, ``gave_up_reasons``) or fails (``failure_reasons``);
+    ``mean_looks`` is the mean number of viewpoints looked from."""
     rows = [r for r in records if r.pose_source == source]
     n = len(rows)
     picked = sum(r.picked for r in rows)
     reasons = failure_counts(rows)
+    gave_up = sum(bool(r.gave_up) for r in rows)
+    successes = sum(r.success for r in rows)
     rot = [r.rot_err_deg for r in rows if r.rot_err_deg is not None]
     trans = [r.trans_err_mm for r in rows if r.trans_err_mm is not None]
     final_pos = [r.final_pos_err_cm for r in rows if r.final_pos_err_cm is not None]
@@ -483,10 +529,14 @@ def summarize(records: Sequence[TrialRecord], source: str) -> dict:
         "pose_source": source,
         "task": tasks[0] if len(tasks) == 1 else ",".join(tasks),
         "trials": n,
-        "success_rate": 100.0 * sum(r.success for r in rows) / max(n, 1),
+        "success_rate": 100.0 * successes / max(n, 1),
+        "gave_up_rate": 100.0 * gave_up / max(n, 1),
+        "failure_rate": 100.0 * (n - successes - gave_up) / max(n, 1),
+        "mean_looks": float(np.mean([r.looks for r in rows])) if rows else None,
         "pick_rate": 100.0 * picked / max(n, 1),
         "place_rate": 100.0 * sum(r.placed for r in rows) / max(picked, 1),
         "failure_reasons": dict(sorted(reasons.items())),
+        "gave_up_reasons": dict(sorted(failure_counts(rows, gave_up=True).items())),
         "mean_rot_err_deg": float(np.mean(rot)) if rot else None,
         "mean_trans_err_mm": float(np.mean(trans)) if trans else None,
         "mean_final_pos_err_cm": _stat(final_pos, np.mean),

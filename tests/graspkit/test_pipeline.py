@@ -7,7 +7,7 @@ import pytest
 
 from coordar.errors import EstimationError, InputError
 from coordar.geometry.transforms import make_transform
-from coordar.types import PoseEstimate
+from coordar.types import LookAgainPolicy, PoseEstimate
 from graspkit.collision import PyBulletCollisionChecker
 from graspkit.execution import Executor
 from graspkit.kinematics import PandaKinematics
@@ -97,8 +97,8 @@ def test_pipeline_declines_low_confidence_and_estimator_failure(box_world, box_r
     def broken(q, refs):
         raise EstimationError("no hypothesis")
 
-    plan = GraspPipeline(box_refs, shaky, kin, ROBOT_BASE, PipelineConfig(min_confidence=0.3)
-                         ).plan(query)
+    plan = GraspPipeline(box_refs, shaky, kin, ROBOT_BASE,
+                         PipelineConfig(look_again=LookAgainPolicy(min_confidence=0.3))).plan(query)
     assert not plan.ok and plan.decline_reason == LOW_CONFIDENCE and plan.pose is not None
     plan = GraspPipeline(box_refs, broken, kin, ROBOT_BASE).plan(query)
     assert plan.decline_reason == NO_POSE and "no hypothesis" in plan.detail

@@ -14,8 +14,8 @@ from graspkit.tasks import REORIENT
 from graspkit.trials import TrialConfig, run_trials
 from sim_scenes.objects import library
 
-ROW_KEYS = {"pose_source", "task", "trials", "success_rate", "pick_rate", "place_rate",
-            "failure_reasons", "mean_rot_err_deg", "mean_trans_err_mm", "mean_final_pos_err_cm",
+ROW_KEYS = {"pose_source", "task", "trials", "success_rate", "gave_up_rate", "failure_rate",
+            "mean_looks", "pick_rate", "place_rate", "failure_reasons", "gave_up_reasons", "mean_rot_err_deg", "mean_trans_err_mm", "mean_final_pos_err_cm",
             "median_final_pos_err_cm", "mean_final_rot_err_deg", "median_final_rot_err_deg",
             "s_per_trial"}
 FAST = TrialConfig(refs=6, distractors=(1, 2), snapshots=1)
