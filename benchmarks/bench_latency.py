@@ -1,9 +1,8 @@
-"""Latency of the estimator on this machine: batch 1, one query-reference pair, no file I/O.
+"""Latency of the estimator on this machine: one query, no file I/O.
 
-Prints the median over repeats of: the network at 1, 4 and 16 generation steps, the pose solve
-(RANSAC-Umeyama on the predicted ROC map, alone and with the gated ICP), and whole
-single-reference ``estimate`` calls without ICP, with it, with the virtual views, and with the
-symmetry flips too (the default).
+Prints the median over repeats of: the network at 1, 4 and 16 generation steps (batch 1), the
+robust fit alone (RANSAC-Umeyama on the predicted ROC map), and whole ``estimate`` calls of
+each preset (``coordar.estimator.PRESETS``) with one reference and with eight.
 
     python benchmarks/bench_latency.py [--checkpoint PATH] [--threads 2] [--repeats 20]
 """
@@ -36,12 +35,13 @@ def main() -> None:
     torch.set_num_threads(args.threads)
 
     from coordar.checkpoint import checkpoint_paths
-    from coordar.estimator import SHIPPED_CHECKPOINT, PoseEstimator
+    from coordar.estimator import PRESETS, SHIPPED_CHECKPOINT, PoseEstimator
     from sim_scenes import build_scene, camera_intrinsics, library, orbit_pose
     from sim_scenes.station import capture_references
 
     record = next(r for r in library("test").objects if r.name == "duck")
-    ref = capture_references(record, k=1, seed=0)[0]
+    refs = capture_references(record, k=8, seed=0)
+    ref = refs[0]
     scene = build_scene(record, seed=1)
     K = camera_intrinsics(640, 480, 45.0)
     query = scene.view(orbit_pose(scene.target_center(), 0.45, 0.7, 0.8), K, 640, 480)
@@ -56,25 +56,12 @@ def main() -> None:
         ms = median_ms(lambda: est.net.predict_views([r], [q], steps=steps), args.repeats)
         print(f"network, {steps:2d} step(s): {ms:7.1f} ms")
     pred = est.predict(query, [ref])[0]
-    no_icp = est.with_config(refine_icp=False, virtual_views=0, symmetry_flips=False)
-    icp_only = no_icp.with_config(refine_icp=True)
-    views = icp_only.with_config(virtual_views=est.config.virtual_views)
-    views_label = (f"{est.config.virtual_views} turned, "
-                   f"{2 if est.config.virtual_roll_deg else 0} rolled views")
-    rows = [
-        ("pose solve, RANSAC alone", lambda: no_icp.solve(pred, ref, query)),
-        ("pose solve + gated ICP", lambda: est.solve(pred, ref, query)),
-        ("estimate(), 1 step, no ICP", lambda: no_icp.estimate(query, ref)),
-        ("estimate(), + gated ICP", lambda: icp_only.estimate(query, ref)),
-        (f"estimate(), + {views_label}", lambda: views.estimate(query, ref)),
-        (f"estimate(), + flips, {est.config.flip_axes} axes (default)",
-         lambda: est.estimate(query, ref)),
-        ("estimate(), default with principal flip axes",
-         lambda: est.with_config(flip_axes="principal").estimate(query, ref)),
-        ("estimate(), default without rolled views",
-         lambda: est.with_config(virtual_roll_deg=0.0).estimate(query, ref)),
-        ("estimate(), 16 steps, no ICP", lambda: no_icp.with_config(steps=16).estimate(query, ref)),
-    ]
+    rows = [("robust fit (RANSAC) alone",
+             lambda: est.solve(pred, ref))]
+    for name, config in PRESETS.items():
+        preset = PoseEstimator(est.net, config)
+        rows += [(f"estimate(), {name}, 1 reference", lambda e=preset: e.estimate(query, ref)),
+                 (f"estimate(), {name}, 8 references", lambda e=preset: e.estimate(query, refs))]
     for name, fn in rows:
         print(f"{name + ':':42s} {median_ms(fn, args.repeats):7.1f} ms")
 

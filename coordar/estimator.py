@@ -1,11 +1,11 @@
 """``PoseEstimator``: RGB-D views in, :class:`~coordar.types.PoseEstimate` out.
 
-The pipeline in order: zoom-in crops of the query and every reference, one batched
-network pass predicting the query's ROC map from each reference, a robust rigid fit per
-reference (optionally ICP-refined onto the fused surface of all references, kept only when it
-improves the geometric consistency score), with one reference its virtual views too, the
-symmetry flips of every distinct hypothesis for the colour-aware selector, then a selector among
-the hypotheses.
+The pipeline in order: zoom-in crops of the query and every reference (with one reference, its
+virtual views too), one batched network pass predicting the query's ROC map from each, a robust
+rigid fit per map, one batched ICP of every fit onto the fused surface of all references (each
+kept only where it improves the geometric consistency score), the symmetry flips of the best
+distinct hypotheses for the colour-aware selector (a staged search: the hypotheses are scored
+first, only the best are turned), then the selector among them all.
 """
 
 from __future__ import annotations
@@ -27,7 +27,7 @@ from coordar.pose.icp import (
     ICP_CELL_FRACTION, ICP_DISTANCE_FRACTION, NearestPointGrid, icp_refine_batch, surface_normals,
 )
 from coordar.pose.ransac import RansacConfig
-from coordar.pose.roc_solver import RocSolution, refine_solution_icp, solve_pose_from_roc
+from coordar.pose.roc_solver import RocSolution, solve_pose_from_roc
 from coordar.views.crops import CroppedView, zoom_in
 from coordar.selection import check_selector, select
 from coordar.selection.config import SelectionConfig
@@ -58,10 +58,12 @@ class EstimatorConfig:
         temperature: 0 = argmax (the paper's default), > 0 samples.
         seed: seeds generation order/sampling and RANSAC.
         ransac: the robust fit; its threshold is a fraction of the estimated diameter.
-        refine_icp: point-to-plane ICP of the query points onto the fused points of all
-            references after RANSAC, accepted only when it raises the geometric consistency
-            score (``coordar.selection.consistency``): ungated ICP helps small
-            rotations and hurts large ones, where it locks onto the wrong overlap.
+        refine_icp: point-to-plane ICP of the query's points onto the fused points of all
+            references after RANSAC, every hypothesis in one batch
+            (:func:`coordar.pose.icp.icp_refine_batch`), each refinement kept only where it
+            raises the geometric consistency score (``coordar.selection.consistency``):
+            ungated ICP helps small rotations and hurts large ones, where it locks onto the
+            wrong overlap.
         min_mask_prob: pixels whose decoded mask probability is below this are not used.
         selector: default selector among references (``coordar.selection.SELECTORS``).
         selection: the selectors' tolerances, in units of the diameter
@@ -104,7 +106,6 @@ class EstimatorConfig:
     symmetry_flips: bool = True
     flip_axes: str = "cube"
     flip_top: int = 0
-    batched_icp: bool = False
 
     def __post_init__(self) -> None:
         check_flip_axes(self.flip_axes, "flip_axes")
@@ -236,39 +237,13 @@ class PoseEstimator:
         return out
 
     # --- step 4: pose -------------------------------------------------------------------
-    def solve(self, pred: PairPrediction, reference: RGBDView, query: RGBDView,
-              references: list[RGBDView] | None = None, cloud_obj: np.ndarray | None = None,
-              normals_obj: np.ndarray | None = None, diameter: float | None = None
-              ) -> RocSolution:
-        """Pose from one prediction; ICP-refined when configured and when it helps.
-
-        ICP aligns the query points with the fused surface of all posed ``references`` (default:
-        just ``reference``; ``cloud_obj`` is their
-        :func:`~coordar.selection.surface.fused_reference_cloud` when the caller has it, and
-        ``normals_obj`` its normals at the radius of ``pred.frame.diameter``): with several
-        views the object is seen from more sides than any one reference shows, so ICP has more
-        of the query's surface to lock onto. ``diameter``: the query's estimated diameter, for
-        the gate's tolerance, when the caller has it.
-        """
-        sol = solve_pose_from_roc(
+    def solve(self, pred: PairPrediction, reference: RGBDView) -> RocSolution:
+        """The robust fit of one prediction: RANSAC-Umeyama of the query's points onto the
+        reference points its ROC map names (``config.ransac``, seeded by ``config.seed``)."""
+        return solve_pose_from_roc(
             pred.roc, pred.valid, pred.query_crop.depth, pred.query_crop.K, pred.frame,
             reference.T_cam_obj, weights=pred.pixel_confidence,
             ransac=replace(self.config.ransac, seed=self.config.seed))
-        if not self.config.refine_icp:
-            return sol
-        posed = [reference] if references is None else references
-        cloud_obj = (fused_reference_cloud(posed, self.config.selection) if cloud_obj is None
-                     else cloud_obj)
-        R_ref_obj = reference.T_cam_obj[:3, :3]
-        refined = refine_solution_icp(
-            sol, pred.valid, pred.query_crop.depth, pred.query_crop.K, pred.frame,
-            reference.T_cam_obj, transform_points(reference.T_cam_obj, cloud_obj),
-            None if normals_obj is None else normals_obj @ R_ref_obj.T)
-        # the gate: keep ICP only if the pose explains the query better than before
-        before, after = fused_scores(
-            [Hypothesis(sol.T_query_obj, 0, 0, 0), Hypothesis(refined.T_query_obj, 0, 0, 0)],
-            query, posed, cloud=cloud_obj, config=self.config.selection, diameter=diameter)
-        return refined if after > before else sol
 
     def _sources(self, refs: list[RGBDView], usable: list[int]
                  ) -> list[tuple[int, int, RGBDView]]:
@@ -364,21 +339,14 @@ class PoseEstimator:
         posed = [refs[i] for i in usable]
         # what every later step shares: the query's diameter, the references' fused points
         # (object frame) and their colours, each view's shading divided out for the one
-        # selector that compares colours (the fit is ~20 ms a view), and the normals of those
-        # points per ICP radius
+        # selector that compares colours (the fit is ~20 ms a view)
         diameter = estimate_diameter(query.depth, query.mask, query.K)
         surface = fused_reference_surface(posed, shading_free=selector == "fused+color",
                                           config=c.selection)
         cloud_obj = surface[0]
-        normals: dict[float, np.ndarray] = {}
-        one_by_one = c.refine_icp and not c.batched_icp
         for (i, k, view), pred in zip(sources, preds):
-            r = pred.frame.diameter
-            if one_by_one and r not in normals and len(cloud_obj) >= 3:
-                normals[r] = surface_normals(cloud_obj, r)
             try:
-                sol = (self.solve(pred, view, query, posed, cloud_obj, normals.get(r), diameter)
-                       if one_by_one else self.with_config(refine_icp=False).solve(pred, view, query))
+                sol = self.solve(pred, view)
             except EstimationError as exc:
                 failures.setdefault(i, str(exc))
                 continue
@@ -386,7 +354,7 @@ class PoseEstimator:
                 T_cam_obj=sol.T_query_obj, reference_index=i, inlier_ratio=sol.inlier_ratio,
                 token_confidence=float(pred.token_confidence.mean()), roc_map=pred.roc, view=k))
         fit = _QueryFit(query, posed, cloud_obj, diameter, c.seed)
-        if c.refine_icp and c.batched_icp and hypotheses:
+        if c.refine_icp and hypotheses:
             self._gated_icp(hypotheses, fit)
         made = {h.reference_index for h in hypotheses}
         skipped.update({i: why for i, why in failures.items() if i not in made})

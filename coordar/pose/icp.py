@@ -1,9 +1,9 @@
-"""Point-to-plane ICP: one pose through Open3D, or many poses of one cloud at once in NumPy.
+"""Point-to-plane ICP of many poses of one cloud at once, in NumPy.
 
-:func:`icp_refine` refines one pose (the ICP gate after RANSAC). :func:`icp_refine_batch`
-refines many starting poses of the same two clouds together (the symmetry flips: about 80
-starts per query), looking correspondences up in a shared :class:`NearestPointGrid` instead of
-searching a KD-tree per pose and iteration.
+:func:`icp_refine_batch` refines many starting poses of the same two clouds together (the gated
+ICP of every hypothesis after RANSAC, and the symmetry flips), looking correspondences up in a
+shared :class:`NearestPointGrid` instead of searching a KD-tree per pose and iteration;
+:func:`surface_normals` gives the target's normals (Open3D).
 """
 
 from __future__ import annotations
@@ -36,46 +36,6 @@ def surface_normals(points: np.ndarray, diameter: float) -> np.ndarray:
     pcd.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(
         radius=0.1 * check_positive(diameter, "diameter"), max_nn=30))
     return np.asarray(pcd.normals).copy()
-
-
-def icp_refine(src: np.ndarray, dst: np.ndarray, T_dst_src_init: np.ndarray, diameter: float,
-               max_distance_fraction: float = 0.05, iterations: int = 30,
-               dst_normals: np.ndarray | None = None) -> tuple[np.ndarray, float, float]:
-    """Refine ``T_dst_src`` by point-to-plane ICP of the cloud ``src`` onto ``dst``.
-
-    Args:
-        src: (N, 3) source points (metres), e.g. the query's back-projected points.
-        dst: (M, 3) target points (metres), e.g. the reference points.
-        T_dst_src_init: 4x4 starting transform.
-        diameter: object diameter (metres); correspondence distance = fraction x diameter.
-        max_distance_fraction: correspondence cut-off as a fraction of the diameter.
-        iterations: maximum ICP iterations.
-        dst_normals: (M, 3) normals of ``dst`` when the caller has them
-            (:func:`surface_normals`); None estimates them.
-
-    Returns:
-        (T_dst_src, fitness, inlier_rmse): refined transform, Open3D's fitness in [0, 1]
-        (fraction of src points with a correspondence) and RMSE of those (metres).
-    """
-    import open3d as o3d
-
-    src = check_points(src, "src", min_count=3)
-    dst = check_points(dst, "dst", min_count=3)
-    T_init = check_transform(T_dst_src_init, "T_dst_src_init")
-    diameter = check_positive(diameter, "diameter")
-    pcd_src = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(src))
-    pcd_dst = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(dst))
-    if dst_normals is None:
-        dst_normals = surface_normals(dst, diameter)
-    elif np.shape(dst_normals) != dst.shape:
-        raise InputError(f"dst_normals: expected shape {dst.shape}, got {np.shape(dst_normals)}")
-    pcd_dst.normals = o3d.utility.Vector3dVector(np.asarray(dst_normals, np.float64))
-    result = o3d.pipelines.registration.registration_icp(
-        pcd_src, pcd_dst, max_distance_fraction * diameter, T_init,
-        o3d.pipelines.registration.TransformationEstimationPointToPlane(),
-        o3d.pipelines.registration.ICPConvergenceCriteria(max_iteration=iterations),
-    )
-    return np.asarray(result.transformation).copy(), float(result.fitness), float(result.inlier_rmse)
 
 
 class NearestPointGrid:
@@ -147,9 +107,9 @@ def icp_refine_batch(src: np.ndarray, dst: np.ndarray, dst_normals: np.ndarray,
                      grid: NearestPointGrid | None = None) -> np.ndarray:
     """Point-to-plane ICP of one cloud ``src`` onto ``dst`` from many starting poses at once.
 
-    The same objective as :func:`icp_refine` (Gauss-Newton on the point-to-plane distances of
-    the correspondences closer than ``max_distance_fraction`` x ``diameter``), every start in
-    one array, with the correspondences looked up in a :class:`NearestPointGrid` of ``dst``
+    Gauss-Newton on the point-to-plane distances of the correspondences closer than
+    ``max_distance_fraction`` x ``diameter`` (the objective of Open3D's point-to-plane ICP),
+    every start in one array, with the correspondences looked up in a :class:`NearestPointGrid` of ``dst``
     (cells of ``cell_fraction`` x ``diameter``) instead of a KD-tree search per pose. A start
     stops once its update is below ``tolerance`` (radians and metres); one with fewer than six
     correspondences does not move.

@@ -16,7 +16,6 @@ from coordar.errors import DegenerateGeometryError, EstimationError
 from coordar.geometry.camera import depth_to_xyz_map
 from coordar.geometry.roc import RocFrame
 from coordar.geometry.transforms import invert
-from coordar.pose.icp import icp_refine
 from coordar.pose.ransac import RansacConfig, ransac_rigid
 
 #: Fewest correspondences from which a pose is attempted.
@@ -54,17 +53,15 @@ def correspondences_from_roc(
 def solve_pose_from_roc(
     roc: np.ndarray, valid: np.ndarray, query_depth: np.ndarray, query_K: np.ndarray,
     frame: RocFrame, T_ref_obj: np.ndarray, weights: np.ndarray | None = None,
-    ransac: RansacConfig = RansacConfig(), icp_points_ref: np.ndarray | None = None,
+    ransac: RansacConfig = RansacConfig(),
 ) -> RocSolution:
-    """RANSAC-Umeyama pose from a ROC map; optional ICP against the reference points.
+    """RANSAC-Umeyama pose from a ROC map.
 
     Args:
         roc, valid, query_depth, query_K, frame: as :func:`correspondences_from_roc`.
         T_ref_obj: 4x4 known object pose in the reference camera.
         weights: optional RxR per-pixel confidence used by RANSAC sampling and the refit.
         ransac: RANSAC settings; the threshold is relative to ``frame.diameter``.
-        icp_points_ref: (M, 3) reference-camera object points; when given, the query points are
-            refined onto them by point-to-plane ICP.
 
     Raises:
         EstimationError: too few or degenerate correspondences.
@@ -81,27 +78,5 @@ def solve_pose_from_roc(
     except DegenerateGeometryError as exc:
         raise EstimationError(f"degenerate ROC correspondences: {exc}") from exc
     T_ref_query = result.T_dst_src
-    solution = RocSolution(T_query_obj=invert(T_ref_query) @ T_ref_obj, T_ref_query=T_ref_query,
-                           inlier_ratio=result.inlier_ratio, n_correspondences=n)
-    if icp_points_ref is not None:
-        solution = refine_solution_icp(solution, valid, query_depth, query_K, frame, T_ref_obj,
-                                       icp_points_ref)
-    return solution
-
-
-def refine_solution_icp(solution: RocSolution, valid: np.ndarray, query_depth: np.ndarray,
-                        query_K: np.ndarray, frame: RocFrame, T_ref_obj: np.ndarray,
-                        icp_points_ref: np.ndarray, icp_normals_ref: np.ndarray | None = None
-                        ) -> RocSolution:
-    """``solution`` refined by point-to-plane ICP of the query points (the ``valid`` pixels of
-    the crop depth) onto ``icp_points_ref`` ((M, 3) reference-camera object points, metres;
-    ``icp_normals_ref`` their (M, 3) normals when the caller has them, else estimated here);
-    unchanged when fewer than 3 points are given."""
-    if len(icp_points_ref) < 3:
-        return solution
-    points_query = depth_to_xyz_map(query_depth, query_K)[valid & (query_depth > 0)]
-    T_ref_query, _, _ = icp_refine(points_query, icp_points_ref, solution.T_ref_query,
-                                   frame.diameter, dst_normals=icp_normals_ref)
     return RocSolution(T_query_obj=invert(T_ref_query) @ T_ref_obj, T_ref_query=T_ref_query,
-                       inlier_ratio=solution.inlier_ratio,
-                       n_correspondences=solution.n_correspondences)
+                       inlier_ratio=result.inlier_ratio, n_correspondences=n)

@@ -78,19 +78,20 @@ def test_icp_onto_the_fused_references_corrects_a_rotated_roc_map(views):
     refs, query, T_gt = views
     net = GroundTruthRocNet(resolution=64)
     net.set_ground_truth(T_gt, [r.T_cam_obj for r in refs])
-    est = PoseEstimator(net).with_config(refine_icp=True)
-    pred = est.predict(query, refs)[0]
-    # a prediction 6 degrees off: the exact ROC map rotated about the frame centre
+    est = PoseEstimator(net).with_config(refine_icp=True, symmetry_flips=False)
+    preds = est.predict(query, refs)
+    # every prediction 6 degrees off: the exact ROC maps rotated about the frame centre
     R = axis_angle_to_matrix(np.array([0.3, 1.0, 0.2]), np.deg2rad(6.0))
-    pred.roc = (pred.roc - 0.5) @ R.T + 0.5
-    raw = est.with_config(refine_icp=False).solve(pred, refs[0], query)
-    refined = est.solve(pred, refs[0], query, references=refs)
-    raw_err = np.rad2deg(rotation_angle(raw.T_query_obj, T_gt))
-    err = np.rad2deg(rotation_angle(refined.T_query_obj, T_gt))
+    for pred in preds:
+        pred.roc = (pred.roc - 0.5) @ R.T + 0.5
+    raw_err = np.rad2deg(rotation_angle(est.solve(preds[0], refs[0]).T_query_obj, T_gt))
+    est.predict = lambda query, refs: preds
+    out = est.estimate(query, refs)
     assert raw_err > 4.0  # the perturbation is really there
-    # onto refs[0] alone ICP leaves about 0.3 deg; the three views together pin the pose down
-    assert err < 0.2, (raw_err, err)
-    assert np.linalg.norm(refined.T_query_obj[:3, 3] - T_gt[:3, 3]) < 1e-3
+    # the gated ICP of every hypothesis onto the three views' fused surface pins the pose down
+    for h in out.hypotheses:
+        assert np.rad2deg(rotation_angle(h.T_cam_obj, T_gt)) < 0.3, raw_err
+        assert np.linalg.norm(h.T_cam_obj[:3, 3] - T_gt[:3, 3]) < 1e-3
 
 
 def test_virtual_views_add_hypotheses_for_a_single_reference_only(views):

@@ -79,21 +79,3 @@ def test_staged_search_turns_the_best_scored_hypothesis_first(views):
     assert len(out.hypotheses) == 3 + 3 and len(flipped) == 3
     assert {h.reference_index for h in flipped} == {2}
     assert out.reference_index == 2 and np.rad2deg(rotation_angle(out.T_cam_obj, T_gt)) < 0.5
-
-
-def test_batched_gated_icp_corrects_a_rotated_roc_map(views):
-    refs, query, T_gt = views
-    net = _net(refs, T_gt)
-    est = PoseEstimator(net, EstimatorConfig(batched_icp=True, symmetry_flips=False))
-    preds = est.predict(query, refs)
-    R = axis_angle_to_matrix(np.array([0.3, 1.0, 0.2]), np.deg2rad(6.0))
-    for pred in preds:
-        pred.roc = (pred.roc - 0.5) @ R.T + 0.5
-    est.predict = lambda query, refs: preds
-    raw = est.with_config(refine_icp=False)
-    raw.predict = est.predict
-    raw_err = np.rad2deg(rotation_angle(raw.estimate(query, refs).T_cam_obj, T_gt))
-    out = est.estimate(query, refs)
-    err = np.rad2deg(rotation_angle(out.T_cam_obj, T_gt))
-    assert raw_err > 4.0 and err < 0.5, (raw_err, err)
-    assert np.linalg.norm(out.T_cam_obj[:3, 3] - T_gt[:3, 3]) < 2e-3

@@ -5,7 +5,7 @@ from coordar.errors import DegenerateGeometryError, InputError
 from coordar.geometry.transforms import (
     axis_angle_to_matrix, make_transform, random_rotation, rotation_angle, transform_points,
 )
-from coordar.pose.icp import NearestPointGrid, icp_refine, icp_refine_batch, surface_normals
+from coordar.pose.icp import NearestPointGrid, icp_refine_batch, surface_normals
 from coordar.pose.ransac import RansacConfig, ransac_rigid, squared_residuals
 from coordar.pose.umeyama import umeyama
 
@@ -107,7 +107,20 @@ def test_degenerate_inputs_raise():
     assert issubclass(DegenerateGeometryError, ValueError)
 
 
-def test_icp_refines_small_offset():
+def _open3d_icp(src, dst, T_init, diameter, dst_normals):
+    """Open3D's point-to-plane ICP, the reference the batched ICP is checked against."""
+    import open3d as o3d
+
+    pcd_src = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(src))
+    pcd_dst = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(dst))
+    pcd_dst.normals = o3d.utility.Vector3dVector(dst_normals)
+    return np.asarray(o3d.pipelines.registration.registration_icp(
+        pcd_src, pcd_dst, 0.05 * diameter, T_init,
+        o3d.pipelines.registration.TransformationEstimationPointToPlane(),
+        o3d.pipelines.registration.ICPConvergenceCriteria(max_iteration=30)).transformation)
+
+
+def test_icp_refines_small_offset_and_normals_turn_with_their_points():
     rng = np.random.default_rng(6)
     # points on a bumpy surface patch so point-to-plane has a unique optimum
     u, v = rng.uniform(-0.05, 0.05, (2, 2000))
@@ -115,21 +128,19 @@ def test_icp_refines_small_offset():
     T = make_transform(axis_angle_to_matrix([0.3, -0.2, 1.0], np.deg2rad(2.0)),
                        [0.003, -0.002, 0.001])
     src = transform_points(np.linalg.inv(T), dst)  # src mapped by T lands on dst
-    T_est, fitness, rmse = icp_refine(src, dst, np.eye(4), diameter=0.14)
-    assert np.linalg.norm(T_est[:3, 3] - T[:3, 3]) < 5e-4
-    assert np.rad2deg(rotation_angle(T_est, T)) < 0.2
-    assert fitness > 0.95 and rmse < 1e-3
-    # normals estimated once and turned with their points give the same answer
     normals = surface_normals(dst, 0.14)
     assert np.allclose(np.linalg.norm(normals, axis=1), 1.0)
     assert np.abs(normals[:, 2]).mean() > 0.7  # a gently bumpy patch in the z = 0 plane
+    T_est = icp_refine_batch(src, dst, normals, np.eye(4)[None], 0.14)[0]
+    assert np.linalg.norm(T_est[:3, 3] - T[:3, 3]) < 5e-4
+    assert np.rad2deg(rotation_angle(T_est, T)) < 0.2
+    # normals estimated once and turned with their points give the same answer
     R = axis_angle_to_matrix([1.0, 2.0, -0.5], 0.8)
     moved = make_transform(R, [0.1, 0.0, 0.3])
-    T_moved, _, _ = icp_refine(src, transform_points(moved, dst), moved, diameter=0.14,
-                               dst_normals=normals @ R.T)
-    assert np.allclose(T_moved, moved @ T_est, atol=1e-6)
-    with pytest.raises(InputError, match="dst_normals"):
-        icp_refine(src, dst, np.eye(4), diameter=0.14, dst_normals=normals[:10])
+    T_moved = icp_refine_batch(src, transform_points(moved, dst), normals @ R.T, moved[None],
+                               0.14)[0]
+    assert np.rad2deg(rotation_angle(T_moved, moved @ T)) < 0.05
+    assert np.linalg.norm(T_moved[:3, 3] - (moved @ T)[:3, 3]) < 1e-4
 
 
 def bumpy_patch(rng, n=2000):
@@ -187,7 +198,7 @@ def test_batched_icp_recovers_many_offsets_like_open3d():
     batch = icp_refine_batch(src0, dst, normals, starts, 0.14)
     assert batch.shape == (5, 4, 4)
     for start, T_est in zip(starts, batch):
-        T_o3d, _, _ = icp_refine(src0, dst, start, 0.14, dst_normals=normals)
+        T_o3d = _open3d_icp(src0, dst, start, 0.14, normals)
         assert np.rad2deg(rotation_angle(T_est, T_o3d)) < 0.1
         assert np.linalg.norm(T_est[:3, 3] - T_o3d[:3, 3]) < 3e-4
         assert np.rad2deg(rotation_angle(T_est, answer)) < 0.2
