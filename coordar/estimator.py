@@ -102,10 +102,10 @@ class EstimatorConfig:
     selection: SelectionConfig = field(default_factory=SelectionConfig)
     virtual_views: int = 4
     virtual_angle_deg: float = 75.0
-    virtual_roll_deg: float = 90.0
+    virtual_roll_deg: float = 0.0
     symmetry_flips: bool = True
     flip_axes: str = "cube"
-    flip_top: int = 0
+    flip_top: int = 2
 
     def __post_init__(self) -> None:
         check_flip_axes(self.flip_axes, "flip_axes")

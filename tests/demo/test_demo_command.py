@@ -149,6 +149,10 @@ def test_estimator_flags_map_onto_config_overrides():
         "virtual_roll_deg": 0.0}
     assert estimator_overrides(parser.parse_args(["--flip-axes", "principal"])) == {
         "flip_axes": "principal"}
+    assert estimator_overrides(parser.parse_args(["--preset", "thorough", "--flip-top", "0"])) == {
+        "preset": "thorough", "flip_top": 0}
+    with pytest.raises(SystemExit):
+        parser.parse_args(["--preset", "quick"])
 
 
 def test_estimate_command_writes_the_pose_and_flags_a_doubtful_one(tiny_checkpoint, tmp_path,
