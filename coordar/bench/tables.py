@@ -8,7 +8,7 @@ does not write:
 - ``config["title"]``, ``config["command"]`` (the command that produced the figures),
   ``config["note"]``;
 - per row: ``label`` (its name in the tables; default ``method (N step)``), ``commit`` (the code
-  it was measured with) and ``role`` (``default``, ``network`` or ``o3d``: its line in the
+  it was measured with) and ``role`` (a name of :data:`ROLES`: its line in the
   summary table; when absent, :func:`row_role` infers it from method and selector);
 - ``"confidence"``: rows as :func:`coordar.bench.report.confidence_rows` makes them.
 
@@ -34,8 +34,12 @@ BEGIN_MARKER = "<!-- results:begin -->"
 END_MARKER = "<!-- results:end -->"
 
 #: Summary lines, in table order, and what each is called there.
-ROLES = (("default", "CoordAR, default pipeline"), ("network", "CoordAR network alone"),
+ROLES = (("fast", "CoordAR, `fast` preset"), ("default", "CoordAR, default pipeline"),
+         ("thorough", "CoordAR, `thorough` preset"), ("network", "CoordAR network alone"),
          ("o3d", "Open3D FPFH + RANSAC + ICP"))
+
+#: The estimator's presets, the methods of the same names (their rows take their role).
+PRESET_ROLES = ("fast", "default", "thorough")
 
 
 # -- loading ------------------------------------------------------------------------------------
@@ -90,14 +94,14 @@ def row_label(row: dict) -> str:
 
 
 def row_role(row: dict) -> str | None:
-    """The row's line in the summary: its ``role``, else by method and selector (the preset
-    ``default`` alone or with ``fused+color``; the network alone, ``coordar``,
-    alone or with the paper's ``miou``; Open3D alone or by its ``fitness``), else None."""
+    """The row's line in the summary: its ``role``, else by method and selector (a preset alone
+    or with ``fused+color``; the network alone, ``coordar``, alone or with the paper's ``miou``;
+    Open3D alone or by its ``fitness``), else None."""
     if row.get("role"):
         return row["role"]
     single = row["selector"] == "single"
-    if row["method"] == "default" and (single or row["selector"] == "fused+color"):
-        return "default"
+    if row["method"] in PRESET_ROLES and (single or row["selector"] == "fused+color"):
+        return row["method"]
     if row["method"] == "coordar" and (single or row["selector"] == "miou"):
         return "network"
     if row["method"] == "o3d" and (single or row["selector"] == "fitness"):
