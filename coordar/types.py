@@ -150,13 +150,24 @@ class LookAgainPolicy:
 
     An estimate is accepted when its ``confidence``, its ``margin`` and their product reach
     every threshold here; a refused one asks for another view (another camera pose, more
-    references). Among several accepted looks, the one with the highest :meth:`score` is best.
+    references). ``LookAgainPolicy()`` accepts everything; :meth:`calibrated` gives the
+    measured rule for the number of references used:
 
-    The defaults are calibrated on development sets (training objects, never the test split).
+    - one reference (:data:`LOOK_AGAIN_ONE_REFERENCE`): ``margin >= 0.34``. With one view the
+      confidence hardly tells right from wrong (AUROC 0.71) and the margin does (0.77);
+    - several references (:data:`LOOK_AGAIN_SEVERAL_REFERENCES`): ``confidence >= 0.49``
+      (AUROC 0.91; the margin's is 0.69).
+
+    Measured with the ``default`` preset on development sets (200 estimates per row: 100
+    training objects and 100 procedural training shapes, never the test split; right =
+    ADD(-S) < 0.1 d), each threshold the lowest whose accepted estimates are right at least
+    95 % of the time by the one-sided 95 % Wilson lower bound: one reference, 98.9 % right
+    among the 44 % accepted (86 % right in all); eight references, 97.7 % right among the
+    87.5 % accepted (95 % in all). Held-out objects are right less often at the same scores.
 
     Re-derive them after a change to the estimator: run ``coordar bench --dev`` on the
-    development sets and ``scripts/calibrate_confidence.py`` on its output folders (it prints
-    the threshold of each score that keeps the stated precision, and this policy's own
+    development sets and ``scripts/calibrate_confidence.py ... --bound`` on its output folders
+    (it prints each score's threshold at the stated precision, and these policies' own
     precision and coverage on the same records).
 
     Attributes:
@@ -167,7 +178,7 @@ class LookAgainPolicy:
 
     min_confidence: float = 0.0
     min_margin: float = 0.0
-    min_product: float = 0.3
+    min_product: float = 0.0
 
     def __post_init__(self) -> None:
         for name in ("min_confidence", "min_margin", "min_product"):
@@ -179,6 +190,14 @@ class LookAgainPolicy:
     def accept_all() -> "LookAgainPolicy":
         """The policy that accepts every estimate (no thresholds): acting on what comes."""
         return LookAgainPolicy(min_confidence=0.0, min_margin=0.0, min_product=0.0)
+
+    @staticmethod
+    def calibrated(references: int) -> "LookAgainPolicy":
+        """The calibrated policy for estimates made from ``references`` reference views (>= 1):
+        :data:`LOOK_AGAIN_ONE_REFERENCE` or :data:`LOOK_AGAIN_SEVERAL_REFERENCES`."""
+        if not (isinstance(references, (int, np.integer)) and references >= 1):
+            raise InputError(f"references: expected an int >= 1, got {references!r}")
+        return LOOK_AGAIN_ONE_REFERENCE if references == 1 else LOOK_AGAIN_SEVERAL_REFERENCES
 
     @staticmethod
     def score(estimate: PoseEstimate) -> float:
@@ -220,3 +239,9 @@ class LookAgainPolicy:
     def as_dict(self) -> dict:
         return {"min_confidence": self.min_confidence, "min_margin": self.min_margin,
                 "min_product": self.min_product}
+
+
+#: The calibrated policy for one reference view (see :class:`LookAgainPolicy`).
+LOOK_AGAIN_ONE_REFERENCE = LookAgainPolicy(min_margin=0.34)
+#: The calibrated policy for several reference views (see :class:`LookAgainPolicy`).
+LOOK_AGAIN_SEVERAL_REFERENCES = LookAgainPolicy(min_confidence=0.49)

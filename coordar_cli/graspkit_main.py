@@ -34,6 +34,7 @@ from dataclasses import asdict, replace
 
 import numpy as np
 
+from coordar.types import LookAgainPolicy
 from coordar_cli.commands._shared import on_off
 from graspkit.onboard import OnboardConfig
 from graspkit.pipeline import PipelineConfig
@@ -126,8 +127,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "object's pose); onboard: from the arm's wrist camera, frames from its "
                         "kinematics, in a scene of the object's own before its trials")
     t.add_argument("--look-again", type=on_off, default=True, metavar="on|off",
-                   help="on: below the calibrated confidence x margin the robot does not grasp "
-                        "but moves the camera and estimates again, then grasps or gives up; "
+                   help="on: an estimate the calibrated look-again policy refuses is not grasped: "
+                        "the robot moves the camera and estimates again, then grasps or gives up; "
                         "off: it acts on the first estimate (default on)")
     t.add_argument("--max-looks", type=_positive_int, default=PipelineConfig().max_looks,
                    help="viewpoints tried with --look-again on, the first included")
@@ -278,7 +279,8 @@ def run_trials_command(args: argparse.Namespace) -> int:
         "distractors": list(args.distractors),
         "no_depth_noise": args.no_depth_noise, "objects_skipped": lib.skipped,
         "look_again": args.look_again, "max_looks": args.max_looks,
-        "look_again_policy": config.pipeline.look_again.describe(),
+        "look_again_policy": (config.pipeline.look_again
+                              or LookAgainPolicy.calibrated(args.refs)).describe(),
         "wall_s": wall, "trial_config": _jsonable(asdict(config)),
     }
     results = {"config": run_config, "rows": rows}

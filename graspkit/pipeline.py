@@ -80,9 +80,10 @@ class PipelineConfig:
     """Grasp selection settings.
 
     Attributes:
-        look_again: when an estimate is sure enough to grasp on (its defaults are calibrated:
-            see :class:`coordar.types.LookAgainPolicy`); a refused one is declined with
-            ``low_confidence``, and :meth:`GraspPipeline.plan_looks` looks again.
+        look_again: when an estimate is sure enough to grasp on; a refused one is declined
+            with ``low_confidence``, and :meth:`GraspPipeline.plan_looks` looks again. None
+            (the default): the calibrated policy for the pipeline's number of references,
+            :meth:`coordar.types.LookAgainPolicy.calibrated`.
         max_looks: viewpoints :meth:`GraspPipeline.plan_looks` tries, the first included,
             before it gives up.
         max_tilt_deg: approaches more than this from straight down are not considered.
@@ -107,7 +108,7 @@ class PipelineConfig:
         grasp: grasp synthesis settings.
     """
 
-    look_again: LookAgainPolicy = LookAgainPolicy()
+    look_again: LookAgainPolicy | None = None
     max_looks: int = 3
     max_tilt_deg: float = 60.0
     align_max_deg: float = 20.0
@@ -123,7 +124,7 @@ class PipelineConfig:
     grasp: GraspConfig = GraspConfig()
 
     def __post_init__(self) -> None:
-        if not isinstance(self.look_again, LookAgainPolicy):
+        if self.look_again is not None and not isinstance(self.look_again, LookAgainPolicy):
             raise InputError(f"look_again: expected a LookAgainPolicy, got "
                              f"{type(self.look_again).__name__}")
         if not (isinstance(self.max_looks, int) and self.max_looks >= 1):
@@ -275,6 +276,9 @@ class GraspPipeline:
         self.T_world_base = check_transform(T_world_base, "T_world_base")
         self.collision_checker = collision_checker
         self.support_height_m = support_height_m
+        #: the look-again policy in force: the config's, else the calibrated one
+        self.policy = (config.look_again if config.look_again is not None
+                       else LookAgainPolicy.calibrated(max(1, len(self.references))))
 
     def with_estimator(self, estimator: EstimatorArg) -> "GraspPipeline":
         """The same pipeline (references, cloud, candidates, settings shared) with another pose
@@ -326,12 +330,12 @@ class GraspPipeline:
             q_current: (7,) current arm joint angles, the IK seed (default the home posture).
             T_world_base, collision_checker, support_height_m: override the constructor's
                 for this call (e.g. a new scene per frame).
-            policy: overrides ``config.look_again`` for this call
-                (``LookAgainPolicy.accept_all()`` acts on every estimate).
+            policy: overrides :attr:`policy` for this call (``LookAgainPolicy.accept_all()``
+                acts on every estimate).
         """
         if query.T_world_cam is None:
             raise InputError("query: T_world_cam (camera extrinsics) is required")
-        policy = self.config.look_again if policy is None else policy
+        policy = self.policy if policy is None else policy
         plan = GraspPlan(object_center_obj=self.cloud.center, T_world_cam=query.T_world_cam)
         t0 = time.perf_counter()
         try:
@@ -379,7 +383,7 @@ class GraspPipeline:
             look: the viewpoint callback, see above.
             q_current: (7,) current arm joint angles (IK seed).
             max_looks: overrides ``config.max_looks`` (1 = no second look).
-            policy: overrides ``config.look_again``.
+            policy: overrides :attr:`policy`.
             world: ``T_world_base``, ``collision_checker``, ``support_height_m`` as in
                 :meth:`plan`, the same for every look.
 
@@ -390,7 +394,7 @@ class GraspPipeline:
         max_looks = self.config.max_looks if max_looks is None else max_looks
         if not (isinstance(max_looks, int) and max_looks >= 1):
             raise InputError(f"max_looks: expected an int >= 1, got {max_looks!r}")
-        policy = self.config.look_again if policy is None else policy
+        policy = self.policy if policy is None else policy
         if not callable(look):
             raise InputError("look: expected a callable look(i) -> RGBDView | None")
         scores: list[float] = []

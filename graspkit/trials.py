@@ -436,7 +436,9 @@ def run_trial(trial: int, record, pool: Sequence, source: str, planner: ObjectPl
             out.rot_err_deg = float(np.rad2deg(rotation_angle(plan.pose.T_cam_obj, T_cam_obj_gt)))
             out.trans_err_mm = 1000 * translation_distance(plan.pose.T_cam_obj, T_cam_obj_gt)
         if keep_snapshot:
-            shown = views.get(plan.looks - 1, query)
+            # the view the plan came from (the best look when the robot gave up)
+            shown = next((v for v in views.values() if plan.T_world_cam is not None
+                          and np.allclose(v.T_world_cam, plan.T_world_cam)), query)
             out.snapshot["query"] = shown.rgb.copy()
             out.snapshot["mask"] = shown.mask.copy()
         if not plan.ok:

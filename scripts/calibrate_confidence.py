@@ -38,11 +38,13 @@ sys.path.insert(0, ROOT)
 import numpy as np  # noqa: E402
 
 from coordar.bench.calibration import (  # noqa: E402
-    SCORES, labelled, score_summary, wilson_lower,
+    SCORES, labelled, precision_threshold, score_summary, two_threshold_rule, wilson_lower,
 )
 from coordar.types import LookAgainPolicy  # noqa: E402
 
 DEV_OBJECTS = ("train", "train:uniform", "procedural:train")
+#: Precisions at which the JSON also records each score's coverage (how well it separates).
+PRECISIONS = (0.9, 0.95, 0.98, 0.99)
 
 
 def _git(*args: str) -> str | None:
@@ -110,7 +112,18 @@ def policy_on(policy: LookAgainPolicy, scores: dict, right: np.ndarray) -> dict:
             "precision_lower95": wilson_lower(k, n) if n else None}
 
 
-def plot(groups: dict, chosen: str, path: str) -> None:
+def policy_score(policy: LookAgainPolicy) -> tuple[str, float]:
+    """The score a one-threshold policy puts its threshold on, and the threshold."""
+    for name, value in (("confidence*margin", policy.min_product),
+                        ("margin", policy.min_margin), ("confidence", policy.min_confidence)):
+        if value > 0:
+            return name, value
+    return "confidence", 0.0
+
+
+def plot(groups: dict, path: str) -> None:
+    """Per group: fraction right per bin of each score; the library policy's score drawn bold
+    with the bin counts, its threshold dashed with its precision and coverage."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -118,6 +131,7 @@ def plot(groups: dict, chosen: str, path: str) -> None:
 
     fig, axes = plt.subplots(1, len(groups), figsize=(5.2 * len(groups), 4.2), squeeze=False)
     for ax, (name, g) in zip(axes[0], groups.items()):
+        chosen, threshold = policy_score(LookAgainPolicy.calibrated(g["refs"]))
         for score, style in zip(SCORES, ("o-", "s--", "^:")):
             bins = g["scores"][score]["bins"]
             x = [(lo + hi) / 2 for lo, hi, n, f in bins if n]
@@ -129,18 +143,18 @@ def plot(groups: dict, chosen: str, path: str) -> None:
                     if n:
                         ax.annotate(str(n), ((lo + hi) / 2, 100 * f), textcoords="offset points",
                                     xytext=(0, 6), ha="center", fontsize=7)
-        t = g["scores"][chosen]["threshold"]
-        if t["threshold"] is not None:
-            ax.axvline(t["threshold"], color="k", ls="--", lw=1)
-            ax.text(t["threshold"], 4, f" >= {t['threshold']:.2f}: {100 * t['precision']:.0f} % "
-                    f"right,\n keeps {100 * t['coverage']:.0f} %", fontsize=8, va="bottom")
+        lp = g["library_policy"]
+        if threshold > 0 and lp["precision"] is not None:
+            ax.axvline(threshold, color="k", ls="--", lw=1)
+            ax.text(threshold, 4, f" {chosen} >= {threshold:g}:\n {100 * lp['precision']:.1f} % "
+                    f"right, keeps {100 * lp['coverage']:.0f} %", fontsize=8, va="bottom")
         ax.set_title(f"{name}: {g['n']} estimates, {g['right']:.0f} % right", fontsize=9)
         ax.set_xlim(0, 1)
         ax.set_ylim(0, 105)
         ax.set_xlabel("score (bin centre; numbers: estimates in the bin)")
         ax.set_ylabel("right (ADD(-S) < 0.1 d), %")
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=8, loc="lower right")
+        ax.legend(fontsize=8, loc="lower left")
     fig.suptitle("Reliability of the estimate's scores on the development sets", fontsize=10)
     fig.tight_layout()
     os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
@@ -159,8 +173,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--method", default="default", help="the bench method row to calibrate")
     parser.add_argument("--precision", type=float, default=0.95,
                         help="fraction of accepted estimates that must be right")
-    parser.add_argument("--score", default="confidence*margin", choices=SCORES,
-                        help="the score marked on the plot and in the table's first rows")
+    parser.add_argument("--bound", action="store_true",
+                        help="the one-sided 95 %% lower bound of the precision must reach "
+                             "--precision (allows for how few estimates were counted)")
     parser.add_argument("--png", help="reliability plot to write")
     parser.add_argument("--json", help="results file to write")
     args = parser.parse_args(argv)
@@ -177,21 +192,28 @@ def main(argv: list[str] | None = None) -> int:
                 timespec="minutes"),
             **preset_check(config, args.method)})
         records += [{**r, "case_id": (len(sources), r["case_id"])} for r in recs]
-    policy = LookAgainPolicy()
     groups = {}
     for name, refs, selector in groups_of(records, args.method):
         scores, right = labelled(records, args.method, refs=refs, selector=selector)
         if not len(right):
             continue
+        coverage = {f"{p:g}": {s: precision_threshold(scores[s], right, p, args.bound).coverage
+                               for s in SCORES} for p in PRECISIONS}
+        for p in PRECISIONS:
+            coverage[f"{p:g}"]["confidence&margin"] = two_threshold_rule(
+                scores["confidence"], scores["margin"], right, p, args.bound).coverage
         groups[name] = {"refs": refs, "selector": selector, "n": int(len(right)),
                         "right": 100.0 * float(right.mean()),
-                        "scores": score_summary(scores, right, args.precision),
-                        "library_policy": policy_on(policy, scores, right)}
+                        "scores": score_summary(scores, right, args.precision, args.bound),
+                        "coverage_at_precision": coverage,
+                        "library_policy": policy_on(LookAgainPolicy.calibrated(refs), scores,
+                                                    right)}
     if not groups:
         raise SystemExit(f"error: no scored records of method {args.method!r}")
 
     head = _git("rev-parse", "--short", "HEAD")
-    print(f"calibrating {args.method!r} at precision {args.precision:.0%} (code {head})")
+    print(f"calibrating {args.method!r} at precision {args.precision:.0%}"
+          f"{' (its 95 % lower bound)' if args.bound else ''} (code {head})")
     for s in sources:
         match = {True: "same preset as the code now", False: "preset differs from the code now "
                  f"in {s.get('differs_in')}: rerun the bench", None: "preset not compared"}[
@@ -213,7 +235,12 @@ def main(argv: list[str] | None = None) -> int:
             rows.append([name, score, str(g["n"]), f"{g['right']:.1f}",
                          "-" if auroc is None else f"{auroc:.3f}", rule, _pct(t["precision"]),
                          _pct(t["precision_lower95"]), _pct(t["coverage"])])
+        print("  coverage % at precision " + ", ".join(
+            f"{p}: " + " / ".join(f"{100 * c:.0f}" for c in cov.values())
+            for p, cov in g["coverage_at_precision"].items())
+            + f"  ({' / '.join(next(iter(g['coverage_at_precision'].values())))})")
         lp = g["library_policy"]
+        policy = LookAgainPolicy.calibrated(g["refs"])
         print(f"  library policy {policy.describe()}: precision {_pct(lp['precision'])} % "
               f"(lower 95 % {_pct(lp['precision_lower95'])}), coverage {_pct(lp['coverage'])} %")
         rows.append([name, f"library: {policy.describe()}", str(g["n"]), f"{g['right']:.1f}",
@@ -221,7 +248,7 @@ def main(argv: list[str] | None = None) -> int:
                      _pct(lp["coverage"])])
 
     if args.png:
-        plot(groups, args.score, args.png)
+        plot(groups, args.png)
         print(f"\nwrote {args.png}")
     if args.json:
         benches = "; ".join(
@@ -231,6 +258,7 @@ def main(argv: list[str] | None = None) -> int:
                for p in (args.png, args.json) if p]
         command = ("python scripts/calibrate_confidence.py DEV_OUT_DIR... --method "
                    f"{args.method} --precision {args.precision:g}"
+                   + (" --bound" if args.bound else "")
                    + (f" --png {rel[0]}" if args.png else "")
                    + (f" --json {rel[-1]}" if args.json else ""))
         out = {
@@ -242,7 +270,9 @@ def main(argv: list[str] | None = None) -> int:
                      f"Records: {benches}, the `{args.method}` preset. An estimate is right "
                      f"when ADD(-S) < 0.1 d. Per score: AUROC as a test of right, and the "
                      f"lowest threshold whose accepted estimates are right at least "
-                     f"{args.precision:.0%} of the time, with the precision measured (and its "
+                     f"{args.precision:.0%} of the time"
+                     + (" (by the one-sided 95 % Wilson lower bound of their precision)"
+                        if args.bound else "") + f", with the precision measured (and its "
                      f"one-sided 95 % Wilson lower bound) and the coverage (share of the "
                      f"estimates accepted); the last row of each group is the library's "
                      f"`LookAgainPolicy`. Calibrated at code {head}."),
@@ -251,7 +281,9 @@ def main(argv: list[str] | None = None) -> int:
             "rows": rows,
             "calibration": {"method": args.method, "precision": args.precision,
                             "code": head, "sources": sources, "groups": groups,
-                            "library_policy": policy.as_dict()},
+                            "bound": args.bound,
+                            "library_policy": {name: LookAgainPolicy.calibrated(g["refs"]).as_dict()
+                                               for name, g in groups.items()}},
         }
         os.makedirs(os.path.dirname(os.path.abspath(args.json)), exist_ok=True)
         with open(args.json, "w") as f:

@@ -172,9 +172,11 @@ def wilson_lower(k: int, n: int, z: float = _Z95) -> float:
     return max(0.0, (centre - spread) / (1 + z * z / n))
 
 
-def _search(s: np.ndarray, c: np.ndarray, precision: float) -> tuple[float | None, int, int]:
-    """Lowest threshold among the scores whose accepted set reaches ``precision``: (threshold,
-    accepted, right among them); (None, 0, 0) when none does."""
+def _search(s: np.ndarray, c: np.ndarray, precision: float, bound: bool = False
+            ) -> tuple[float | None, int, int]:
+    """Lowest threshold among the scores whose accepted set reaches ``precision`` (its Wilson
+    lower bound with ``bound``): (threshold, accepted, right among them); (None, 0, 0) when
+    none does."""
     order = np.argsort(-s, kind="stable")
     s_sorted, c_sorted = s[order], c[order]
     # The accepted set of threshold t is every score >= t: take the last index of each run
@@ -182,7 +184,11 @@ def _search(s: np.ndarray, c: np.ndarray, precision: float) -> tuple[float | Non
     last = np.r_[s_sorted[1:] != s_sorted[:-1], True]
     kept = np.arange(1, len(s) + 1)[last]
     hits = np.cumsum(c_sorted)[last]
-    ok = hits >= precision * kept - 1e-12
+    if bound:
+        ok = np.array([wilson_lower(int(h), int(k)) >= precision - 1e-12
+                       for h, k in zip(hits, kept)], bool)
+    else:
+        ok = hits >= precision * kept - 1e-12
     if not ok.any():
         return None, 0, 0
     i = int(np.nonzero(ok)[0][-1])
@@ -190,33 +196,37 @@ def _search(s: np.ndarray, c: np.ndarray, precision: float) -> tuple[float | Non
 
 
 def precision_threshold(scores: Sequence[float], right: Sequence[bool],
-                        precision: float = 0.95) -> Threshold:
+                        precision: float = 0.95, bound: bool = False) -> Threshold:
     """The lowest threshold ``t`` on ``scores`` (N,) such that the estimates with
     ``score >= t`` are right (``right`` (N,) bool) at least ``precision`` of the time; the
     one that keeps the most estimates among those that reach it.
 
+    With ``bound``, the one-sided 95 % Wilson lower bound of the accepted set's precision must
+    reach ``precision`` (a stricter rule that allows for how few estimates were counted).
     Candidate thresholds are the observed scores (between two of them nothing changes).
     Returns a :class:`Threshold` (``threshold`` None, coverage 0 when even the single best
     score is not precise enough).
     """
     target = _check_precision(precision)
     s, c = _paired(scores, right)
-    t, kept, hits = _search(s, c, target)
+    t, kept, hits = _search(s, c, target, bound)
     return _result(t, kept, hits, len(s), target)
 
 
 def two_threshold_rule(confidence: Sequence[float], margin: Sequence[float],
-                       right: Sequence[bool], precision: float = 0.95) -> Threshold:
+                       right: Sequence[bool], precision: float = 0.95,
+                       bound: bool = False) -> Threshold:
     """The rule ``confidence >= a and margin >= b`` with the most coverage whose accepted
     estimates are right at least ``precision`` of the time (``a`` in ``threshold``, ``b`` in
-    ``min_margin``); candidate ``a`` and ``b`` are the observed values. O(N^2 log N)."""
+    ``min_margin``; ``bound`` as in :func:`precision_threshold`); candidate ``a`` and ``b``
+    are the observed values. O(N^2 log N)."""
     target = _check_precision(precision)
     conf, c = _paired(confidence, right, "confidence")
     marg, _ = _paired(margin, right, "margin")
     best = (None, None, 0, 0)
     for a in np.unique(conf):
         inside = conf >= a
-        b, kept, hits = _search(marg[inside], c[inside], target)
+        b, kept, hits = _search(marg[inside], c[inside], target, bound)
         if b is not None and kept > best[2]:
             best = (float(a), b, kept, hits)
     a, b, kept, hits = best
@@ -231,8 +241,8 @@ def _result(threshold: float | None, kept: int, hits: int, n: int, target: float
                      coverage=kept / n, n_accepted=kept, n=n, target=target)
 
 
-def score_summary(scores: dict[str, np.ndarray], right: np.ndarray, precision: float = 0.95
-                  ) -> dict[str, dict]:
+def score_summary(scores: dict[str, np.ndarray], right: np.ndarray, precision: float = 0.95,
+                  bound: bool = False) -> dict[str, dict]:
     """Per score of ``scores`` (name -> (N,)): its AUROC as a test of ``right`` (N,), its
     reliability table and its :func:`precision_threshold`; and ``"confidence&margin"``, the
     :func:`two_threshold_rule` (when both fields are there). JSON-ready."""
@@ -242,8 +252,8 @@ def score_summary(scores: dict[str, np.ndarray], right: np.ndarray, precision: f
             "auroc": _json_float(auroc(s, right)),
             "bins": [[b.low, b.high, b.n, _json_float(b.fraction_right)]
                      for b in reliability(s, right)],
-            "threshold": precision_threshold(s, right, precision).as_dict()}
+            "threshold": precision_threshold(s, right, precision, bound).as_dict()}
     if "confidence" in scores and "margin" in scores:
         out["confidence&margin"] = {"threshold": two_threshold_rule(
-            scores["confidence"], scores["margin"], right, precision).as_dict()}
+            scores["confidence"], scores["margin"], right, precision, bound).as_dict()}
     return out

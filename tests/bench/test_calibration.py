@@ -46,6 +46,20 @@ def test_precision_threshold_lowest_that_reaches_the_target():
     assert t.threshold == pytest.approx(0.8) and t.n_accepted == 3
 
 
+def test_precision_threshold_with_the_lower_bound_is_stricter():
+    # 20 right above 0.5, then one wrong at 0.45, then 20 right below
+    scores = np.r_[np.linspace(1.0, 0.55, 20), 0.45, np.linspace(0.4, 0.01, 20)]
+    right = [True] * 20 + [False] + [True] * 20
+    point = precision_threshold(scores, right, precision=0.95)
+    assert point.threshold == pytest.approx(0.01) and point.n_accepted == 41   # 40 of 41
+    strict = precision_threshold(scores, right, precision=0.85, bound=True)
+    # all 41: 40/41 right, lower bound 0.891 >= 0.85; but at 0.95 even 20 of 20 is not enough
+    assert strict.threshold == pytest.approx(0.01)
+    assert strict.precision_lower95 >= 0.85
+    none = precision_threshold(scores, right, precision=0.95, bound=True)
+    assert none.threshold is None           # 20/20 has a lower bound of 0.88 < 0.95
+
+
 def test_precision_threshold_keeps_ties_together():
     # two estimates at 0.6, one right and one wrong: a threshold cannot split them
     t = precision_threshold([0.9, 0.6, 0.6], [True, True, False], precision=0.9)

@@ -45,11 +45,18 @@ class Scripted:
 
 
 def test_policy_refuses_a_low_confidence_estimate_and_accepts_a_high_one():
-    policy = LookAgainPolicy()
-    assert not policy.accepts(_estimate(np.eye(4), *UNSURE))
-    assert "confidence" in policy.why_not(_estimate(np.eye(4), *UNSURE))
-    assert policy.accepts(_estimate(np.eye(4), *SURE))
-    assert policy.why_not(_estimate(np.eye(4), *SURE)) is None
+    for refs in (1, 8):
+        policy = LookAgainPolicy.calibrated(refs)
+        assert not policy.accepts(_estimate(np.eye(4), *UNSURE)), refs
+        assert policy.why_not(_estimate(np.eye(4), *UNSURE)), refs
+        assert policy.accepts(_estimate(np.eye(4), *SURE)), refs
+        assert policy.why_not(_estimate(np.eye(4), *SURE)) is None
+    # one reference: the margin tells right from wrong; several: the confidence
+    assert "margin" in LookAgainPolicy.calibrated(1).why_not(_estimate(np.eye(4), 0.9, 0.1))
+    assert LookAgainPolicy.calibrated(8).accepts(_estimate(np.eye(4), 0.9, 0.1))
+    assert not LookAgainPolicy.calibrated(8).accepts(_estimate(np.eye(4), 0.3, 1.0))
+    assert LookAgainPolicy() == LookAgainPolicy.accept_all()
+    policy = LookAgainPolicy.calibrated(8)
     assert not policy.accepts_scores(float("nan"), 1.0)      # NaN never passes
     strict = LookAgainPolicy(min_confidence=0.5, min_margin=0.2, min_product=0.0)
     assert strict.why_not(_estimate(np.eye(4), 0.9, 0.1)) == "margin 0.100 < 0.2"
@@ -62,6 +69,8 @@ def test_policy_and_config_refuse_bad_values():
         LookAgainPolicy(min_product=1.5)
     with pytest.raises(InputError, match="min_confidence"):
         LookAgainPolicy(min_confidence=-0.1)
+    with pytest.raises(InputError, match="references"):
+        LookAgainPolicy.calibrated(0)
     with pytest.raises(InputError, match="max_looks"):
         PipelineConfig(max_looks=0)
     with pytest.raises(InputError, match="look_again"):
