@@ -275,7 +275,12 @@ def main(argv: list[str] | None = None) -> int:
                         if args.bound else "") + f", with the precision measured (and its "
                      f"one-sided 95 % Wilson lower bound) and the coverage (share of the "
                      f"estimates accepted); the last row of each group is the library's "
-                     f"`LookAgainPolicy`. Calibrated at code {head}."),
+                     f"`LookAgainPolicy`. Calibrated at code {head}"
+                     + ("; the records' preset differs from the code's in "
+                        + ", ".join(sorted({k for s in sources for k in s.get("differs_in") or []}))
+                        + " (records written " + ", ".join(s["written"] for s in sources) + ")"
+                        if any(s.get("matches_code") is False for s in sources) else "")
+                     + "."),
             "columns": ["rows", "score", "n", "right %", "AUROC", "accept when",
                         "precision %", "lower 95 %", "coverage %"],
             "rows": rows,
