@@ -4,7 +4,11 @@ Prints the median over repeats of: the network at 1, 4 and 16 generation steps (
 robust fit alone (RANSAC-Umeyama on the predicted ROC map), and whole ``estimate`` calls of
 each preset (``coordar.estimator.PRESETS``) with one reference and with eight.
 
-    python benchmarks/bench_latency.py [--checkpoint PATH] [--threads 2] [--repeats 20]
+    python benchmarks/bench_latency.py [--checkpoint PATH] [--threads 2] [--repeats 20] \
+        [--json docs/results/06_latency.json]
+
+``--json`` also writes the figures as a results table (``"kind": "table"``, the schema of
+``coordar/bench/tables.py``) for ``scripts/results_tables.py``.
 """
 
 from __future__ import annotations
@@ -31,6 +35,7 @@ def main() -> None:
     parser.add_argument("--checkpoint", default=None, help="default: the shipped checkpoint")
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--repeats", type=int, default=20)
+    parser.add_argument("--json", default=None, help="also write the table here")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
 
@@ -52,8 +57,10 @@ def main() -> None:
     print(f"checkpoint {weights} ({weights.stat().st_size / 1e6:.1f} MB), "
           f"{args.threads} threads, median of {args.repeats}")
     q, r = est.crop(query), est.crop(ref)
+    table = []
     for steps in (1, 4, 16):
         ms = median_ms(lambda: est.net.predict_views([r], [q], steps=steps), args.repeats)
+        table.append((f"network, {steps} step{'s' if steps > 1 else ''}", ms))
         print(f"network, {steps:2d} step(s): {ms:7.1f} ms")
     pred = est.predict(query, [ref])[0]
     rows = [("robust fit (RANSAC) alone",
@@ -63,7 +70,26 @@ def main() -> None:
         rows += [(f"estimate(), {name}, 1 reference", lambda e=preset: e.estimate(query, ref)),
                  (f"estimate(), {name}, 8 references", lambda e=preset: e.estimate(query, refs))]
     for name, fn in rows:
-        print(f"{name + ':':42s} {median_ms(fn, args.repeats):7.1f} ms")
+        ms = median_ms(fn, args.repeats)
+        table.append((name, ms))
+        print(f"{name + ':':42s} {ms:7.1f} ms")
+    if args.json:
+        import json
+        import subprocess
+
+        commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
+                                text=True).stdout.strip() or "unknown"
+        data = {"kind": "table", "title": "Latency",
+                "command": "python benchmarks/bench_latency.py",
+                "note": (f"Median of {args.repeats}, {args.threads} threads, a 640x480 query of "
+                         f"the duck, one run at commit {commit} on an otherwise idle machine (runs "
+                         "move by up to a third); `benchmarks/profile_estimate.py` shows where "
+                         "each preset spends its time."),
+                "columns": ["what", "ms"],
+                "rows": [[name, f"{ms:.0f}" if ms >= 100 else f"{ms:.1f}"] for name, ms in table]}
+        with open(args.json, "w") as f:
+            f.write(json.dumps(data, indent=1) + "\n")
+        print(f"wrote {args.json}")
 
 
 if __name__ == "__main__":

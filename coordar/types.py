@@ -153,17 +153,18 @@ class LookAgainPolicy:
     references). ``LookAgainPolicy()`` accepts everything; :meth:`calibrated` gives the
     measured rule for the number of references used:
 
-    - one reference (:data:`LOOK_AGAIN_ONE_REFERENCE`): ``margin >= 0.34``. With one view the
-      confidence hardly tells right from wrong (AUROC 0.71) and the margin does (0.77);
-    - several references (:data:`LOOK_AGAIN_SEVERAL_REFERENCES`): ``confidence >= 0.49``
-      (AUROC 0.91; the margin's is 0.69).
+    - one reference (:data:`LOOK_AGAIN_ONE_REFERENCE`): ``margin >= 0.48``. With one view the
+      confidence hardly tells right from wrong (AUROC 0.73) and the margin does (0.77);
+    - several references (:data:`LOOK_AGAIN_SEVERAL_REFERENCES`): ``confidence >= 0.52``
+      (AUROC 0.91; the margin's is 0.65).
 
     Measured with the ``default`` preset on development sets (200 estimates per row: 100
     training objects and 100 procedural training shapes, never the test split; right =
     ADD(-S) < 0.1 d), each threshold the lowest whose accepted estimates are right at least
-    95 % of the time by the one-sided 95 % Wilson lower bound: one reference, 98.9 % right
-    among the 44 % accepted (86 % right in all); eight references, 97.7 % right among the
-    87.5 % accepted (95 % in all). Held-out objects are right less often at the same scores.
+    95 % of the time by the one-sided 95 % Wilson lower bound: one reference, 98.3 % right
+    among the 29.5 % accepted (84 % right in all); eight references, 98.1 % right among the
+    79 % accepted (92 % in all). Held-out objects are right less often at the same scores,
+    and a lower-resolution camera scores lower: the development queries are 640 x 480.
 
     Re-derive them after a change to the estimator: run ``coordar bench --dev`` on the
     development sets and ``scripts/calibrate_confidence.py ... --bound`` on its output folders
@@ -242,6 +243,6 @@ class LookAgainPolicy:
 
 
 #: The calibrated policy for one reference view (see :class:`LookAgainPolicy`).
-LOOK_AGAIN_ONE_REFERENCE = LookAgainPolicy(min_margin=0.34)
+LOOK_AGAIN_ONE_REFERENCE = LookAgainPolicy(min_margin=0.48)
 #: The calibrated policy for several reference views (see :class:`LookAgainPolicy`).
-LOOK_AGAIN_SEVERAL_REFERENCES = LookAgainPolicy(min_confidence=0.49)
+LOOK_AGAIN_SEVERAL_REFERENCES = LookAgainPolicy(min_confidence=0.52)

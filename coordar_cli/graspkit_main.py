@@ -16,9 +16,10 @@ those of the ``reorient`` task, None for ``pick``), ``DIR/trials.json`` (every t
 ``DIR/summary.md`` and ``DIR/snapshots/*.png`` (the camera view with the target mask, and the
 scene after the place). ``--references onboard`` takes each object's references with the
 arm's wrist camera (:mod:`graspkit.onboard`) instead of the registration station.
-``--look-again on`` (the default) refuses estimates the pipeline's look-again policy does not
-accept and moves the camera to look again (up to ``--max-looks``), then grasps or gives up;
-``off`` acts on the first estimate whatever its scores.
+``--look-again on`` refuses estimates the pipeline's look-again policy does not accept and
+moves the camera to look again (up to ``--max-looks``), then grasps or gives up; ``off`` (the
+default: the policy is calibrated on 640 x 480 views and refuses most right estimates at the
+trial camera's 320 x 240) acts on the first estimate whatever its scores.
 ``sensitivity``: see :mod:`graspkit.sensitivity`. ``onboard`` records an object's reference
 set with the wrist camera and writes it to ``DIR`` (``view_000.npz ...``, ``onboarding.json``).
 """
@@ -126,10 +127,12 @@ def build_parser() -> argparse.ArgumentParser:
                    help="station: references from the registration station (knows the "
                         "object's pose); onboard: from the arm's wrist camera, frames from its "
                         "kinematics, in a scene of the object's own before its trials")
-    t.add_argument("--look-again", type=on_off, default=True, metavar="on|off",
+    t.add_argument("--look-again", type=on_off, default=False, metavar="on|off",
                    help="on: an estimate the calibrated look-again policy refuses is not grasped: "
                         "the robot moves the camera and estimates again, then grasps or gives up; "
-                        "off: it acts on the first estimate (default on)")
+                        "off: it acts on the first estimate (default off: the policy is "
+                        "calibrated on 640x480 views and refuses most right estimates at the "
+                        "trial camera's 320x240)")
     t.add_argument("--max-looks", type=_positive_int, default=PipelineConfig().max_looks,
                    help="viewpoints tried with --look-again on, the first included")
     o = sub.add_parser("onboard", help="record an object's reference views with the arm's "

@@ -106,8 +106,9 @@ class TrialConfig:
         task: ``pick`` or ``reorient`` (see :mod:`graspkit.tasks`).
         reorient: the reorient task's target range and tolerances.
         look_again: refuse estimates the pipeline's ``look_again`` policy does not accept and
-            look again from other viewpoints (up to ``pipeline.max_looks``); off, one look and
-            its estimate is acted on whatever its scores.
+            look again from other viewpoints (up to ``pipeline.max_looks``); off (the default:
+            the policy is calibrated on 640 x 480 views and refuses most right estimates at
+            this camera's 320 x 240), one look and its estimate is acted on whatever its scores.
         pipeline: grasp selection and the look-again policy.
     """
 
@@ -132,7 +133,7 @@ class TrialConfig:
     snapshots: int = 3
     task: str = PICK
     reorient: ReorientConfig = ReorientConfig()
-    look_again: bool = True
+    look_again: bool = False
     pipeline: PipelineConfig = PipelineConfig()
     execution: ExecutionConfig = ExecutionConfig()
     physics: PhysicsConfig = PhysicsConfig()

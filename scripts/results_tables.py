@@ -44,12 +44,11 @@ AR the BOP19 average recall (mean of VSD, MSSD and MSPD; no symmetry transforms,
 for symmetric objects). ADD by rotation bin is ADD, not ADD(-S). ms/query is the wall time of
 the estimate on that machine, one run (runs move by up to a third). `-`: not measured.
 
-The single-reference rows below the network add the pipeline's steps one at a time (gated ICP,
-virtual views of the reference, symmetry flips, the selector's colour model); each was measured
-when its step was added, so its code column names the commit. `oracle` picks the best
-hypothesis with the ground truth: a ceiling, not a selector. With a confidence below about 0.5
-look again (another view, another reference) before grasping; a margin below 0.1 means the pose
-may be turned the wrong way round (`coordar estimate` prints a note for either)."""
+The first table's rows are one bench run: the network alone, then the estimator's presets
+(`fast`: the network, the robust fit and the gated ICP; `default`; `thorough`: the widest
+search), beside Open3D registration. `oracle` picks the best hypothesis with the ground truth: a
+ceiling, not a selector. When to look again before acting on an estimate is
+`coordar.LookAgainPolicy.calibrated(k)`, calibrated on development sets (docs/architecture.md)."""
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -31,17 +31,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", default=None, help="write the result as JSON here")
 
 
-#: Below this confidence an estimate is doubtful: on the benchmark's test split 30 % of the
-#: single-reference estimates below it were right, against 93-100 % above it (docs/results.md,
-#: "How sure it is"; 57 % below it on a texture-less development set).
-DOUBTFUL_CONFIDENCE = 0.5
-
-#: Below this margin the chosen pose barely beats a pose turned another way (a near-symmetric
-#: object, or one seen from a side that does not tell its way round): on the development sets
-#: such estimates were right little more than half the time (docs/results.md, "How sure it is").
-CLOSE_CALL_MARGIN = 0.1
-
-
 def run(args: argparse.Namespace) -> int:
     import json
     import sys
@@ -49,7 +38,7 @@ def run(args: argparse.Namespace) -> int:
     import numpy as np
 
     from coordar.estimator import PoseEstimator
-    from coordar.types import RGBDView
+    from coordar.types import LookAgainPolicy, RGBDView
 
     query = RGBDView.load(args.query)
     refs = [RGBDView.load(p) for p in args.refs]
@@ -69,14 +58,12 @@ def run(args: argparse.Namespace) -> int:
     }
     text = json.dumps(report, indent=2)
     print(text)
-    if result.confidence < DOUBTFUL_CONFIDENCE:
-        print(f"note: confidence {result.confidence:.2f} is below {DOUBTFUL_CONFIDENCE}: such "
-              "estimates were right well under half the time on the benchmark; take another "
-              "view or add references before acting on it", file=sys.stderr)
-    if result.margin < CLOSE_CALL_MARGIN:
-        print(f"note: margin {result.margin:.2f} is below {CLOSE_CALL_MARGIN}: a pose turned "
-              "another way explains the views almost as well; the object's position is likely "
-              "right, its way round may not be", file=sys.stderr)
+    policy = LookAgainPolicy.calibrated(len(refs))
+    why = policy.why_not(result)
+    if why is not None:
+        print(f"note: {why} (the calibrated rule for {len(refs)} reference"
+              f"{'s' if len(refs) > 1 else ''}: {policy.describe()}): take another view or add "
+              "references before acting on it", file=sys.stderr)
     if args.out:
         with open(args.out, "w") as f:
             f.write(text + "\n")

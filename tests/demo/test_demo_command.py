@@ -159,8 +159,8 @@ def test_estimate_command_writes_the_pose_and_flags_a_doubtful_one(tiny_checkpoi
                                                                     monkeypatch, capsys):
     import dataclasses
 
-    from coordar_cli.commands.estimate import CLOSE_CALL_MARGIN, DOUBTFUL_CONFIDENCE
     from coordar.estimator import PoseEstimator
+    from coordar.types import LookAgainPolicy
     from tests.synthetic import asymmetric_object, camera_pose_on_sphere, render_view
 
     mesh = asymmetric_object()
@@ -186,5 +186,6 @@ def test_estimate_command_writes_the_pose_and_flags_a_doubtful_one(tiny_checkpoi
     assert json.loads(out.out) == report and "note:" not in out.err
     assert main(argv) == 0
     err = capsys.readouterr().err
-    assert f"confidence 0.20 is below {DOUBTFUL_CONFIDENCE}" in err
-    assert f"margin 0.05 is below {CLOSE_CALL_MARGIN}" in err
+    # one reference: the calibrated rule is on the margin
+    rule = LookAgainPolicy.calibrated(1)
+    assert f"margin 0.050 < {rule.min_margin:g}" in err and rule.describe() in err

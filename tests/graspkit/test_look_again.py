@@ -163,7 +163,7 @@ def _trial(objects, estimator, **config):
 @pytest.mark.slow
 def test_trial_takes_two_looks_when_the_first_is_unsure(box_objects):
     est = Scripted(UNSURE, SURE)
-    rec = _trial(box_objects, est)
+    rec = _trial(box_objects, est, look_again=True)
     assert rec.looks == 2 and len(est.cameras) == 2, rec.detail
     assert not rec.gave_up and rec.failure is None and rec.success, rec.detail
     assert rec.look_scores == pytest.approx([0.01, 0.855])
@@ -172,7 +172,7 @@ def test_trial_takes_two_looks_when_the_first_is_unsure(box_objects):
 
 @pytest.mark.slow
 def test_trial_that_never_gets_sure_gives_up_apart_from_the_failures(box_objects):
-    rec = _trial(box_objects, Scripted(UNSURE))
+    rec = _trial(box_objects, Scripted(UNSURE), look_again=True)
     assert rec.gave_up and rec.failure == LOW_CONFIDENCE and not rec.picked
     assert rec.looks == PipelineConfig().max_looks and "gave up" in rec.detail
     row = summarize([rec], "gt")
@@ -187,8 +187,8 @@ def test_cli_look_again_flag():
     from coordar_cli.graspkit_main import build_parser
 
     parser = build_parser()
-    assert parser.parse_args(["trials", "--out", "x"]).look_again is True
-    args = parser.parse_args(["trials", "--look-again", "off", "--max-looks", "2", "--out", "x"])
-    assert args.look_again is False and args.max_looks == 2
+    assert parser.parse_args(["trials", "--out", "x"]).look_again is False
+    args = parser.parse_args(["trials", "--look-again", "on", "--max-looks", "2", "--out", "x"])
+    assert args.look_again is True and args.max_looks == 2
     with pytest.raises(SystemExit):
         parser.parse_args(["trials", "--look-again", "maybe", "--out", "x"])
