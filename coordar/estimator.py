@@ -76,14 +76,15 @@ class EstimatorConfig:
         virtual_angle_deg: how far the virtual views are turned from their reference.
         virtual_roll_deg: with a single usable reference (and ``virtual_views`` > 0), two more
             virtual views of it rolled by +/- this angle about its viewing direction; 0 = off.
-        symmetry_flips: with a selector of ``FLIP_SELECTORS``, every hypothesis also goes to
-            the selector turned half-way round axes through the references' surface and
-            ICP-refined (``coordar.pose.flips``): near-symmetric objects are often predicted
-            the wrong way round, and the colour-aware selector sees which side faces the camera.
+        symmetry_flips: with a selector of ``FLIP_SELECTORS``, the best distinct hypotheses
+            (``flip_top``) also go to the selector turned half-way round axes through the
+            references' surface and ICP-refined (``coordar.pose.flips``): near-symmetric objects
+            are often predicted the wrong way round, and the colour-aware selector sees which
+            side faces the camera.
         flip_axes: the axes of those half turns, a name of ``coordar.pose.flips.FLIP_AXES``:
             ``cube`` (13: the principal axes of the references' surface and the ten diagonals
-            of a cube aligned with them) or ``principal`` (those 3 alone; with
-            one reference less than half the time, 1.25 against 2.6 s in the latency bench).
+            of a cube aligned with them) or ``principal`` (those 3 alone: a quarter of the
+            turned poses to fit and score, a few cases less accurate).
         flip_top: a staged search: the hypotheses are scored by the selector first and only
             the ``flip_top`` best distinct ones are turned (then scored too); 0 = every
             distinct hypothesis.
