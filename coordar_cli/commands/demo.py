@@ -44,7 +44,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", default="out/demo", help="output folder (default out/demo)")
     parser.add_argument("--seed", type=int, default=0, help="scene and reference seed (default 0)")
     parser.add_argument("--refs", type=positive_int, default=8,
-                        help="reference views captured at the registration station (default 8)")
+                        help="reference views (default 8)")
+    parser.add_argument("--references", choices=("station", "onboard"), default="station",
+                        help="where the reference views come from: the registration station "
+                             "(the object's pose known in each), or onboard: the arm's wrist "
+                             "camera, poses from its kinematics in a frame of its own "
+                             "(graspkit.onboard; the truth maps that frame onto the mesh for "
+                             "the error report only)")
     parser.add_argument("--object", default="duck",
                         help="held-out object to pick, a name from the test split such as duck, "
                              "mug, teddy, lego or random_urdfs/120 (default duck)")
@@ -149,10 +155,22 @@ def run(args: argparse.Namespace) -> int:
     prog.done(f"{n_params / 1e6:.1f} M parameters, {torch.get_num_threads()} CPU threads, "
               f"{est.config.steps} generation step(s)")
 
-    prog.start("references", f"capturing {refs_k} reference views at the registration station")
-    references = render_references(record, refs_k, config.ref_size_px, seed=args.seed,
-                                   sessions=config.ref_sessions)
-    prog.done(f"{len(references)} views of {config.ref_size_px[0]}x{config.ref_size_px[1]}")
+    if args.references == "onboard":
+        from graspkit.onboard import OnboardConfig, onboard_in_sim
+
+        prog.start("references", f"onboarding: the arm's wrist camera takes {refs_k} views")
+        onboarding, T_mesh_obj = onboard_in_sim(
+            record, seed=args.seed, config=replace(OnboardConfig(), views=refs_k))
+        references = onboarding.views
+        prog.done(f"{len(references)} views from the arm ({sum(onboarding.skipped.values())} "
+                  "viewpoints skipped), object frame at the first view's centroid")
+    else:
+        prog.start("references",
+                   f"capturing {refs_k} reference views at the registration station")
+        references = render_references(record, refs_k, config.ref_size_px, seed=args.seed,
+                                       sessions=config.ref_sessions)
+        T_mesh_obj = np.eye(4)  # the station's references are posed in the mesh frame
+        prog.done(f"{len(references)} views of {config.ref_size_px[0]}x{config.ref_size_px[1]}")
 
     prog.start("scene", "building a cluttered scene and taking the robot camera's RGB-D frame")
     rng = np.random.default_rng(args.seed)
@@ -208,11 +226,13 @@ def run(args: argparse.Namespace) -> int:
 
         prog.start("pictures", "writing the report and pictures")
         points = load_model_points(record, 2048)
-        pose = _pose_report(estimate, T_gt, points, record)
-        selection = _selection_report(estimate, est_error, T_gt, points, record,
+        # evaluation only: the estimate and the references in the mesh frame of the truth
+        estimate_mesh, references_mesh = _in_mesh_frame(estimate, references, T_mesh_obj)
+        pose = _pose_report(estimate_mesh, T_gt, points, record)
+        selection = _selection_report(estimate_mesh, est_error, T_gt, points, record,
                                       est.config.selector)
-        pictures = _write_pictures(args.out, est, query, references, estimate, T_gt, points,
-                                   plan, grasp, grasp_img, after_img, trace_steps)
+        pictures = _write_pictures(args.out, est, query, references_mesh, estimate_mesh, T_gt,
+                                   points, plan, grasp, grasp_img, after_img, trace_steps)
         prog.done(f"{len(pictures)} pictures")
     finally:
         world.scene.close()
@@ -223,6 +243,7 @@ def run(args: argparse.Namespace) -> int:
                    "symmetric": record.symmetric},
         "seed": args.seed,
         "refs": len(references),
+        "references": args.references,
         "checkpoint": args.checkpoint or "shipped (coordar/checkpoints/coordar_small)",
         "estimator": {"steps": est.config.steps, "schedule": est.config.schedule,
                       "order": est.config.order, "temperature": est.config.temperature,
@@ -387,6 +408,22 @@ def _render_planned_grasp(world, plan, snap_cam):
     img = world.scene.render(snap_cam[0], snap_cam[1], *snap_cam[2]).rgb
     world.robot.reset(q0, opening0)
     return img
+
+
+def _in_mesh_frame(estimate, references, T_mesh_obj):
+    """``estimate`` (None passes through) and ``references`` with every ``T_cam_obj`` of the
+    references' object frame re-expressed in the mesh frame, ``T_cam_mesh = T_cam_obj @
+    inv(T_mesh_obj)``: what the report and pictures compare with the truth."""
+    from dataclasses import replace
+
+    from coordar.geometry.transforms import invert
+
+    to_mesh = invert(T_mesh_obj)
+    refs = [replace(r, T_cam_obj=r.T_cam_obj @ to_mesh) for r in references]
+    if estimate is None:
+        return None, refs
+    hyps = [replace(h, T_cam_obj=h.T_cam_obj @ to_mesh) for h in estimate.hypotheses]
+    return replace(estimate, T_cam_obj=estimate.T_cam_obj @ to_mesh, hypotheses=hyps), refs
 
 
 def _write_pictures(out_dir, est, query, references, estimate, T_gt, points, plan, grasp,

@@ -74,6 +74,50 @@ def test_demo_with_the_true_pose_picks_and_places(tiny_checkpoint, tmp_path, mon
     assert grasp_png.shape[1] > 2 * 600  # planned grasp and the scene after, side by side
 
 
+@pytest.mark.slow
+def test_demo_with_onboarded_references_works_in_their_frame(tiny_checkpoint, tmp_path,
+                                                            monkeypatch):
+    """References from the arm's wrist camera: the estimate comes back in the onboarded frame,
+    the grasp is planned in it, and the report maps it onto the mesh with the truth."""
+    import graspkit.onboard
+    import graspkit.trials
+    from coordar.estimator import PoseEstimator
+
+    truth = {}
+    capture, onboard_in_sim = graspkit.trials.capture_query, graspkit.onboard.onboard_in_sim
+
+    def capture_and_remember(*args, **kwargs):
+        view = capture(*args, **kwargs)
+        truth["T_cam_mesh"] = view.T_cam_obj
+        return view
+
+    def onboard_and_remember(*args, **kwargs):
+        onboarding, T_mesh_obj = onboard_in_sim(*args, **kwargs)
+        truth["T_mesh_obj"] = T_mesh_obj
+        return onboarding, T_mesh_obj
+
+    estimate = PoseEstimator.estimate
+
+    def true_estimate(self, query, references, selector="miou"):
+        result = estimate(self, query, references, selector)
+        # the truth in the references' (onboarded) frame
+        result.T_cam_obj = truth["T_cam_mesh"] @ truth["T_mesh_obj"]
+        result.confidence = 1.0
+        return result
+
+    monkeypatch.setattr(graspkit.trials, "capture_query", capture_and_remember)
+    monkeypatch.setattr(graspkit.onboard, "onboard_in_sim", onboard_and_remember)
+    monkeypatch.setattr(PoseEstimator, "estimate", true_estimate)
+    out = tmp_path / "demo_onboard"
+    assert main(["demo", "--quick", "--references", "onboard", "--checkpoint", tiny_checkpoint,
+                 "--out", str(out)]) == 0
+    report = json.loads((out / "report.json").read_text())
+    assert report["references"] == "onboard" and report["refs"] == 4
+    assert not np.allclose(truth["T_mesh_obj"], np.eye(4))  # not the mesh frame
+    assert report["pose"]["rot_err_deg"] < 1e-3 and report["pose"]["trans_err_mm"] < 1e-3
+    assert report["grasp"]["planned"] and report["grasp"]["success"], report["grasp"]
+
+
 def test_demo_without_a_checkpoint_says_what_to_do(tmp_path, capsys):
     missing = str(tmp_path / "nothing_here")
     assert main(["demo", "--quick", "--checkpoint", missing, "--out", str(tmp_path)]) == 2
