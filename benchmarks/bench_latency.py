@@ -30,6 +30,21 @@ def median_ms(fn, repeats: int) -> float:
     return float(np.median(times))
 
 
+def duck_views(k: int = 8):
+    """The benchmark's query (a 640x480 view of the held-out duck on a table) and ``k``
+    reference views of it from the registration station."""
+    from sim_scenes import build_scene, camera_intrinsics, library, orbit_pose
+    from sim_scenes.station import capture_references
+
+    record = next(r for r in library("test").objects if r.name == "duck")
+    refs = capture_references(record, k=k, seed=0)
+    scene = build_scene(record, seed=1)
+    K = camera_intrinsics(640, 480, 45.0)
+    query = scene.view(orbit_pose(scene.target_center(), 0.45, 0.7, 0.8), K, 640, 480)
+    scene.close()
+    return query, refs
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--checkpoint", default=None, help="default: the shipped checkpoint")
@@ -41,16 +56,9 @@ def main() -> None:
 
     from coordar.checkpoint import checkpoint_paths
     from coordar.estimator import PRESETS, SHIPPED_CHECKPOINT, PoseEstimator
-    from sim_scenes import build_scene, camera_intrinsics, library, orbit_pose
-    from sim_scenes.station import capture_references
 
-    record = next(r for r in library("test").objects if r.name == "duck")
-    refs = capture_references(record, k=8, seed=0)
+    query, refs = duck_views(8)
     ref = refs[0]
-    scene = build_scene(record, seed=1)
-    K = camera_intrinsics(640, 480, 45.0)
-    query = scene.view(orbit_pose(scene.target_center(), 0.45, 0.7, 0.8), K, 640, 480)
-    scene.close()
 
     est = PoseEstimator.from_pretrained(args.checkpoint)
     weights = checkpoint_paths(args.checkpoint or SHIPPED_CHECKPOINT)[0]

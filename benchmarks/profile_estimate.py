@@ -50,16 +50,11 @@ def main() -> None:
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
 
+    from bench_latency import duck_views  # the same query and references
     from coordar.estimator import PRESETS, PoseEstimator
-    from sim_scenes import build_scene, camera_intrinsics, library, orbit_pose
-    from sim_scenes.station import capture_references
 
-    record = next(r for r in library("test").objects if r.name == "duck")
-    refs = capture_references(record, k=max(8, args.refs), seed=0)[:args.refs]
-    scene = build_scene(record, seed=1)
-    K = camera_intrinsics(640, 480, 45.0)
-    query = scene.view(orbit_pose(scene.target_center(), 0.45, 0.7, 0.8), K, 640, 480)
-    scene.close()
+    query, refs = duck_views(max(8, args.refs))
+    refs = refs[:args.refs]
     net = PoseEstimator.from_pretrained(args.checkpoint).net
     table = {}
     for name, config in PRESETS.items():

@@ -19,7 +19,7 @@ import numpy as np
 
 from coordar.errors import EstimationError, InputError
 from coordar.geometry.roc import RocFrame, estimate_diameter
-from coordar.geometry.transforms import invert, transform_points
+from coordar.geometry.transforms import invert
 from coordar.pose.flips import (
     check_flip_axes, distinct_poses, flipped_poses, principal_flips,
 )
@@ -33,7 +33,7 @@ from coordar.selection import check_selector, select
 from coordar.selection.config import SelectionConfig
 from coordar.selection.consistency import fused_scores
 from coordar.selection.margin import selection_margin
-from coordar.selection.surface import fused_reference_cloud, fused_reference_surface, query_points
+from coordar.selection.surface import fused_reference_surface, query_points
 from coordar.types import Hypothesis, PoseEstimate, RGBDView
 
 #: The checkpoint shipped in the repository (``.safetensors`` weights + ``.json`` config).
@@ -165,6 +165,8 @@ class _QueryFit:
                  diameter: float, seed: int, max_points: int = 2000):
         self.query, self.posed, self.cloud, self.diameter = query, posed, cloud, diameter
         self.points = query_points(query, max_points, seed)
+        # fewer than 3 points leave nothing to fit or no axes to turn about
+        self.usable = len(self.points) >= 3 and len(cloud) >= 3
 
     @cached_property
     def normals(self) -> np.ndarray:
@@ -266,7 +268,7 @@ class PoseEstimator:
         """Every hypothesis refined by one batched point-to-plane ICP of the query's points
         onto the references' fused surface, each kept only where it raises the geometric
         consistency score (in place)."""
-        if len(fit.points) < 3 or len(fit.cloud) < 3:
+        if not fit.usable:
             return
         starts = np.array([invert(h.T_cam_obj) for h in hypotheses])  # T_obj_cam
         refined = [invert(T) for T in icp_refine_batch(
@@ -283,7 +285,7 @@ class PoseEstimator:
         """Each distinct hypothesis (the first ``top`` distinct ones, 0 = all) turned about the
         ``config.flip_axes`` of the references' fused surface and ICP-refined on the query's
         points (``coordar.pose.flips``)."""
-        if len(fit.points) < 3 or len(fit.cloud) < 3:  # nothing to fit or no axes to turn about
+        if not fit.usable:
             return []
         flips = principal_flips(fit.cloud, self.config.flip_axes)
         chosen = [hypotheses[i] for i in

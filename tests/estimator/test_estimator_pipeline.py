@@ -8,15 +8,6 @@ from coordar.estimator import PoseEstimator
 from coordar.geometry.transforms import rotation_angle
 from coordar.bench.oracles import GroundTruthRocNet
 from coordar.types import RGBDView
-from tests.synthetic import asymmetric_object, camera_pose_on_sphere, render_view
-
-
-@pytest.fixture(scope="module")
-def views():
-    mesh = asymmetric_object()
-    refs = [render_view(mesh, camera_pose_on_sphere(az, 35)) for az in (0, 120, 240)]
-    T_gt = camera_pose_on_sphere(30, 45, 0.45)
-    return refs, render_view(mesh, T_gt), T_gt
 
 
 def test_gt_roc_network_recovers_pose_through_crops(views):

@@ -7,19 +7,16 @@ from coordar.bench.oracles import GroundTruthRocNet
 from coordar.errors import InputError
 from coordar.estimator import PRESETS, EstimatorConfig, PoseEstimator, preset_config
 from coordar.geometry.transforms import axis_angle_to_matrix, rotation_angle
-from tests.synthetic import asymmetric_object, camera_pose_on_sphere, render_view
-
-
-@pytest.fixture(scope="module")
-def views():
-    mesh = asymmetric_object()
-    refs = [render_view(mesh, camera_pose_on_sphere(az, 35)) for az in (0, 120, 240)]
-    T_gt = camera_pose_on_sphere(30, 45, 0.45)
-    return refs, render_view(mesh, T_gt), T_gt
 
 
 def test_the_default_preset_is_what_estimate_does_with_no_arguments():
     assert set(PRESETS) == {"fast", "default", "thorough"}
+    # the bench's methods and the results tables' lines name the same presets (literals there,
+    # so that the command line and the tables need not import the estimator)
+    from coordar.bench.tables import PRESET_ROLES
+    from coordar_cli.commands.bench import PRESET_METHODS
+
+    assert tuple(PRESETS) == PRESET_METHODS == PRESET_ROLES
     assert PRESETS["default"] == EstimatorConfig()
     fast = PRESETS["fast"]
     assert fast.virtual_views == 0 and not fast.symmetry_flips and fast.refine_icp

@@ -7,7 +7,6 @@ import os
 
 import numpy as np
 import pytest
-from scipy.spatial import cKDTree
 
 from coordar.errors import InputError
 from coordar.geometry.camera import backproject
@@ -203,7 +202,7 @@ def test_trials_with_onboarded_references_pick_a_box(tmp_path):
     mapped into that frame, so its error is zero and the box is picked and placed."""
     from dataclasses import replace
 
-    from graspkit.trials import ONBOARD, TrialConfig, run_trials
+    from graspkit.trials import ONBOARD, run_trials
     from sim_scenes.objects import library
     from tests.graspkit.test_trials import FAST as FAST_TRIALS, write_box_obj
 

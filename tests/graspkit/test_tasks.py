@@ -1,9 +1,6 @@
 """The reorient task's geometry and success criterion on analytic cases, the place-pose
 composition, the pose-error injection of the sensitivity study, and the CLI flags."""
 
-import json
-import os
-
 import numpy as np
 import pytest
 
