@@ -211,6 +211,26 @@ def viewpoint_directions(n: int, elevation_deg: tuple[float, float],
     return d[order]
 
 
+def pose_in_mesh_frame(T_cam_obj: np.ndarray, T_mesh_obj: np.ndarray) -> np.ndarray:
+    """A pose in the onboarded frame re-expressed in the object's mesh frame (4x4, metres):
+    ``T_cam_mesh = T_cam_obj @ inv(T_mesh_obj)``.
+
+    For evaluation only: ``T_mesh_obj`` (the onboarded frame in the mesh frame) comes from the
+    simulator's truth (:func:`onboard_in_sim`); a robot has no mesh frame and works in the
+    onboarded frame throughout. Use it on an estimate (or a reference's ``T_cam_obj``) made
+    with onboarded references before comparing it with a mesh-frame ground truth.
+
+    Args:
+        T_cam_obj: 4x4 pose of the onboarded object frame in some camera.
+        T_mesh_obj: 4x4 onboarded object frame in the mesh frame.
+
+    Returns:
+        4x4 ``T_cam_mesh``, the mesh frame in the same camera.
+    """
+    return (check_transform(T_cam_obj, "T_cam_obj")
+            @ invert(check_transform(T_mesh_obj, "T_mesh_obj")))
+
+
 # ----------------------------------------------------------------------------- the robot
 class SimWristCamera:
     """The simulated wrist camera: renders a scene from where the hand link is in PyBullet.
@@ -420,7 +440,8 @@ def onboard_in_sim(record, seed: int = 0, config: OnboardConfig = OnboardConfig(
     Returns:
         (onboarding, T_mesh_obj): the set, and for evaluation only the onboarded frame in the
         object's mesh frame (``inv(T_world_mesh) @ T_world_obj``, from the simulator's truth
-        after the views were taken), which maps the onboarded frame onto the mesh.
+        after the views were taken), which maps the onboarded frame onto the mesh
+        (:func:`pose_in_mesh_frame`).
     """
     from graspkit.robot import configure_physics
     from sim_scenes.scene import SceneConfig, TabletopScene

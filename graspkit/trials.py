@@ -353,6 +353,13 @@ class ObjectPlanner:
                                  sessions=self.config.ref_sessions)
         return refs, np.eye(4)
 
+    def references(self, record) -> tuple[list[RGBDView], np.ndarray]:
+        """``record``'s reference views (taken on first use, then cached) and ``T_mesh_ref``
+        (:meth:`reference_frame`, evaluation only). Raises what taking them raises (an
+        onboarding that cannot reach enough viewpoints: InputError)."""
+        refs, _, _, T_mesh_ref = self._entry(record)
+        return refs, T_mesh_ref
+
     def reference_frame(self, record) -> np.ndarray:
         """``T_mesh_ref`` (4x4): the frame of ``record``'s references in its mesh frame, from
         the simulator's truth (identity for the station). For evaluation only: it maps the

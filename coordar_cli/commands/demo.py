@@ -416,14 +416,16 @@ def _in_mesh_frame(estimate, references, T_mesh_obj):
     inv(T_mesh_obj)``: what the report and pictures compare with the truth."""
     from dataclasses import replace
 
-    from coordar.geometry.transforms import invert
+    from graspkit.onboard import pose_in_mesh_frame
 
-    to_mesh = invert(T_mesh_obj)
-    refs = [replace(r, T_cam_obj=r.T_cam_obj @ to_mesh) for r in references]
+    def to_mesh(T_cam_obj):
+        return pose_in_mesh_frame(T_cam_obj, T_mesh_obj)
+
+    refs = [replace(r, T_cam_obj=to_mesh(r.T_cam_obj)) for r in references]
     if estimate is None:
         return None, refs
-    hyps = [replace(h, T_cam_obj=h.T_cam_obj @ to_mesh) for h in estimate.hypotheses]
-    return replace(estimate, T_cam_obj=estimate.T_cam_obj @ to_mesh, hypotheses=hyps), refs
+    hyps = [replace(h, T_cam_obj=to_mesh(h.T_cam_obj)) for h in estimate.hypotheses]
+    return replace(estimate, T_cam_obj=to_mesh(estimate.T_cam_obj), hypotheses=hyps), refs
 
 
 def _write_pictures(out_dir, est, query, references, estimate, T_gt, points, plan, grasp,

@@ -1,0 +1,302 @@
+"""Estimation accuracy with references onboarded by the arm against station references, on the
+same queries.
+
+For ``--num-objects`` objects of ``--objects`` (a seeded order, as ``graspkit trials`` draws
+them), each object's K reference views are taken twice, exactly as the trials take them
+(:meth:`graspkit.trials.ObjectPlanner.references`): at sim_scenes' registration station
+(``station``: the object alone, views split over four resting poses, posed in the mesh frame)
+and by the Panda's wrist camera in a scene of the object's own (``onboard``,
+:func:`graspkit.onboard.onboard_in_sim`: one resting pose, posed in the frame the first view
+defines, no ground truth used). Both sets have K views of 320 x 240, no depth noise. Then
+``--queries`` views of the object in cluttered trial scenes (:func:`graspkit.trials.build_world`
+and :func:`~graspkit.trials.capture_query`: distractors, the trial camera at 320 x 240, depth
+noise on) are estimated from each set by the same estimator
+(``PoseEstimator.from_pretrained()``, the default preset and its selector).
+
+The onboarded estimate is in the onboarded frame; the simulator's truth maps it into the mesh
+frame (:func:`graspkit.onboard.pose_in_mesh_frame`, evaluation only) and both estimates are
+scored against the same mesh-frame ground truth by the benchmark's own code
+(:class:`coordar.bench.runner.CaseEvaluator`, :func:`~coordar.bench.runner.make_record`,
+:func:`coordar.bench.report.aggregate`): ADD(-S), ADD and ADD-S recall at 0.1 d, AUC of ADD,
+BOP19 AR; beside them the mean and median rotation and translation errors of the estimates
+made. A failed estimate (or an object the arm could not onboard) is a miss. The rotation
+bins of a record are those of the query to the *nearest* reference of its set (how well the
+set covers the query's view), recorded as ``rot_deg``.
+
+    python benchmarks/bench_onboarding.py --objects test --num-objects 10 --queries 4 \\
+        --seed 0 [--refs 8] [--threads 1] [--records OUT.jsonl] [--json OUT.json]
+
+``--json`` writes a results table (``"kind": "table"``, the schema of
+``coordar/bench/tables.py``) for ``scripts/results_tables.py``, with the run's settings under
+``config``, the benchmark rows of both sources (the keys of
+:data:`coordar.bench.report.ROW_KEYS` plus the error statistics) under ``sources`` and the
+paired outcome counts under ``paired``. ``--records`` writes every per-query record.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import time
+from dataclasses import asdict, replace
+
+import numpy as np
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, ROOT)
+
+from coordar.bench.cases import BenchCase  # noqa: E402
+from coordar.bench.report import aggregate, errors_from_record  # noqa: E402
+from coordar.bench.runner import CaseEvaluator, Outcome, Variant, make_record  # noqa: E402
+from coordar.errors import InputError  # noqa: E402
+from coordar.geometry.transforms import rotation_angle, translation_distance  # noqa: E402
+from coordar.metrics import ADD_RECALL_FRACTION  # noqa: E402
+from graspkit.onboard import pose_in_mesh_frame  # noqa: E402
+from graspkit.trials import ONBOARD, STATION, TrialConfig  # noqa: E402
+
+SOURCES = (STATION, ONBOARD)
+LABELS = {STATION: "registration station (knows the pose)",
+          ONBOARD: "onboarded by the arm (kinematics only)"}
+
+
+def nearest_reference(references_mesh, T_cam_mesh_gt: np.ndarray) -> tuple[int, float]:
+    """(index, degrees) of the reference whose object rotation is nearest the query's; every
+    pose in the mesh frame."""
+    angles = [float(np.degrees(rotation_angle(r.T_cam_obj, T_cam_mesh_gt)))
+              for r in references_mesh]
+    i = int(np.argmin(angles))
+    return i, angles[i]
+
+
+def error_stats(records: list[dict]) -> dict:
+    """Mean and median rotation (degrees) and translation (millimetres) errors of the
+    records with an estimate (``T_est`` and ``T_gt`` as :func:`make_record` stores them)."""
+    made = [r for r in records if r["T_est"] is not None]
+    rot = [np.degrees(rotation_angle(np.array(r["T_est"]), np.array(r["T_gt"]))) for r in made]
+    trans = [1000 * translation_distance(np.array(r["T_est"]), np.array(r["T_gt"]))
+             for r in made]
+
+    def stat(values, fn):
+        return float(fn(values)) if values else None
+
+    return {"estimates": len(made),
+            "mean_rot_err_deg": stat(rot, np.mean), "median_rot_err_deg": stat(rot, np.median),
+            "mean_trans_err_mm": stat(trans, np.mean),
+            "median_trans_err_mm": stat(trans, np.median),
+            "median_nearest_ref_deg": stat([r["rot_deg"] for r in records], np.median)}
+
+
+def is_right(record: dict) -> bool:
+    """ADD(-S) below 0.1 x the diameter (a miss is wrong)."""
+    e = errors_from_record(record)
+    return bool(e.add_or_adds_m < ADD_RECALL_FRACTION * e.diameter_m)
+
+
+def paired_counts(records: list[dict]) -> dict:
+    """Per query (``case_id``) seen by both sources: right with both, station only, onboarded
+    only, neither."""
+    by_case: dict[int, dict[str, bool]] = {}
+    for r in records:
+        by_case.setdefault(r["case_id"], {})[r["method"]] = is_right(r)
+    out = {"both": 0, "station_only": 0, "onboard_only": 0, "neither": 0}
+    for seen in by_case.values():
+        if len(seen) < len(SOURCES):
+            continue
+        s, o = seen[STATION], seen[ONBOARD]
+        out["both" if s and o else "station_only" if s else "onboard_only" if o else
+            "neither"] += 1
+    return out
+
+
+def run(args) -> tuple[list[dict], dict]:
+    """Every per-query record of both sources, and facts about the run (onboardings)."""
+    import torch
+    from tqdm import tqdm
+
+    from coordar.estimator import PoseEstimator
+    from graspkit.kinematics import PandaKinematics
+    from graspkit.trials import ObjectPlanner, build_world, capture_query
+    from sim_scenes.objects import library, load_model_points, load_object_mesh, model_vertices
+
+    torch.set_num_threads(args.threads)
+    lib = library(args.objects)
+    if not len(lib):
+        raise InputError(f"--objects: no usable objects in {args.objects!r}")
+    pool = library("test").objects
+    order = np.random.default_rng(args.seed).permutation(len(lib.objects))
+    chosen = [lib.objects[int(i)] for i in order[:args.num_objects]]
+    estimator = PoseEstimator.from_pretrained()
+    config = TrialConfig(refs=args.refs)
+    # JSON-safe: tuples as lists, anything else as its text
+    facts_estimator = json.loads(json.dumps(asdict(estimator.config), default=str))
+    kin = PandaKinematics()
+    planners = {s: ObjectPlanner(replace(config, references=s), {}, kin, args.seed)
+                for s in SOURCES}
+    evaluator = CaseEvaluator()
+    records: list[dict] = []
+    facts = {"estimator": facts_estimator, "objects": [], "queries_not_visible": 0}
+    bar = tqdm(total=len(chosen) * args.queries, unit="query", desc="bench-onboarding")
+    for i, record in enumerate(chosen):
+        points = load_model_points(record, 2048)
+        verts, faces = model_vertices(record), load_object_mesh(record.mesh_path).faces
+        refs, fact = {}, {"name": record.name, "diameter_m": record.diameter_m}
+        for source in SOURCES:
+            t0 = time.perf_counter()
+            try:
+                views, T_mesh_ref = planners[source].references(record)
+                # evaluation only: the references posed in the mesh frame, for rot_deg
+                refs[source] = (views, T_mesh_ref, [
+                    replace(v, T_cam_obj=pose_in_mesh_frame(v.T_cam_obj, T_mesh_ref))
+                    for v in views])
+            except InputError as exc:
+                fact[f"{source}_error"] = str(exc)
+            fact[f"{source}_s"] = round(time.perf_counter() - t0, 2)
+        facts["objects"].append(fact)
+        for j in range(args.queries):
+            case_id = i * args.queries + j
+            rng = np.random.default_rng([args.seed, i, j])
+            world = build_world(record, pool, rng, config)
+            try:
+                view = capture_query(world, config, rng)
+            finally:
+                world.scene.close()
+            if view is None:
+                facts["queries_not_visible"] += 1
+                bar.update(1)
+                continue
+            query, T_gt = replace(view, T_cam_obj=None), view.T_cam_obj
+            for source in SOURCES:
+                variant = Variant(source, estimator.config.steps, args.refs,
+                                  estimator.config.selector)
+                # a failed onboarding has no references: scored on the station's case
+                views, T_mesh_ref, views_mesh = refs.get(source) or refs[STATION]
+                nearest, _ = nearest_reference(views_mesh, T_gt)
+                case = BenchCase(case_id=case_id, object_name=record.name,
+                                 diameter_m=record.diameter_m, symmetric=record.symmetric,
+                                 model_points=points, mesh_vertices=verts, mesh_triangles=faces,
+                                 query=query, T_cam_obj_gt=T_gt, references=tuple(views_mesh),
+                                 single_ref_index=nearest)
+                if source not in refs:
+                    outcome = Outcome(None, 0.0, error=f"onboarding: {fact[f'{source}_error']}")
+                else:
+                    t0 = time.perf_counter()
+                    try:
+                        est = estimator.estimate(query, views)
+                        outcome = Outcome(pose_in_mesh_frame(est.T_cam_obj, T_mesh_ref),
+                                          (time.perf_counter() - t0) * 1e3,
+                                          reference_index=est.reference_index,
+                                          confidence=float(est.confidence))
+                    except ValueError as exc:  # EstimationError / InputError: a miss
+                        outcome = Outcome(None, (time.perf_counter() - t0) * 1e3,
+                                          error=f"{type(exc).__name__}: {exc}"[:500])
+                rec = make_record(case, variant, outcome, evaluator.evaluate(case, outcome.T_est))
+                records.append(rec)
+            done = [r for r in records if r["case_id"] == case_id]
+            bar.set_postfix_str(" ".join(f"{r['method']}:{'ok' if is_right(r) else 'x'}"
+                                         for r in done), refresh=False)
+            bar.update(1)
+    bar.close()
+    return records, facts
+
+
+def source_rows(records: list[dict]) -> list[dict]:
+    """The benchmark rows (:func:`aggregate`) of the sources, with :func:`error_stats`."""
+    rows = []
+    for row in aggregate(records):
+        mine = [r for r in records if r["method"] == row["method"]]
+        rows.append({**row, **error_stats(mine), "label": LABELS[row["method"]]})
+    return rows
+
+
+def _f(x, digits: int = 1) -> str:
+    return "-" if x is None else f"{x:.{digits}f}"
+
+
+COLUMNS = ["references", "queries", "ADD(-S)", "ADD", "ADD-S", "AUC ADD", "AR",
+           "rot. err mean / median", "trans. err mean / median",
+           "nearest reference (median)", "ms/query"]
+
+
+def table_rows(rows: list[dict]) -> list[list[str]]:
+    return [[r["label"], str(r["n"]), _f(r["add_s_01d"]), _f(r["add_01d"]), _f(r["adds_01d"]),
+             _f(r["add_auc"]), _f(r["ar"]),
+             f"{_f(r['mean_rot_err_deg'], 0)}° / {_f(r['median_rot_err_deg'], 0)}°",
+             f"{_f(r['mean_trans_err_mm'])} / {_f(r['median_trans_err_mm'])} mm",
+             f"{_f(r['median_nearest_ref_deg'], 0)}°", _f(r["ms_per_query"], 0)]
+            for r in rows]
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--objects", default="test", help="object library (default: test)")
+    parser.add_argument("--num-objects", type=int, default=10, help="objects (seeded order)")
+    parser.add_argument("--queries", type=int, default=4, help="query views per object")
+    parser.add_argument("--refs", type=int, default=TrialConfig().refs,
+                        help="reference views per set, the same for both sources")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--threads", type=int, default=1, help="torch CPU threads")
+    parser.add_argument("--records", default=None, help="write every per-query record (JSONL)")
+    parser.add_argument("--json", default=None, help="write the results table (JSON)")
+    parser.add_argument("--note", default="",
+                        help="a sentence on the machine added to the table's note")
+    args = parser.parse_args(argv)
+    for name in ("num_objects", "queries", "refs", "threads"):
+        if getattr(args, name) < 1:
+            parser.error(f"--{name.replace('_', '-')}: must be >= 1")
+
+    t0 = time.perf_counter()
+    records, facts = run(args)
+    wall = time.perf_counter() - t0
+    if args.records:
+        with open(args.records, "w") as f:
+            f.writelines(json.dumps(r) + "\n" for r in records)
+    rows = source_rows(records)
+    paired = paired_counts(records)
+    for line in table_rows(rows):
+        print(" | ".join(line))
+    failed = [o["name"] for o in facts["objects"] if f"{ONBOARD}_error" in o]
+    print(f"paired over {sum(paired.values())} queries: {paired}; onboarding failed for "
+          f"{failed or 'none'}; {facts['queries_not_visible']} queries not visible; "
+          f"{wall:.0f} s")
+    if args.json:
+        commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
+                                text=True, cwd=ROOT).stdout.strip() or "unknown"
+        n_queries = sum(paired.values())
+        command = (f"python benchmarks/bench_onboarding.py --objects {args.objects} "
+                   f"--num-objects {args.num_objects} --queries {args.queries} "
+                   f"--seed {args.seed} --json {args.json}")
+        note = (
+            f"The same {n_queries} queries of {len(facts['objects'])} objects ({args.objects} "
+            f"split; {args.queries} cluttered trial scenes each, the trial camera at 320x240, "
+            "depth noise on) estimated by the default preset from two reference sets of "
+            f"{args.refs} views of 320x240 each: the registration station's (the object alone, "
+            "four resting poses, posed with the simulator's truth) and the arm's wrist camera's "
+            "(`graspkit onboard`: one resting pose, posed by forward kinematics in the frame of "
+            "the first view). The onboarded estimates are mapped onto the mesh with the "
+            "simulator's truth for scoring only. Paired per query (ADD(-S) < 0.1 d): right "
+            f"with both {paired['both']}, station only {paired['station_only']}, onboarded "
+            f"only {paired['onboard_only']}, neither {paired['neither']}. Nearest reference: "
+            "the median rotation from the query to the closest view of the set. "
+            f"Onboarding failed for {len(failed)} object(s). {args.threads} thread(s), one "
+            f"run at commit {commit}" + (f"; {args.note}" if args.note else "") + ".")
+        data = {"kind": "table", "title": "Onboarded against station references",
+                "command": command, "note": note, "columns": COLUMNS,
+                "rows": table_rows(rows),
+                "config": {"objects": args.objects, "num_objects": args.num_objects,
+                           "queries": args.queries, "refs": args.refs, "seed": args.seed,
+                           "threads": args.threads, "commit": commit, "wall_s": round(wall, 1),
+                           "trial_config": json.loads(json.dumps(asdict(TrialConfig(
+                               refs=args.refs)), default=str)),
+                           **facts},
+                "sources": rows, "paired": paired}
+        with open(args.json, "w") as f:
+            f.write(json.dumps(data, indent=1, allow_nan=False) + "\n")
+        print(f"wrote {args.json}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
