@@ -2,19 +2,21 @@
 same queries.
 
 For ``--num-objects`` objects of ``--objects`` (a seeded order, as ``graspkit trials`` draws
-them), each object's K reference views are taken twice, exactly as the trials take them
+them), each object's K reference views are taken in two ways, as the trials take them
 (:meth:`graspkit.trials.ObjectPlanner.references`): at sim_scenes' registration station
 (``station``: the object alone, views split over four resting poses, posed in the mesh frame)
 and by the Panda's wrist camera in a scene of the object's own (``onboard``,
 :func:`graspkit.onboard.onboard_in_sim`: one resting pose, posed in the frame the first view
-defines, no ground truth used). Both sets have K views of 320 x 240, no depth noise. Then
+defines, no ground truth used); a control, ``station-1pose``, takes the station's views all in
+one resting pose, so that what one resting pose costs is told apart from what the arm's views
+cost. Every set has K views of 320 x 240, no depth noise. Then
 ``--queries`` views of the object in cluttered trial scenes (:func:`graspkit.trials.build_world`
 and :func:`~graspkit.trials.capture_query`: distractors, the trial camera at 320 x 240, depth
 noise on) are estimated from each set by the same estimator
 (``PoseEstimator.from_pretrained()``, the default preset and its selector).
 
 The onboarded estimate is in the onboarded frame; the simulator's truth maps it into the mesh
-frame (:func:`graspkit.onboard.pose_in_mesh_frame`, evaluation only) and both estimates are
+frame (:func:`graspkit.onboard.pose_in_mesh_frame`, evaluation only) and every estimate is
 scored against the same mesh-frame ground truth by the benchmark's own code
 (:class:`coordar.bench.runner.CaseEvaluator`, :func:`~coordar.bench.runner.make_record`,
 :func:`coordar.bench.report.aggregate`): ADD(-S), ADD and ADD-S recall at 0.1 d, AUC of ADD,
@@ -24,13 +26,15 @@ bins of a record are those of the query to the *nearest* reference of its set (h
 set covers the query's view), recorded as ``rot_deg``.
 
     python benchmarks/bench_onboarding.py --objects test --num-objects 10 --queries 4 \\
-        --seed 0 [--refs 8] [--threads 1] [--records OUT.jsonl] [--json OUT.json]
+        --seed 0 [--refs 8] [--sources station,station-1pose,onboard] [--checkpoint PATH] \
+        [--threads 1] [--records OUT.jsonl] [--json OUT.json] [--note "a sentence"]
 
 ``--json`` writes a results table (``"kind": "table"``, the schema of
 ``coordar/bench/tables.py``) for ``scripts/results_tables.py``, with the run's settings under
-``config``, the benchmark rows of both sources (the keys of
-:data:`coordar.bench.report.ROW_KEYS` plus the error statistics) under ``sources`` and the
-paired outcome counts under ``paired``. ``--records`` writes every per-query record.
+``config``, the benchmark rows of every source (the keys of
+:data:`coordar.bench.report.ROW_KEYS` plus the error statistics) under ``sources`` and, for
+each station source beside the onboarded one, the paired outcome counts under ``paired``.
+``--records`` writes every per-query record.
 """
 
 from __future__ import annotations
@@ -49,7 +53,7 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, ROOT)
 
 from coordar.bench.cases import BenchCase  # noqa: E402
-from coordar.bench.report import aggregate, errors_from_record  # noqa: E402
+from coordar.bench.report import ROTATION_BINS, aggregate, errors_from_record  # noqa: E402
 from coordar.bench.runner import CaseEvaluator, Outcome, Variant, make_record  # noqa: E402
 from coordar.errors import InputError  # noqa: E402
 from coordar.geometry.transforms import rotation_angle, translation_distance  # noqa: E402
@@ -57,9 +61,15 @@ from coordar.metrics import ADD_RECALL_FRACTION  # noqa: E402
 from graspkit.onboard import pose_in_mesh_frame  # noqa: E402
 from graspkit.trials import ONBOARD, STATION, TrialConfig  # noqa: E402
 
-SOURCES = (STATION, ONBOARD)
-LABELS = {STATION: "registration station (knows the pose)",
-          ONBOARD: "onboarded by the arm (kinematics only)"}
+#: The control: the station's references from one resting pose, as the arm sees the object.
+STATION_ONE_POSE = "station-1pose"
+#: Reference source -> (the trial settings that take its references, its name in the table).
+SOURCES = {
+    STATION: (dict(references=STATION), "registration station, 4 resting poses"),
+    STATION_ONE_POSE: (dict(references=STATION, ref_sessions=1),
+                       "registration station, 1 resting pose"),
+    ONBOARD: (dict(references=ONBOARD), "onboarded by the arm, 1 resting pose"),
+}
 
 
 def nearest_reference(references_mesh, T_cam_mesh_gt: np.ndarray) -> tuple[int, float]:
@@ -95,19 +105,19 @@ def is_right(record: dict) -> bool:
     return bool(e.add_or_adds_m < ADD_RECALL_FRACTION * e.diameter_m)
 
 
-def paired_counts(records: list[dict]) -> dict:
-    """Per query (``case_id``) seen by both sources: right with both, station only, onboarded
-    only, neither."""
+def paired_counts(records: list[dict], a: str, b: str) -> dict:
+    """Over the queries (``case_id``) that sources ``a`` and ``b`` both have records of: how
+    many each got right (ADD(-S) < 0.1 d): ``both``, ``a`` only, ``b`` only, ``neither``."""
     by_case: dict[int, dict[str, bool]] = {}
     for r in records:
         by_case.setdefault(r["case_id"], {})[r["method"]] = is_right(r)
-    out = {"both": 0, "station_only": 0, "onboard_only": 0, "neither": 0}
+    out = {"both": 0, f"{a}_only": 0, f"{b}_only": 0, "neither": 0}
     for seen in by_case.values():
-        if len(seen) < len(SOURCES):
+        if a not in seen or b not in seen:
             continue
-        s, o = seen[STATION], seen[ONBOARD]
-        out["both" if s and o else "station_only" if s else "onboard_only" if o else
-            "neither"] += 1
+        key = ("both" if seen[b] else f"{a}_only") if seen[a] else (
+            f"{b}_only" if seen[b] else "neither")
+        out[key] += 1
     return out
 
 
@@ -128,13 +138,13 @@ def run(args) -> tuple[list[dict], dict]:
     pool = library("test").objects
     order = np.random.default_rng(args.seed).permutation(len(lib.objects))
     chosen = [lib.objects[int(i)] for i in order[:args.num_objects]]
-    estimator = PoseEstimator.from_pretrained()
+    estimator = PoseEstimator.from_pretrained(args.checkpoint)
     config = TrialConfig(refs=args.refs)
     # JSON-safe: tuples as lists, anything else as its text
     facts_estimator = json.loads(json.dumps(asdict(estimator.config), default=str))
     kin = PandaKinematics()
-    planners = {s: ObjectPlanner(replace(config, references=s), {}, kin, args.seed)
-                for s in SOURCES}
+    planners = {s: ObjectPlanner(replace(config, **SOURCES[s][0]), {}, kin, args.seed)
+                for s in args.sources}
     evaluator = CaseEvaluator()
     records: list[dict] = []
     facts = {"estimator": facts_estimator, "objects": [], "queries_not_visible": 0}
@@ -143,7 +153,7 @@ def run(args) -> tuple[list[dict], dict]:
         points = load_model_points(record, 2048)
         verts, faces = model_vertices(record), load_object_mesh(record.mesh_path).faces
         refs, fact = {}, {"name": record.name, "diameter_m": record.diameter_m}
-        for source in SOURCES:
+        for source in args.sources:
             t0 = time.perf_counter()
             try:
                 views, T_mesh_ref = planners[source].references(record)
@@ -168,11 +178,11 @@ def run(args) -> tuple[list[dict], dict]:
                 bar.update(1)
                 continue
             query, T_gt = replace(view, T_cam_obj=None), view.T_cam_obj
-            for source in SOURCES:
+            for source in args.sources:
                 variant = Variant(source, estimator.config.steps, args.refs,
                                   estimator.config.selector)
-                # a failed onboarding has no references: scored on the station's case
-                views, T_mesh_ref, views_mesh = refs.get(source) or refs[STATION]
+                # a failed onboarding has no references: scored on another source's case
+                views, T_mesh_ref, views_mesh = refs.get(source) or next(iter(refs.values()))
                 nearest, _ = nearest_reference(views_mesh, T_gt)
                 case = BenchCase(case_id=case_id, object_name=record.name,
                                  diameter_m=record.diameter_m, symmetric=record.symmetric,
@@ -207,7 +217,7 @@ def source_rows(records: list[dict]) -> list[dict]:
     rows = []
     for row in aggregate(records):
         mine = [r for r in records if r["method"] == row["method"]]
-        rows.append({**row, **error_stats(mine), "label": LABELS[row["method"]]})
+        rows.append({**row, **error_stats(mine), "label": SOURCES[row["method"]][1]})
     return rows
 
 
@@ -215,18 +225,45 @@ def _f(x, digits: int = 1) -> str:
     return "-" if x is None else f"{x:.{digits}f}"
 
 
-COLUMNS = ["references", "queries", "ADD(-S)", "ADD", "ADD-S", "AUC ADD", "AR",
-           "rot. err mean / median", "trans. err mean / median",
-           "nearest reference (median)", "ms/query"]
+COLUMNS = ["references", "queries", "ADD(-S)", "ADD-S", "AUC ADD", "AR",
+           "rot. err mean / median", "trans. err mean / median", "nearest reference (median)",
+           *(f"ADD(-S), nearest {name}° (n)" for name, _, _ in ROTATION_BINS), "ms/query"]
 
 
 def table_rows(rows: list[dict]) -> list[list[str]]:
-    return [[r["label"], str(r["n"]), _f(r["add_s_01d"]), _f(r["add_01d"]), _f(r["adds_01d"]),
-             _f(r["add_auc"]), _f(r["ar"]),
-             f"{_f(r['mean_rot_err_deg'], 0)}° / {_f(r['median_rot_err_deg'], 0)}°",
-             f"{_f(r['mean_trans_err_mm'])} / {_f(r['median_trans_err_mm'])} mm",
-             f"{_f(r['median_nearest_ref_deg'], 0)}°", _f(r["ms_per_query"], 0)]
-            for r in rows]
+    """The cells of :data:`COLUMNS`, one row per source."""
+    out = []
+    for r in rows:
+        bins = r["by_rotation_bin"]
+        out.append([r["label"], str(r["n"]), _f(r["add_s_01d"]), _f(r["adds_01d"]),
+                    _f(r["add_auc"]), _f(r["ar"]),
+                    f"{_f(r['mean_rot_err_deg'], 0)}° / {_f(r['median_rot_err_deg'], 0)}°",
+                    f"{_f(r['mean_trans_err_mm'])} / {_f(r['median_trans_err_mm'])} mm",
+                    f"{_f(r['median_nearest_ref_deg'], 0)}°",
+                    *(f"{_f(bins[name]['add_s_01d'], 0)} ({bins[name]['n']})"
+                      for name, _, _ in ROTATION_BINS),
+                    _f(r["ms_per_query"], 0)])
+    return out
+
+
+def _sources(text: str) -> list[str]:
+    names = [n.strip() for n in text.split(",") if n.strip()]
+    unknown = [n for n in names if n not in SOURCES]
+    if not names or unknown:
+        raise argparse.ArgumentTypeError(f"expected names among {', '.join(SOURCES)}, got "
+                                         f"{text!r}")
+    return list(dict.fromkeys(names))
+
+
+def _pairs(sources: list[str]) -> list[tuple[str, str]]:
+    """The station sources each set beside the onboarded one."""
+    return [(s, ONBOARD) for s in sources if s != ONBOARD] if ONBOARD in sources else []
+
+
+def _paired_words(counts: dict, a: str, b: str) -> str:
+    return (f"{SOURCES[a][1]} against {SOURCES[b][1]}: right with both {counts['both']}, "
+            f"the first only {counts[f'{a}_only']}, the second only {counts[f'{b}_only']}, "
+            f"neither {counts['neither']}")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -235,8 +272,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--num-objects", type=int, default=10, help="objects (seeded order)")
     parser.add_argument("--queries", type=int, default=4, help="query views per object")
     parser.add_argument("--refs", type=int, default=TrialConfig().refs,
-                        help="reference views per set, the same for both sources")
+                        help="reference views per set, the same for every source")
+    parser.add_argument("--sources", type=_sources, default=list(SOURCES),
+                        help=f"comma-separated reference sources (default {','.join(SOURCES)})")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--checkpoint", default=None, help="default: the shipped checkpoint")
     parser.add_argument("--threads", type=int, default=1, help="torch CPU threads")
     parser.add_argument("--records", default=None, help="write every per-query record (JSONL)")
     parser.add_argument("--json", default=None, help="write the results table (JSON)")
@@ -250,44 +290,51 @@ def main(argv: list[str] | None = None) -> int:
     t0 = time.perf_counter()
     records, facts = run(args)
     wall = time.perf_counter() - t0
+    for path in (args.records, args.json):
+        if path and os.path.dirname(path):
+            os.makedirs(os.path.dirname(path), exist_ok=True)
     if args.records:
         with open(args.records, "w") as f:
             f.writelines(json.dumps(r) + "\n" for r in records)
     rows = source_rows(records)
-    paired = paired_counts(records)
+    paired = {f"{a}|{b}": paired_counts(records, a, b) for a, b in _pairs(args.sources)}
     for line in table_rows(rows):
         print(" | ".join(line))
     failed = [o["name"] for o in facts["objects"] if f"{ONBOARD}_error" in o]
-    print(f"paired over {sum(paired.values())} queries: {paired}; onboarding failed for "
-          f"{failed or 'none'}; {facts['queries_not_visible']} queries not visible; "
-          f"{wall:.0f} s")
+    n_queries = len({r["case_id"] for r in records})
+    print(f"{n_queries} queries; paired {paired}; onboarding failed for {failed or 'none'}; "
+          f"{facts['queries_not_visible']} queries not visible; {wall:.0f} s")
     if args.json:
         commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
                                 text=True, cwd=ROOT).stdout.strip() or "unknown"
-        n_queries = sum(paired.values())
         command = (f"python benchmarks/bench_onboarding.py --objects {args.objects} "
                    f"--num-objects {args.num_objects} --queries {args.queries} "
                    f"--seed {args.seed} --json {args.json}")
+        pairs = "; ".join(_paired_words(paired[f"{a}|{b}"], a, b) for a, b in _pairs(args.sources))
         note = (
             f"The same {n_queries} queries of {len(facts['objects'])} objects ({args.objects} "
             f"split; {args.queries} cluttered trial scenes each, the trial camera at 320x240, "
-            "depth noise on) estimated by the default preset from two reference sets of "
+            "depth noise on) estimated by the default preset from reference sets of "
             f"{args.refs} views of 320x240 each: the registration station's (the object alone, "
-            "four resting poses, posed with the simulator's truth) and the arm's wrist camera's "
-            "(`graspkit onboard`: one resting pose, posed by forward kinematics in the frame of "
-            "the first view). The onboarded estimates are mapped onto the mesh with the "
-            "simulator's truth for scoring only. Paired per query (ADD(-S) < 0.1 d): right "
-            f"with both {paired['both']}, station only {paired['station_only']}, onboarded "
-            f"only {paired['onboard_only']}, neither {paired['neither']}. Nearest reference: "
-            "the median rotation from the query to the closest view of the set. "
-            f"Onboarding failed for {len(failed)} object(s). {args.threads} thread(s), one "
-            f"run at commit {commit}" + (f"; {args.note}" if args.note else "") + ".")
+            "posed with the simulator's truth; its views split over four resting poses as the "
+            "trials take them, or all in one) and the arm's wrist camera's (`graspkit "
+            "onboard`: one resting pose, posed by forward kinematics in the frame of the first "
+            "view). The onboarded estimates are mapped onto the mesh with the simulator's "
+            "truth for scoring only. Nearest reference: the rotation from the query to the "
+            "closest view of the set (its median, and ADD(-S) by its bin). "
+            + (f"Paired per query (ADD(-S) < 0.1 d), {pairs}. " if pairs else "")
+            + (f"The arm could not onboard {', '.join(failed)} (its queries count as misses of "
+               "the onboarded row). " if failed else "")
+            + f"{args.threads} thread(s), one run at commit {commit}"
+            + (f"; {args.note}" if args.note else "") + ".")
         data = {"kind": "table", "title": "Onboarded against station references",
                 "command": command, "note": note, "columns": COLUMNS,
                 "rows": table_rows(rows),
                 "config": {"objects": args.objects, "num_objects": args.num_objects,
-                           "queries": args.queries, "refs": args.refs, "seed": args.seed,
-                           "threads": args.threads, "commit": commit, "wall_s": round(wall, 1),
+                           "queries": args.queries, "refs": args.refs,
+                           "sources": args.sources, "seed": args.seed,
+                           "checkpoint": args.checkpoint, "threads": args.threads,
+                           "commit": commit, "wall_s": round(wall, 1),
                            "trial_config": json.loads(json.dumps(asdict(TrialConfig(
                                refs=args.refs)), default=str)),
                            **facts},

@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Re-measures every figure of docs/results.md, with the shipped checkpoint (or
-# CKPT=path/to/checkpoint for the benchmark and latency). Pick the parts with WHAT.
-#   bash scripts/measure_all.sh                      # all: bench resting-poses seed1 latency trials track demo
+# CKPT=path/to/checkpoint for the benchmark, latency and onboarding). Pick the parts with WHAT.
+#   bash scripts/measure_all.sh                      # all: bench resting-poses seed1 latency trials onboarding track demo
 #   WHAT="bench" CKPT=runs/estimator2/model OUT=bench_out/v2 bash scripts/measure_all.sh
 #   WHAT=dev bash scripts/measure_all.sh             # the three development sets (tuning only)
 # About 100 minutes on 2 cores (estimated; the two-resting-pose run and the second draw add about 25
@@ -9,7 +9,7 @@
 # The figures of docs/results.md are rendered from docs/results/NN_*.json by scripts/results_tables.py.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-WHAT=${WHAT:-"bench resting-poses seed1 latency trials track demo"}
+WHAT=${WHAT:-"bench resting-poses seed1 latency trials onboarding track demo"}
 OUT=${OUT:-bench_out/main}
 C=.venv/bin/coordar
 ckpt_flag=${CKPT:+--checkpoint $CKPT}
@@ -28,6 +28,9 @@ for part in $WHAT; do
     latency) .venv/bin/python benchmarks/bench_latency.py $ckpt_flag ;;
     trials) .venv/bin/graspkit trials --objects test --trials 30 --pose-source gt,coordar,o3d \
               --refs 8 --seed 0 --out out/trials ;;
+    onboarding) .venv/bin/python benchmarks/bench_onboarding.py --objects test --num-objects 20 \
+                  --queries 4 --seed 0 $ckpt_flag --records out/onboarding.jsonl \
+                  --json out/onboarding.json ;;
     track) $C track --frames 30 --seed 0 $ckpt_flag --out out/track ;;
     demo) $C demo --out out/demo $ckpt_flag ;;
     dev) for spec in "train 60 1" "train 120 2" "train:uniform 80 3"; do
