@@ -147,7 +147,7 @@ def run(args) -> tuple[list[dict], dict]:
                 for s in args.sources}
     evaluator = CaseEvaluator()
     records: list[dict] = []
-    facts = {"estimator": facts_estimator, "objects": [], "queries_not_visible": 0}
+    facts = {"estimator": facts_estimator, "per_object": [], "queries_not_visible": 0}
     bar = tqdm(total=len(chosen) * args.queries, unit="query", desc="bench-onboarding")
     for i, record in enumerate(chosen):
         points = load_model_points(record, 2048)
@@ -164,7 +164,7 @@ def run(args) -> tuple[list[dict], dict]:
             except InputError as exc:
                 fact[f"{source}_error"] = str(exc)
             fact[f"{source}_s"] = round(time.perf_counter() - t0, 2)
-        facts["objects"].append(fact)
+        facts["per_object"].append(fact)
         for j in range(args.queries):
             case_id = i * args.queries + j
             rng = np.random.default_rng([args.seed, i, j])
@@ -300,7 +300,7 @@ def main(argv: list[str] | None = None) -> int:
     paired = {f"{a}|{b}": paired_counts(records, a, b) for a, b in _pairs(args.sources)}
     for line in table_rows(rows):
         print(" | ".join(line))
-    failed = [o["name"] for o in facts["objects"] if f"{ONBOARD}_error" in o]
+    failed = [o["name"] for o in facts["per_object"] if f"{ONBOARD}_error" in o]
     n_queries = len({r["case_id"] for r in records})
     print(f"{n_queries} queries; paired {paired}; onboarding failed for {failed or 'none'}; "
           f"{facts['queries_not_visible']} queries not visible; {wall:.0f} s")
@@ -312,7 +312,7 @@ def main(argv: list[str] | None = None) -> int:
                    f"--seed {args.seed} --json {args.json}")
         pairs = "; ".join(_paired_words(paired[f"{a}|{b}"], a, b) for a, b in _pairs(args.sources))
         note = (
-            f"The same {n_queries} queries of {len(facts['objects'])} objects ({args.objects} "
+            f"The same {n_queries} queries of {len(facts['per_object'])} objects ({args.objects} "
             f"split; {args.queries} cluttered trial scenes each, the trial camera at 320x240, "
             "depth noise on) estimated by the default preset from reference sets of "
             f"{args.refs} views of 320x240 each: the registration station's (the object alone, "
