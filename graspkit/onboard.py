@@ -17,11 +17,22 @@ no mesh): every consumer of the references (the estimator, grasp synthesis from 
 reference cloud) works in this frame.
 
 Viewpoints: ``candidates`` directions over a band of the upper hemisphere around the object's
-observed centre (found from a survey view straight down on the search point), visited in
-farthest-point order from the one nearest the robot, each at the distance where the object
-fills ``fill`` of the image height. A viewpoint is skipped when no camera roll of
-``rolls_deg`` has an IK solution, when the arm would touch an obstacle (the table, the object
-itself), or when too little of the object is seen.
+observed centre (found from a survey view straight down on the search point; a small or
+off-centre object is re-centred and looked at from closer, a few times), each at the distance
+where the object fills ``fill`` of the image height or, when that is out of reach, at the other
+``distance_scales`` of it. The first view is the one nearest the robot; each next one is the
+untried candidate farthest from the views actually taken (:func:`plan_viewpoints`), so a
+viewpoint the arm cannot reach is replaced by its nearest reachable neighbour instead of
+leaving a hole in the coverage. A viewpoint is skipped when no camera roll of ``rolls_deg`` at
+any of its distances has an IK solution, when the arm would touch an obstacle (the table, the
+object itself), or when too little of the object is seen.
+
+Whatever roll the arm reached a viewpoint with, the image is turned by a multiple of 90 degrees
+about the optical axis so that the world's up points to its top, as a tripod camera (and the
+query camera of a robot looking at a table) sees the object: :func:`upright_turns`,
+:func:`turn_image`. The turn is exact (a pixel permutation; ``K`` follows it) and each view's
+``T_world_cam`` is the turned camera's, the physical one composed with the turn about its
+optical axis.
 
 The sensor is anything with ``capture() -> (rgb, depth, mask)`` for the wrist camera where it
 physically is (:class:`SimWristCamera` renders PyBullet from the hand link's simulated state
@@ -29,7 +40,9 @@ and takes the mask from the simulator's segmentation, as a user's segmenter woul
 
 A set is saved as a folder: ``view_000.npz ...`` (:meth:`coordar.types.RGBDView.save`) and
 ``onboarding.json`` (the frame definition, hand-eye transform, joint angles per view, the
-number of views, intrinsics ``K`` and image size); :func:`load_onboarding` reads it back.
+quarter turns each image was given, the number of views, the wrist camera's intrinsics ``K``
+and image size; a view turned by 90 degrees is portrait and carries its own ``K``);
+:func:`load_onboarding` reads it back.
 """
 
 from __future__ import annotations
@@ -37,7 +50,7 @@ from __future__ import annotations
 import json
 import os
 from dataclasses import dataclass, field
-from typing import Protocol, Sequence
+from typing import Callable, Protocol, Sequence
 
 import numpy as np
 import pybullet as p
@@ -94,11 +107,22 @@ class OnboardConfig:
         views: K, the reference views to record.
         elevation_deg: (min, max) elevation of the viewpoints above the horizontal plane
             through the object's observed centre.
-        candidates: viewpoint directions planned over that band (more give IK more chances).
+        candidates: viewpoint directions spread over that band, tried greedily against the
+            views taken (more give IK more chances and fill a hole closer to where it was).
         fill: the object's estimated diameter over the image height at the viewing distance.
         distance_m: (min, max) camera distance from the observed centre.
-        rolls_deg: camera rolls about the optical axis tried, in order, until IK succeeds.
+        distance_scales: the viewing distance times these, tried in order at a direction
+            until one is reachable (clipped to ``distance_m``).
+        rolls_deg: camera rolls about the optical axis tried, in order, at each distance until
+            IK succeeds.
+        upright: turn every image by a multiple of 90 degrees so that the world's up is at
+            its top (see the module docstring); False keeps the images as the arm's roll took
+            them.
         survey_height_m: height of the survey camera above the search point (looking down).
+        survey_tries: survey views at most; after one that sees the object with fewer than
+            ``min_mask_px`` pixels, the next is centred on what it saw and
+            ``survey_approach`` times as high (no lower than ``distance_m[0]``).
+        survey_approach: height factor from one survey view to the next, in (0, 1].
         min_mask_px: a view seeing fewer object pixels than this is skipped.
         settle_steps: physics steps the arm is held at a viewpoint before the joints are read.
         collision_margin_m: the arm keeps this far from the table and the object.
@@ -107,11 +131,15 @@ class OnboardConfig:
 
     views: int = 8
     elevation_deg: tuple[float, float] = (20.0, 70.0)
-    candidates: int = 32
+    candidates: int = 48
     fill: float = 0.45
     distance_m: tuple[float, float] = (0.15, 0.55)
+    distance_scales: tuple[float, ...] = (1.0, 0.8, 1.25)
     rolls_deg: tuple[float, ...] = (0.0, 180.0, 90.0, -90.0)
+    upright: bool = True
     survey_height_m: float = 0.45
+    survey_tries: int = 3
+    survey_approach: float = 0.65
     min_mask_px: int = 200
     settle_steps: int = 24
     collision_margin_m: float = 0.005
@@ -130,8 +158,15 @@ class OnboardConfig:
             raise InputError(f"fill: must be in (0, 1], got {self.fill}")
         if not 0.0 < self.distance_m[0] <= self.distance_m[1]:
             raise InputError(f"distance_m: need 0 < min <= max, got {self.distance_m}")
+        if not self.distance_scales or min(self.distance_scales) <= 0.0:
+            raise InputError(f"distance_scales: give at least one factor > 0, got "
+                             f"{self.distance_scales}")
         if not self.rolls_deg:
             raise InputError("rolls_deg: give at least one roll")
+        if not isinstance(self.survey_tries, (int, np.integer)) or self.survey_tries < 1:
+            raise InputError(f"survey_tries: must be an integer >= 1, got {self.survey_tries!r}")
+        if not 0.0 < self.survey_approach <= 1.0:
+            raise InputError(f"survey_approach: must be in (0, 1], got {self.survey_approach}")
 
 
 class WristSensor(Protocol):
@@ -154,6 +189,9 @@ class Onboarding:
         T_hand_cam: 4x4 hand-eye transform used.
         frame: how the object frame was defined (origin, axes, the view that fixed it).
         skipped: viewpoints given up, by reason (``ik``, ``collision``, ``not_visible``).
+        turns: (K,) quarter turns each image was given (:func:`turn_image`; 0 = as taken):
+            a view's ``T_world_cam`` is the physical camera's composed with
+            :func:`turn_transform` of it.
     """
 
     views: list[RGBDView]
@@ -163,6 +201,14 @@ class Onboarding:
     T_hand_cam: np.ndarray
     frame: dict = field(default_factory=dict)
     skipped: dict[str, int] = field(default_factory=dict)
+    turns: tuple[int, ...] = ()
+
+    def __post_init__(self) -> None:
+        if not self.turns:
+            self.turns = (0,) * len(self.views)
+        if len(self.turns) != len(self.views):
+            raise InputError(f"turns: {len(self.turns)} values for {len(self.views)} views")
+        self.turns = tuple(int(t) % 4 for t in self.turns)
 
     @property
     def T_world_obj(self) -> np.ndarray:
@@ -190,25 +236,140 @@ def frame_from_view(depth: np.ndarray, mask: np.ndarray, K: np.ndarray,
     return make_transform(np.eye(3), points_base.mean(axis=0))
 
 
-def viewpoint_directions(n: int, elevation_deg: tuple[float, float],
-                         first_azimuth: float) -> np.ndarray:
-    """(n, 3) unit directions from the object to the camera over an elevation band, in
-    farthest-point order starting from the one nearest azimuth ``first_azimuth`` (radians,
-    base frame) at the lowest elevation."""
+def candidate_directions(n: int, elevation_deg: tuple[float, float]) -> np.ndarray:
+    """(n, 3) unit directions from the object to the camera spread evenly over a band of the
+    upper hemisphere (``elevation_deg`` (min, max) in degrees, base-frame axes, z up; the
+    registration station's spiral, :func:`sim_scenes.station.hemisphere_viewpoints`)."""
     from sim_scenes.station import hemisphere_viewpoints
 
     pairs = hemisphere_viewpoints(n, elevation_deg)
-    d = np.array([[np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)]
-                  for az, el in pairs])                                     # (n, 3)
+    return np.array([[np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)]
+                     for az, el in pairs])                                  # (n, 3)
+
+
+def plan_viewpoints(directions: np.ndarray, count: int, first_direction: np.ndarray,
+                    visit: Callable[[int], bool]) -> list[int]:
+    """Greedy viewpoint order against the views actually taken.
+
+    While no view is taken, the untried direction nearest ``first_direction`` is tried; after
+    that, the untried direction farthest (largest angle to its nearest taken direction) from
+    the taken ones. ``visit(i)`` tries direction ``i`` (moves the arm, takes the view) and
+    says whether a view was taken; a refused direction does not count as covered, so the next
+    pick still sees the hole and fills it with the nearest candidate that can be reached.
+    Ties go to the lower index (deterministic).
+
+    Args:
+        directions: (N, 3) unit directions (any frame).
+        count: views wanted, >= 1; stops early when every direction has been tried.
+        first_direction: (3,) where the first view should be (need not be unit length).
+        visit: ``visit(i) -> bool``, called once per tried direction, in the order chosen.
+
+    Returns:
+        The indices of the taken directions, in the order they were taken (<= count).
+    """
+    d = np.asarray(directions, dtype=np.float64)
+    if d.ndim != 2 or d.shape[1] != 3 or len(d) == 0 or not np.all(np.isfinite(d)):
+        raise InputError(f"directions: expected (N, 3) finite values, got shape {d.shape}")
+    if not np.allclose(np.linalg.norm(d, axis=1), 1.0, atol=1e-6):
+        raise InputError("directions: must be unit vectors")
+    start = np.asarray(first_direction, dtype=np.float64).reshape(-1)
+    if start.shape != (3,) or not np.all(np.isfinite(start)) or np.linalg.norm(start) == 0:
+        raise InputError(f"first_direction: expected 3 finite values, not all 0, got "
+                         f"{first_direction}")
+    if not isinstance(count, (int, np.integer)) or count < 1:
+        raise InputError(f"count: must be an integer >= 1, got {count!r}")
+    tried = np.zeros(len(d), dtype=bool)
+    nearest_cos = np.full(len(d), -np.inf)         # (N,) cosine to the nearest taken direction
+    taken: list[int] = []
+    while len(taken) < count and not tried.all():
+        score = d @ start if not taken else -nearest_cos          # higher is picked first
+        i = int(np.argmax(np.where(tried, -np.inf, score)))
+        tried[i] = True
+        if visit(i):
+            taken.append(i)
+            nearest_cos = np.maximum(nearest_cos, d @ d[i])
+    return taken
+
+
+def viewpoint_directions(n: int, elevation_deg: tuple[float, float],
+                         first_azimuth: float) -> np.ndarray:
+    """(n, 3) unit directions from the object to the camera over an elevation band, in the
+    order :func:`plan_viewpoints` tries them when every one can be reached: farthest-point
+    order from the one nearest azimuth ``first_azimuth`` (radians, base frame) at the lowest
+    elevation."""
+    d = candidate_directions(n, elevation_deg)
     start = np.array([np.cos(first_azimuth), np.sin(first_azimuth), 0.0])
-    order = [int(np.argmax(d @ start))]
-    nearest = d @ d[order[0]]                                               # (n,) cosines
-    while len(order) < n:
-        nearest[order] = np.inf
-        nxt = int(np.argmin(nearest))                                       # farthest away
-        order.append(nxt)
-        nearest = np.maximum(nearest, d @ d[nxt])
-    return d[order]
+    return d[plan_viewpoints(d, n, start, lambda i: True)]
+
+
+def turn_transform(turns: int) -> np.ndarray:
+    """``T_cam_turned`` (4x4): a camera turned by ``turns`` quarter turns about its optical
+    axis (z), counter-clockwise as the image is seen; ``p_cam = T_cam_turned @ p_turned``."""
+    a = 0.5 * np.pi * (int(turns) % 4)
+    c, s = np.rint(np.cos(a)), np.rint(np.sin(a))
+    return make_transform(np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]), np.zeros(3))
+
+
+def upright_turns(T_base_cam: np.ndarray, up: Sequence[float] = (0.0, 0.0, 1.0)) -> int:
+    """The quarter turns (0-3, :func:`turn_transform`) about the optical axis that put ``up``
+    (base frame, default z) nearest the top of the image: the turned camera's y axis (image
+    down) points most against ``up``.
+
+    Args:
+        T_base_cam: 4x4 camera pose (OpenCV axes) in the base frame.
+        up: (3,) the world's up in the base frame.
+    """
+    R = check_transform(T_base_cam, "T_base_cam")[:3, :3]
+    u = np.asarray(up, dtype=np.float64).reshape(-1)
+    if u.shape != (3,) or not np.all(np.isfinite(u)) or np.linalg.norm(u) == 0:
+        raise InputError(f"up: expected 3 finite values, not all 0, got {up}")
+    down_axes = [(R @ turn_transform(k)[:3, :3])[:, 1] for k in range(4)]   # image-down axes
+    return int(np.argmin([axis @ u for axis in down_axes]))
+
+
+def turn_intrinsics(K: np.ndarray, shape: tuple[int, int], turns: int) -> np.ndarray:
+    """3x3 intrinsics of a camera (``K`` without skew, image ``shape`` (H, W) pixels) turned by
+    ``turns`` quarter turns about its optical axis (:func:`turn_transform`, :func:`turn_image`);
+    odd turns swap the focal lengths, and the principal point goes where the pixel holding it
+    goes."""
+    K = np.asarray(K, dtype=np.float64)
+    if K.shape != (3, 3) or K[0, 1] != 0.0:
+        raise InputError(f"K: expected 3x3 intrinsics without skew, got {K.tolist()}")
+    H, W = (int(x) for x in shape)
+    fx, fy, cx, cy = K[0, 0], K[1, 1], K[0, 2], K[1, 2]
+    # one counter-clockwise turn takes pixel (u, v) to (v, W - 1 - u)
+    fx2, fy2, cx2, cy2 = [(fx, fy, cx, cy), (fy, fx, cy, W - 1 - cx),
+                          (fx, fy, W - 1 - cx, H - 1 - cy),
+                          (fy, fx, H - 1 - cy, cx)][int(turns) % 4]
+    return np.array([[fx2, 0.0, cx2], [0.0, fy2, cy2], [0.0, 0.0, 1.0]])
+
+
+def turn_image(rgb: np.ndarray, depth: np.ndarray, mask: np.ndarray, K: np.ndarray,
+               turns: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The images of a camera turned by ``turns`` quarter turns about its optical axis
+    (:func:`turn_transform`): an exact pixel permutation (``np.rot90``), with the turned
+    camera's intrinsics (:func:`turn_intrinsics`). Odd turns swap the width and height.
+
+    Args:
+        rgb: HxWx3, depth: HxW (metres), mask: HxW, K: 3x3 intrinsics without skew.
+        turns: quarter turns, any integer (taken modulo 4).
+
+    Returns:
+        (rgb, depth, mask, K) of the turned camera: a point ``p`` of the original camera is
+        ``inv(turn_transform(turns)) @ p`` in the turned one and projects through the new
+        ``K`` onto the pixel where the new images hold what the old ones held at ``p``.
+    """
+    depth = np.asarray(depth)
+    if depth.ndim != 2 or np.shape(rgb)[:2] != depth.shape or np.shape(mask) != depth.shape:
+        raise InputError(f"rgb, depth, mask: shapes {np.shape(rgb)}, {depth.shape}, "
+                         f"{np.shape(mask)} do not match")
+    K2 = turn_intrinsics(K, depth.shape, turns)
+    k = int(turns) % 4
+
+    def turned(a: np.ndarray) -> np.ndarray:
+        return np.ascontiguousarray(np.rot90(np.asarray(a), k))
+
+    return turned(rgb), turned(depth), turned(mask), K2
 
 
 def pose_in_mesh_frame(T_cam_obj: np.ndarray, T_mesh_obj: np.ndarray) -> np.ndarray:
@@ -272,26 +433,61 @@ def _hold_at(robot: PandaRobot, q: np.ndarray, steps: int) -> np.ndarray:
 
 
 def _plan_view(kin: PandaKinematics, checker: PyBulletCollisionChecker, center_base: np.ndarray,
-               eye_base: np.ndarray, config: OnboardConfig, T_hand_cam: np.ndarray,
+               eyes_base: Sequence[np.ndarray], config: OnboardConfig, T_hand_cam: np.ndarray,
                reasons: dict[str, int]) -> np.ndarray | None:
-    """Arm angles (7,) that put the camera at ``eye_base`` looking at ``center_base`` (one of
-    the rolls), collision-free; None (with the reason counted) when there are none."""
+    """Arm angles (7,) that put the camera at the first reachable of ``eyes_base`` (each (3,),
+    in order; at each every roll of ``config.rolls_deg``) looking at ``center_base``,
+    collision-free; None (with the reason counted once) when there are none."""
     T_cam_hand = invert(T_hand_cam)
     reached = False
-    for roll in np.deg2rad(config.rolls_deg):
-        T_base_cam = look_at(eye_base, center_base)
-        c, s = np.cos(roll), np.sin(roll)
-        T_base_cam[:3, :3] = T_base_cam[:3, :3] @ np.array([[c, -s, 0], [s, c, 0], [0, 0, 1.0]])
-        result = kin.inverse(T_base_cam @ T_cam_hand, q_init=kin.home_q, frame=HAND_FRAME,
-                             config=config.ik)
-        if not result.success:
-            continue
-        reached = True
-        if not checker.collides(result.q, MAX_OPENING_M):
-            return result.q
+    for eye in eyes_base:
+        for roll in np.deg2rad(config.rolls_deg):
+            T_base_cam = look_at(eye, center_base)
+            c, s = np.cos(roll), np.sin(roll)
+            T_base_cam[:3, :3] = T_base_cam[:3, :3] @ np.array([[c, -s, 0], [s, c, 0],
+                                                                [0, 0, 1.0]])
+            result = kin.inverse(T_base_cam @ T_cam_hand, q_init=kin.home_q, frame=HAND_FRAME,
+                                 config=config.ik)
+            if not result.success:
+                continue
+            reached = True
+            if not checker.collides(result.q, MAX_OPENING_M):
+                return result.q
     key = "collision" if reached else "ik"
     reasons[key] = reasons.get(key, 0) + 1
     return None
+
+
+def _survey(robot: PandaRobot, sensor: WristSensor, kin: PandaKinematics,
+            checker: PyBulletCollisionChecker, search: np.ndarray, config: OnboardConfig,
+            camera: WristCamera, T_hand_cam: np.ndarray) -> np.ndarray:
+    """(N, 3) base-frame points of the object seen from above ``search``: straight down from
+    ``config.survey_height_m``; when too few pixels are seen, re-centred on them and closer,
+    up to ``config.survey_tries`` views."""
+    target, height, seen = search, config.survey_height_m, 0
+    for _ in range(config.survey_tries):
+        reasons: dict[str, int] = {}
+        q = _plan_view(kin, checker, target, [target + [0.0, 0.0, height]], config,
+                       T_hand_cam, reasons)
+        if q is None:
+            raise InputError(f"search_point_base: no survey pose above {target} "
+                             f"({', '.join(reasons)}); is it within the arm's reach?")
+        q_meas = _hold_at(robot, q, config.settle_steps)
+        _, depth, mask = sensor.capture()
+        mask = mask & (depth > 0)
+        seen = int(mask.sum())
+        if seen == 0:
+            break
+        points = transform_points(camera_pose_from_joints(kin, q_meas, T_hand_cam),
+                                  backproject(depth, camera.K, mask)[0])
+        if seen >= config.min_mask_px:
+            return points
+        # too small or at the edge of the image: centre on it and come closer
+        target = np.array([*points[:, :2].mean(axis=0), search[2]])
+        height = max(height * config.survey_approach, config.distance_m[0])
+    raise InputError(f"search_point_base: the survey views see {seen} object pixels at most "
+                     f"(< {config.min_mask_px}) from {config.survey_tries} heights; is the "
+                     f"object near {search}?")
 
 
 def onboard(robot: PandaRobot, sensor: WristSensor, search_point_base: np.ndarray,
@@ -308,14 +504,15 @@ def onboard(robot: PandaRobot, sensor: WristSensor, search_point_base: np.ndarra
         obstacles: PyBullet bodies the arm must not touch (the table, the object itself).
         kinematics: the robot model (default :class:`PandaKinematics`).
         config: viewpoint planning settings.
-        camera: the wrist camera model (its ``K`` goes into every view).
+        camera: the wrist camera model (its ``K`` goes into every view not turned by 90
+            degrees).
         T_hand_cam: the hand-eye transform.
 
     Returns:
         :class:`Onboarding`; no object pose from outside is used.
 
     Raises:
-        InputError: bad arguments; the survey view does not see the object; fewer than
+        InputError: bad arguments; the survey views do not see the object; fewer than
             ``config.views`` viewpoints were reachable, collision-free and saw the object.
     """
     T_hand_cam = check_transform(T_hand_cam, "T_hand_cam")
@@ -328,59 +525,54 @@ def onboard(robot: PandaRobot, sensor: WristSensor, search_point_base: np.ndarra
     reasons: dict[str, int] = {}
 
     # Survey: straight down on the search point, to find the object's centre and size.
-    survey: dict[str, int] = {}
-    q = _plan_view(kin, checker, search, search + [0.0, 0.0, config.survey_height_m],
-                   config, T_hand_cam, survey)
-    if q is None:
-        raise InputError(f"search_point_base: no survey pose above {search} "
-                         f"({', '.join(survey)}); is it within the arm's reach?")
-    q_meas = _hold_at(robot, q, config.settle_steps)
-    _, depth, mask = sensor.capture()
-    if int(mask.sum()) < config.min_mask_px:
-        raise InputError(f"search_point_base: the survey view sees {int(mask.sum())} object "
-                         f"pixels (< {config.min_mask_px}); is the object near {search}?")
-    points = transform_points(camera_pose_from_joints(kin, q_meas, T_hand_cam),
-                              backproject(depth, K, mask)[0])
+    points = _survey(robot, sensor, kin, checker, search, config, camera, T_hand_cam)
     center = points.mean(axis=0)
     diameter = float(np.clip(2.0 * np.linalg.norm(points - center, axis=1).max(), 0.02, 0.5))
     distance = float(np.clip(diameter * K[1, 1] / (config.fill * camera.height),
                              *config.distance_m))
+    distances = list(dict.fromkeys(float(np.clip(distance * f, *config.distance_m))
+                                   for f in config.distance_scales))
 
-    # The views, nearest the robot first (the base is at the origin of its own frame).
-    views_q, frames, images = [], [], []
-    first_azimuth = float(np.arctan2(-center[1], -center[0]))
-    for direction in viewpoint_directions(config.candidates, config.elevation_deg,
-                                          first_azimuth):
-        q = _plan_view(kin, checker, center, center + distance * direction, config,
-                       T_hand_cam, reasons)
+    # The views: the first nearest the robot (the base is at the origin of its own frame),
+    # each next one farthest from those taken.
+    views_q, frames, images, turns = [], [], [], []
+    directions = candidate_directions(config.candidates, config.elevation_deg)
+
+    def visit(i: int) -> bool:
+        q = _plan_view(kin, checker, center, [center + r * directions[i] for r in distances],
+                       config, T_hand_cam, reasons)
         if q is None:
-            continue
+            return False
         q_meas = _hold_at(robot, q, config.settle_steps)
         rgb, depth, mask = sensor.capture()
         if int((mask & (depth > 0)).sum()) < config.min_mask_px:
             reasons["not_visible"] = reasons.get("not_visible", 0) + 1
-            continue
+            return False
+        T_base_cam = camera_pose_from_joints(kin, q_meas, T_hand_cam)
+        k = upright_turns(T_base_cam) if config.upright else 0
         views_q.append(q_meas)
-        frames.append(camera_pose_from_joints(kin, q_meas, T_hand_cam))      # T_base_cam
-        images.append((rgb, depth, mask))
-        if len(views_q) == config.views:
-            break
+        frames.append(T_base_cam @ turn_transform(k))                # the turned camera
+        images.append(turn_image(rgb, depth, mask, K, k))
+        turns.append(k)
+        return True
+
+    plan_viewpoints(directions, config.views, np.array([-center[0], -center[1], 0.0]), visit)
     robot.reset(kin.home_q)
     if len(views_q) < config.views:
         raise InputError(f"config.views: only {len(views_q)} of {config.views} viewpoints "
                          f"were reachable, collision-free and saw the object (skipped: "
                          f"{reasons}); lower the number of views or move the object closer")
 
-    _, depth0, mask0 = images[0]
-    T_base_obj = frame_from_view(depth0, mask0, K, frames[0])
-    views = [RGBDView(rgb, depth, mask, K, T_cam_obj=invert(T_base_cam) @ T_base_obj,
+    _, depth0, mask0, K0 = images[0]
+    T_base_obj = frame_from_view(depth0, mask0, K0, frames[0])
+    views = [RGBDView(rgb, depth, mask, K_view, T_cam_obj=invert(T_base_cam) @ T_base_obj,
                       T_world_cam=robot.T_world_base @ T_base_cam)
-             for (rgb, depth, mask), T_base_cam in zip(images, frames)]
+             for (rgb, depth, mask, K_view), T_base_cam in zip(images, frames)]
     frame = {"origin": FRAME_ORIGIN, "axes": FRAME_AXES, "defined_by_view": 0,
              "hand_frame": HAND_FRAME, "survey_center_base": center.tolist(),
              "estimated_diameter_m": diameter, "view_distance_m": distance}
     return Onboarding(views, np.array(views_q), T_base_obj, robot.T_world_base.copy(),
-                      T_hand_cam.copy(), frame, reasons)
+                      T_hand_cam.copy(), frame, reasons, tuple(turns))
 
 
 # ----------------------------------------------------------------------------------- I/O
@@ -394,10 +586,13 @@ def save_onboarding(onboarding: Onboarding, folder: str | os.PathLike) -> str:
     for i, view in enumerate(onboarding.views):
         names.append(f"view_{i:03d}.npz")
         view.save(os.path.join(folder, names[-1]))
-    height, width = onboarding.views[0].shape
+    # the wrist camera's size and intrinsics: view 0 turned back to the camera's roll
+    first, back = onboarding.views[0], -onboarding.turns[0]
+    height, width = np.rot90(first.depth, back).shape
     meta = {
         "views": names, "num_views": len(names), "image_size": [width, height],
-        "K": onboarding.views[0].K.tolist(),
+        "K": turn_intrinsics(first.K, first.shape, back).tolist(),
+        "turns": list(onboarding.turns),
         "frame": {**onboarding.frame, "T_base_obj": onboarding.T_base_obj.tolist()},
         "T_world_base": onboarding.T_world_base.tolist(),
         "T_hand_cam": onboarding.T_hand_cam.tolist(),
@@ -424,7 +619,7 @@ def load_onboarding(folder: str | os.PathLike) -> Onboarding:
     T_base_obj = np.array(frame.pop("T_base_obj"))
     return Onboarding(views, np.array(meta["joint_q"]), T_base_obj,
                       np.array(meta["T_world_base"]), np.array(meta["T_hand_cam"]), frame,
-                      dict(meta.get("skipped", {})))
+                      dict(meta.get("skipped", {})), tuple(meta.get("turns", ())))
 
 
 # ----------------------------------------------------------------------- in a simulation
