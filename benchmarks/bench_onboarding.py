@@ -165,6 +165,14 @@ def run(args) -> tuple[list[dict], dict]:
                 fact[f"{source}_error"] = str(exc)
             fact[f"{source}_s"] = round(time.perf_counter() - t0, 2)
         facts["per_object"].append(fact)
+        # a source without references (a failed onboarding) is scored on another source's
+        # case; when no source has any, on the station's (evaluation only, mesh frame)
+        stand_in = next(iter(refs.values()), None)
+        if stand_in is None:
+            station = planners.get(STATION) or ObjectPlanner(
+                replace(config, **SOURCES[STATION][0]), {}, kin, args.seed)
+            views, T_mesh_ref = station.references(record)
+            stand_in = (views, T_mesh_ref, views)
         for j in range(args.queries):
             case_id = i * args.queries + j
             rng = np.random.default_rng([args.seed, i, j])
@@ -181,8 +189,7 @@ def run(args) -> tuple[list[dict], dict]:
             for source in args.sources:
                 variant = Variant(source, estimator.config.steps, args.refs,
                                   estimator.config.selector)
-                # a failed onboarding has no references: scored on another source's case
-                views, T_mesh_ref, views_mesh = refs.get(source) or next(iter(refs.values()))
+                views, T_mesh_ref, views_mesh = refs.get(source) or stand_in
                 nearest, _ = nearest_reference(views_mesh, T_gt)
                 case = BenchCase(case_id=case_id, object_name=record.name,
                                  diameter_m=record.diameter_m, symmetric=record.symmetric,
