@@ -95,11 +95,6 @@ class EstimatorTrainConfig:
     mask_ratio_min: float = 0.7  # per-batch mask ratio ~ truncated normal on [min, 1], mean 1
     mask_ratio_std: float = 0.25
     label_smoothing: float = 0.0
-    # Weight of an auxiliary coordinate loss on the token head: the expected code of each
-    # masked position under the predicted distribution, decoded by the frozen tokenizer, L1 to
-    # the true ROC map (as ``regression_loss``). 0: the paper's cross-entropy alone.
-    coord_loss_weight: float = 0.0
-    coord_loss_samples: int = 8  # of each batch (0: all): the decoder is a third of a step
     # Train on the pairs whose reference-to-query rotation is at most this (degrees; 180: all).
     # Fine-tuning the 0-90 degree network on pairs up to 180 degrees undoes its small-rotation
     # skill within a hundred steps (docs/experiments.md): widen the range gradually.

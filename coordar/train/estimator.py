@@ -2,8 +2,7 @@
 
 Per step: a random batch of pairs, augmented (:mod:`coordar.train.augment`); the target query ROC
 map is tokenized by the frozen tokenizer; one mask ratio for the batch, a random order per
-sample; cross-entropy on the masked tokens (``head="tokens"``), plus, with
-``coord_loss_weight``, the coordinate loss of :func:`expected_code_loss`. The regression ablation
+sample; cross-entropy on the masked tokens (``head="tokens"``). The regression ablation
 (``head="regression"``) trains L1 on the coordinates inside the query mask + BCE on the mask.
 
 Held-out pairs are evaluated at every checkpoint with 1-step argmax generation: ROC error (mm,
@@ -41,33 +40,6 @@ def regression_loss(out: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
     valid = target[:, 3:]  # (B, 1, R, R)
     l1 = ((out[:, :3] - target[:, :3]).abs() * valid).sum() / (3 * valid.sum()).clamp(min=1)
     return l1 + 0.1 * F.binary_cross_entropy_with_logits(out[:, 3:], valid)
-
-
-def expected_code_loss(logits: torch.Tensor, ids: torch.Tensor, masked: torch.Tensor,
-                       tokenizer, target: torch.Tensor, samples: int = 0) -> torch.Tensor:
-    """Coordinate loss of the token head through the frozen tokenizer decoder.
-
-    Each masked position's code is the expectation of the codebook under ``softmax(logits)``;
-    the visible positions keep their true codes. The decoded map is scored by
-    :func:`regression_loss`, so probability moves towards codes that decode near the true
-    coordinates, not only towards the one true id.
-
-    Args:
-        logits: (B, T, K). ids: (B, T) true token ids. masked: (B, T) bool.
-        tokenizer: the frozen :class:`~coordar.nn.tokenizer.VQTokenizer`.
-        target: (B, 4, R, R) true ROC map + mask.
-        samples: score only the first this many of the batch (0: all). The decoder runs at full
-            resolution, so on a CPU the whole batch costs half a step more.
-    """
-    if samples:
-        logits, ids, masked, target = (a[:samples] for a in (logits, ids, masked, target))
-    codebook = tokenizer.codebook  # (K, D)
-    soft = logits.float().softmax(-1) @ codebook  # (B, T, D)
-    z = torch.where(masked[..., None], soft, codebook[ids])  # (B, T, D)
-    B, T, D = z.shape
-    g = tokenizer.config.grid
-    roc, mask_logit = tokenizer.decode_codes(z.transpose(1, 2).reshape(B, D, g, g))
-    return regression_loss(torch.cat([roc, mask_logit], dim=1), target)
 
 
 def kabsch(src: np.ndarray, dst: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -226,13 +198,7 @@ def train_estimator(arrays: dict, run_dir: str | Path, tokenizer_path: str | Non
             return regression_loss(out, target), {}
         logits = module(*args, ids, masked)  # (B, T, K)
         loss, acc = MaskedARDecoder.loss(logits, ids, masked, cfg.label_smoothing)
-        logs = {"token_acc": acc.item(), "mask_ratio": masked.float().mean().item()}
-        if cfg.coord_loss_weight > 0:
-            coord = expected_code_loss(logits, ids, masked, net.tokenizer, target,
-                                       cfg.coord_loss_samples)
-            loss = loss + cfg.coord_loss_weight * coord
-            logs["coord_l1"] = coord.item()
-        return loss, logs
+        return loss, {"token_acc": acc.item(), "mask_ratio": masked.float().mean().item()}
 
     run_config = {"train": config_to_dict(cfg), "model": net.config.to_dict(),
                   "tokenizer_checkpoint": str(tokenizer_path or ""), "init": str(init or "")}

@@ -322,34 +322,3 @@ def test_rotation_filter_keeps_the_pairs_within_the_angle():
         within_rotation(pairs, idx, 5.0)
     with pytest.raises(InputError, match="rot_max_deg"):
         within_rotation(pairs, idx, 0.0)
-
-
-def test_expected_code_loss_is_the_decoded_truth_when_certain_and_moves_logits_towards_it():
-    from coordar.nn.tokenizer import TokenizerConfig, VQTokenizer
-    from coordar.train.estimator import expected_code_loss, regression_loss
-
-    torch.manual_seed(0)
-    tok = VQTokenizer(TokenizerConfig.tiny()).eval().requires_grad_(False)
-    B, T, K = 3, tok.config.num_tokens, tok.config.codebook_size
-    ids = torch.randint(0, K, (B, T))
-    masked = torch.rand(B, T) < 0.7
-    target = torch.rand(B, 4, 128, 128)
-    target[:, 3] = (target[:, 3] > 0.5).float()
-    roc, logit = tok.decode_ids(ids)
-    truth = regression_loss(torch.cat([roc, logit], 1), target)
-    certain = torch.nn.functional.one_hot(ids, K).float() * 1e4  # softmax = one-hot
-    assert torch.allclose(expected_code_loss(certain, ids, masked, tok, target), truth, atol=1e-5)
-    # only the first two samples: the loss of those two alone
-    roc2, logit2 = tok.decode_ids(ids[:2])
-    two = regression_loss(torch.cat([roc2, logit2], 1), target[:2])
-    assert torch.allclose(expected_code_loss(certain, ids, masked, tok, target, samples=2), two,
-                          atol=1e-5)
-    # a gradient step on uniform logits lowers the loss; visible positions get no gradient
-    logits = torch.zeros(B, T, K, requires_grad=True)
-    before = expected_code_loss(logits, ids, masked, tok, target)
-    before.backward()
-    assert float(logits.grad[~masked].abs().max()) == 0.0
-    assert float(logits.grad[masked].abs().max()) > 0.0
-    with torch.no_grad():
-        after = expected_code_loss(logits - 50.0 * logits.grad, ids, masked, tok, target)
-    assert float(after) < float(before.detach())
