@@ -50,6 +50,9 @@ class ExecutionConfig:
         cartesian_step_m: spacing of IK waypoints on straight-line segments.
         cartesian_speed_m_s: speed on straight-line segments.
         joint_speed_rad_s: largest joint speed on free joint-space moves.
+        transport_speed_rad_s: the same while the object is held (the move over the spot,
+            often a large wrist turn for a reorient): turned fast, a thin object slides out of
+            a fingertip grasp and a concave one shifts onto a finger.
         settle_s: extra time allowed at the end of a move to reach the target.
         settle_tol_rad: a move is done when every joint is this close to its target.
         close_s: time given to the fingers to close.
@@ -74,6 +77,7 @@ class ExecutionConfig:
     cartesian_step_m: float = 0.01
     cartesian_speed_m_s: float = 0.25
     joint_speed_rad_s: float = 1.5
+    transport_speed_rad_s: float = 0.75
     settle_s: float = 0.5
     settle_tol_rad: float = 5e-3
     close_s: float = 0.5
@@ -173,12 +177,13 @@ class Executor:
             p.stepSimulation(physicsClientId=self.robot.client)
         self._steps += n
 
-    def _move_joints(self, q_goal: np.ndarray, duration_s: float | None = None) -> float:
-        """Quintic joint-space move to ``q_goal``; returns the final max joint error (rad)."""
+    def _move_joints(self, q_goal: np.ndarray, speed_rad_s: float | None = None) -> float:
+        """Quintic joint-space move to ``q_goal`` at a mean speed of ``speed_rad_s`` on the
+        joint that moves most (default ``joint_speed_rad_s``); returns the final max joint
+        error (rad)."""
         q_start = self.robot.arm_q()
-        if duration_s is None:
-            duration_s = max(0.2, float(np.max(np.abs(q_goal - q_start)))
-                             / self.config.joint_speed_rad_s)
+        speed = self.config.joint_speed_rad_s if speed_rad_s is None else float(speed_rad_s)
+        duration_s = max(0.2, float(np.max(np.abs(q_goal - q_start))) / speed)
         n = max(1, int(round(duration_s / self.dt)))
         for i in range(1, n + 1):
             s = i / n
@@ -231,6 +236,26 @@ class Executor:
         """The object's centre in the table plane: the middle of its world bounding box."""
         lo, hi = p.getAABB(body, physicsClientId=self.robot.client)
         return 0.5 * (np.array(lo[:2]) + np.array(hi[:2]))
+
+    def _release(self, object_body: int, opening_m: float, preshape_m: float) -> bool:
+        """Let go of the object: open to its width plus ``release_margin_m`` and, when a finger
+        still touches it, on to the pre-shape opening; returns whether it had to.
+
+        The fingers open only a little at first: an object that tips as it is let go would
+        otherwise lean on a finger and be carried along as it opens (they open fully once the
+        hand has backed off). A finger still touching after that sits in a hollow of the
+        object, which the retreat would lift with it; the approach's opening was swept clear
+        of the object, so the fingers go back to it before the retreat.
+        """
+        cfg = self.config
+        first = min(MAX_OPENING_M, opening_m + cfg.release_margin_m)
+        self.robot.command_gripper(first)
+        self._step(int(cfg.release_s / self.dt))
+        if not any(self.robot.finger_contacts(object_body)) or preshape_m <= first:
+            return False
+        self.robot.command_gripper(min(MAX_OPENING_M, preshape_m))
+        self._step(int(cfg.release_s / self.dt))
+        return True
 
     # ------------------------------------------------------------------------------ execution
     def execute(self, T_world_grip: np.ndarray, opening_m: float, object_body: int,
@@ -338,7 +363,7 @@ class Executor:
             return result
 
         # Transport over the spot and lower.
-        self._move_joints(q_over)
+        self._move_joints(q_over, cfg.transport_speed_rad_s)
         if not any(self.robot.finger_contacts(object_body)):
             result.failure = DROPPED
         self._follow(lower_path, cfg.transport_height_m + cfg.place_clearance_m
@@ -348,11 +373,9 @@ class Executor:
             result.failure = DROPPED
         result.stages.append("lowered")
 
-        # Release and retreat (planned from wherever the guarded lowering stopped). The fingers
-        # open only a little: an object that tips as it is let go would otherwise lean on a
-        # finger and be carried along as it opens; they open fully once clear.
-        self.robot.command_gripper(min(MAX_OPENING_M, opening_m + cfg.release_margin_m))
-        self._step(int(cfg.release_s / self.dt))
+        # Release and retreat (planned from wherever the guarded lowering stopped).
+        if self._release(object_body, opening_m, preshape_m):
+            result.stages.append("reopened")
         T_now = self.robot.gripper_pose()
         retreat_path = self.linear_path(
             T_now, translated(T_now, -cfg.retreat_distance_m * T_now[:3, 2]), self.robot.arm_q())

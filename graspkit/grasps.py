@@ -14,7 +14,8 @@ gripper pose is kept only if, with the geometry of :mod:`graspkit.collision`:
 
 Candidates are scored in [0, 1] from antipodality, closeness to the cloud's centre, contact
 support, patch alignment, width margin and depth. :func:`evaluate_grasp` re-checks a candidate
-after it is re-oriented at run time.
+after it is re-oriented at run time, and :func:`square_up` turns one that crosses an edge or a
+bar obliquely (which would twist the object in the hand) to squeeze straight across it.
 
 A grasp is ``T_obj_grip``: the pose of the gripper frame ``panda_grasptarget`` in the object
 frame (z the approach direction, y the closing axis; see :mod:`graspkit.kinematics`). At run time
@@ -24,7 +25,7 @@ about its approach axis: :func:`flipped` gives the twin.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from typing import Sequence
 
 import numpy as np
@@ -51,6 +52,11 @@ class GraspConfig:
             each side (at most ``max_opening_m``), like a pre-shaped hand.
         max_patch_offset_m: the two contact patches' centres (across the pad and along the
             approach) may be offset at most this much, else the squeeze twists the object.
+        square_tol_m: a candidate whose contact patches are offset more than this across the
+            pads is turned about its approach to lie along the surface (:func:`square_up`).
+        finger_margin_m: the fingers are grown by this much on every side when they are
+            swept along the approach against the cloud: the cloud samples the surface a voxel
+            apart, and PyBullet's finger hulls reach about 1 mm past the box model.
         contact_points: the most extreme points on each side under the pads whose (median)
             normal must lie inside the friction cone.
         min_width_m: thinner contact pairs are ignored (noise).
@@ -74,6 +80,8 @@ class GraspConfig:
     clearance_m: float = 0.006
     preshape_margin_m: float = 0.015
     max_patch_offset_m: float = 0.012
+    square_tol_m: float = 0.001
+    finger_margin_m: float = 0.002
     contact_points: int = 5
     min_width_m: float = 0.004
     voxel_m: float = 0.003
@@ -104,6 +112,9 @@ class GraspCandidate:
         antipodal: antipodal quality of the contact pair in [0, 1].
         preshape_m: finger opening for the approach (the width plus the pre-shape margin on
             each side, at most the full opening); collision checks use it.
+        patch_offset_m: (2,) centre of the far contact patch minus that of the near one
+            (the ``+y`` pad's minus the ``-y`` pad's) along the gripper x and z axes (metres);
+            zero when the pads squeeze straight through each other.
     """
 
     T_obj_grip: np.ndarray
@@ -114,6 +125,7 @@ class GraspCandidate:
     depth_m: float = 0.0
     antipodal: float = 1.0
     preshape_m: float = MAX_OPENING_M
+    patch_offset_m: np.ndarray = field(default_factory=lambda: np.zeros(2))
 
 
 @dataclass(frozen=True)
@@ -351,15 +363,16 @@ def _evaluate_frame(qy: np.ndarray, px: np.ndarray, pz: np.ndarray, ny: np.ndarr
         return None
     yc = 0.5 * (y_lo + y_hi)                                     # re-centre between the pads
     preshape = min(cfg.max_opening_m, width + 2 * cfg.preshape_margin_m)
-    if _hits_gripper(px, qy - yc, z, preshape / 2.0):
+    if _hits_gripper(px, qy - yc, z, preshape / 2.0, cfg.finger_margin_m):
         return _COLLIDES
     patch = float(np.clip(0.1 * width, 0.001, 0.003))            # contact patch depth
     near_lo = pads & (qy < y_lo + patch)                         # contact patch, one side
     near_hi = pads & (qy > y_hi - patch)                         # and the other
     support = min(1.0, min(int(near_lo.sum()), int(near_hi.sum())) / 8.0)
     # The squeeze is balanced only if the two patches face each other along the closing axis.
-    offset = float(np.hypot(px[near_lo].mean() - px[near_hi].mean(),
-                            z[near_lo].mean() - z[near_hi].mean()))
+    patch_offset = np.array([px[near_hi].mean() - px[near_lo].mean(),
+                             z[near_hi].mean() - z[near_lo].mean()])
+    offset = float(np.hypot(*patch_offset))
     if offset > cfg.max_patch_offset_m:
         return None
     aligned = 1.0 - offset / cfg.max_patch_offset_m
@@ -388,7 +401,7 @@ def _evaluate_frame(qy: np.ndarray, px: np.ndarray, pz: np.ndarray, ny: np.ndarr
     return GraspCandidate(T_obj_grip=make_transform(R, origin), width_m=width,
                           score=float(score), contacts_obj=np.zeros((2, 3)),
                           center_obj=centre, depth_m=depth, antipodal=antipodal,
-                          preshape_m=preshape)
+                          preshape_m=preshape, patch_offset_m=patch_offset)
 
 
 def evaluate_grasp(cloud: FusedCloud, candidate: GraspCandidate, z_axis: np.ndarray,
@@ -419,6 +432,58 @@ def evaluate_grasp(cloud: FusedCloud, candidate: GraspCandidate, z_axis: np.ndar
     return replace(cand, contacts_obj=candidate.contacts_obj)
 
 
+def square_up(cloud: FusedCloud, candidate: GraspCandidate,
+              config: GraspConfig = GraspConfig()) -> GraspCandidate:
+    """``candidate`` turned about its approach axis so that the pads lie along the surface
+    they squeeze, when that is valid and the contact patches then face each other better.
+
+    A closing axis that crosses an edge or a bar obliquely touches it at opposite ends of the
+    pads: the squeeze is a couple that twists the object in the hand by the obliquity (a
+    thin bar turns by its full angle), which a reorient task reads as an orientation error.
+    The surface's direction under each pad is the line fitted through its outermost cloud
+    points per slice across the pad (the pads' profile of the object, seen along the
+    approach); the closing axis is turned to be perpendicular to the mean of the two lines
+    (or by half that when the full turn is refused), and the turned grasp is re-checked on
+    the cloud (:func:`evaluate_grasp`).
+
+    Returns:
+        the turned candidate, or ``candidate`` itself when its patches already face each
+        other (offset across the pads within ``config.square_tol_m``), when the profile is too
+        sparse to fit, or when the turned grasp is invalid or its patches are no closer.
+    """
+    if not isinstance(candidate, GraspCandidate):
+        raise InputError(f"candidate: expected a GraspCandidate, got {type(candidate).__name__}")
+    if abs(float(candidate.patch_offset_m[0])) <= config.square_tol_m:
+        return candidate
+    x_axis, y_axis, z_axis = candidate.T_obj_grip[:3, :3].T
+    q = cloud.points - candidate.T_obj_grip[:3, 3]                         # (N, 3) from the origin
+    px, py, pz = q @ x_axis, q @ y_axis, q @ z_axis                        # (N,) each
+    y_mid = float((candidate.center_obj - candidate.T_obj_grip[:3, 3]) @ y_axis)
+    pads = ((np.abs(px) < FINGER_HALF_WIDTH_M) & (pz > FINGER_Z_RANGE[0])
+            & (pz < FINGER_Z_RANGE[1]))
+    edges = np.linspace(-FINGER_HALF_WIDTH_M, FINGER_HALF_WIDTH_M, 7)      # 6 slices
+    slopes = []
+    for side in (1.0, -1.0):                                               # +y pad, -y pad
+        mine = pads & (side * (py - y_mid) > 0)
+        xs, ys = [], []
+        for lo, hi in zip(edges[:-1], edges[1:]):
+            in_slice = mine & (px >= lo) & (px < hi)
+            if in_slice.any():
+                xs.append(0.5 * (lo + hi))
+                ys.append(side * float(np.max(side * py[in_slice])))     # the outermost point
+        if len(xs) < 3:
+            return candidate
+        slopes.append(np.polyfit(xs, ys, 1)[0])                           # dy/dx of the surface
+    slope = float(np.mean(slopes))
+    for step in (1.0, 0.5):  # the fit is coarse: when the full turn is refused, half of it
+        turned = evaluate_grasp(cloud, candidate, z_axis, config,
+                                y_axis=y_axis - step * slope * x_axis)
+        if turned is not None and (abs(float(turned.patch_offset_m[0]))
+                                   < abs(float(candidate.patch_offset_m[0]))):
+            return turned
+    return candidate
+
+
 def _median(values: np.ndarray) -> float:
     """Median of a few values (faster than ``np.median`` for tiny arrays)."""
     v = np.sort(values)
@@ -436,17 +501,20 @@ def turned_toward(candidate: GraspCandidate, direction_obj: np.ndarray,
     return np.cos(phi) * z_axis + np.sin(phi) * x_axis
 
 
-def _hits_gripper(px: np.ndarray, py: np.ndarray, pz: np.ndarray, open_half: float) -> bool:
+def _hits_gripper(px: np.ndarray, py: np.ndarray, pz: np.ndarray, open_half: float,
+                  finger_margin: float = 0.0) -> bool:
     """Whether cloud points (gripper-frame coordinates, each (N,)) touch the palm, the wrist or
-    the open fingers swept back along the approach."""
+    the open fingers swept back along the approach, the fingers grown by ``finger_margin``
+    (metres) on every side."""
     for lo, hi in (PALM_BOX, WRIST_BOX):
         if np.any((px > lo[0]) & (px < hi[0]) & (py > lo[1]) & (py < hi[1])
                   & (pz > lo[2]) & (pz < hi[2])):
             return True
     ay = np.abs(py)
+    m = finger_margin
     for hx, thick, _, z_hi in FINGER_PARTS:
         # anything in front of the palm that a finger part passes on its way in
-        if np.any((np.abs(px) < hx) & (ay > open_half) & (ay < open_half + thick)
-                  & (pz < z_hi)):
+        if np.any((np.abs(px) < hx + m) & (ay > open_half - m) & (ay < open_half + thick + m)
+                  & (pz < z_hi + m)):
             return True
     return False

@@ -48,7 +48,7 @@ from coordar.validation import check_transform
 from graspkit.collision import PlaneCheck, gripper_min_heights
 from graspkit.grasps import (
     FusedCloud, GraspCandidate, GraspConfig, evaluate_grasp, flipped, fuse_reference_points,
-    synthesize_grasps,
+    square_up, synthesize_grasps,
 )
 from graspkit.kinematics import PandaKinematics
 from graspkit.robot import MAX_OPENING_M
@@ -548,6 +548,8 @@ class GraspPipeline:
             if turned is None:
                 reasons["turned_invalid"] = reasons.get("turned_invalid", 0) + 1
                 continue
+            # Squeezing an edge obliquely would twist the object in the hand: square it up.
+            turned = square_up(self.cloud, turned, cfg.grasp)
             T_world_grip = T_world_obj @ turned.T_obj_grip
             if T_world_grip[:3, 0] @ world.home_x_world < 0:
                 T_world_grip = flipped(T_world_grip)

@@ -135,3 +135,91 @@ def test_normal_space_sampling_favours_small_faces():
     grasps = synthesize_grasps(cloud)
     top_down = [g for g in grasps if abs(g.T_obj_grip[2, 2]) > 0.9]
     assert top_down and all(abs(g.T_obj_grip[2, 1]) < 0.3 for g in top_down)
+
+
+def _bar_cloud(half=(0.03, 0.004, 0.004), step=0.001) -> FusedCloud:
+    """The surface of a box (a bar along x, centred at the origin), sampled every ``step``,
+    with its exact outward face normals."""
+    half = np.asarray(half)
+    points, normals = [], []
+    for axis in range(3):
+        u, v = [a for a in range(3) if a != axis]
+        gu = np.arange(-half[u], half[u] + 1e-9, step)
+        gv = np.arange(-half[v], half[v] + 1e-9, step)
+        uu, vv = np.meshgrid(gu, gv, indexing="ij")
+        for sign in (-1.0, 1.0):
+            p = np.zeros((uu.size, 3))
+            p[:, u], p[:, v], p[:, axis] = uu.ravel(), vv.ravel(), sign * half[axis]
+            n = np.zeros_like(p)
+            n[:, axis] = sign
+            points.append(p)
+            normals.append(n)
+    return FusedCloud(np.concatenate(points), np.concatenate(normals))
+
+
+def _top_down(cloud: FusedCloud, yaw_deg: float, config: GraspConfig = GraspConfig()):
+    """The grasp of ``cloud`` from straight above (gripper z = -z) at its centre, its closing
+    axis turned ``yaw_deg`` from the object's y axis about the approach."""
+    from graspkit.grasps import GraspCandidate, evaluate_grasp
+
+    a = np.deg2rad(yaw_deg)
+    y = np.array([-np.sin(a), np.cos(a), 0.0])
+    z = np.array([0.0, 0.0, -1.0])
+    seed = GraspCandidate(T_obj_grip=make_transform(np.stack([np.cross(y, z), y, z], 1),
+                                                    np.zeros(3)),
+                          width_m=0.0, score=0.0, contacts_obj=np.zeros((2, 3)),
+                          center_obj=np.zeros(3), depth_m=0.0)
+    return evaluate_grasp(cloud, seed, z, config, y_axis=y)
+
+
+def test_an_oblique_grasp_of_a_bar_has_offset_patches_and_a_square_one_none():
+    """Closing 10 degrees off the bar's cross direction, the pads touch its sides at opposite
+    ends (the couple that twists a bar in the hand); straight across they face each other."""
+    bar = _bar_cloud()
+    oblique, square = _top_down(bar, 10.0), _top_down(bar, 0.0)
+    assert oblique is not None and square is not None
+    assert abs(oblique.patch_offset_m[0]) > 0.006
+    assert abs(square.patch_offset_m[0]) < 1e-6
+    assert square.width_m == pytest.approx(0.008, abs=1e-6)
+    assert square.score > oblique.score
+
+
+def test_square_up_turns_an_oblique_grasp_across_the_bar():
+    from graspkit.grasps import square_up
+
+    bar = _bar_cloud()
+    for yaw in (-10.0, 5.0, 12.0):
+        oblique = _top_down(bar, yaw)
+        turned = square_up(bar, oblique)
+        y = turned.T_obj_grip[:3, 1]
+        # the closing axis now crosses the bar (object y) within 2 degrees, approach kept
+        assert np.degrees(np.arccos(min(1.0, abs(y[1])))) < 2.0, yaw
+        np.testing.assert_allclose(turned.T_obj_grip[:3, 2], [0, 0, -1], atol=1e-9)
+        assert abs(turned.patch_offset_m[0]) < 0.001
+        assert turned.width_m == pytest.approx(0.008, abs=3e-4)
+
+
+def test_square_up_leaves_a_square_grasp_alone():
+    from graspkit.grasps import square_up
+
+    bar = _bar_cloud()
+    square = _top_down(bar, 0.0)
+    assert square_up(bar, square) is square
+    # with a tolerance wider than the obliquity nothing is turned either
+    oblique = _top_down(bar, 10.0)
+    assert square_up(bar, oblique, GraspConfig(square_tol_m=0.05)) is oblique
+
+
+def test_finger_margin_keeps_the_fingers_off_surface_between_cloud_samples():
+    """A knob 1.5 mm beside the fingertip's edge is missed by the bare finger boxes and
+    refused with the finger margin."""
+    from dataclasses import replace as dc_replace
+
+    bar = _bar_cloud()
+    grasp = _top_down(bar, 0.0)
+    fingertip_half_x, knob_y = 0.0088, grasp.preshape_m / 2 + 0.005
+    knob = np.array([[fingertip_half_x + 0.0015, s * knob_y, 0.0] for s in (-1.0, 1.0)])
+    cloud = FusedCloud(np.vstack([bar.points, knob]),
+                       np.vstack([bar.normals, np.tile([0.0, 0.0, 1.0], (2, 1))]))
+    assert _top_down(cloud, 0.0, GraspConfig(finger_margin_m=0.0)) is not None
+    assert _top_down(cloud, 0.0, dc_replace(GraspConfig(), finger_margin_m=0.002)) is None
