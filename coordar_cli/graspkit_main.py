@@ -8,8 +8,8 @@ Usage::
     graspkit sensitivity --trials-per-bin 4 --out out/s
     graspkit onboard --objects test --object random_urdfs/130 --views 8 --out out/refs
 
-``trials`` writes ``DIR/results.json`` (``{"config": {...}, "rows": [...]}``, one row per pose
-source with ``pose_source, task, trials, success_rate, gave_up_rate, failure_rate, mean_looks,
+``trials`` writes ``DIR/results.json`` (``{"config": {...}, "rows": [...]}``, the config with the
+settings, the exact ``command`` and the code's git ``commit``; one row per pose source with ``pose_source, task, trials, success_rate, gave_up_rate, failure_rate, mean_looks,
 pick_rate, place_rate, failure_reasons, gave_up_reasons, mean_rot_err_deg, mean_trans_err_mm, mean_final_pos_err_cm, median_final_pos_err_cm,
 mean_final_rot_err_deg, median_final_rot_err_deg, s_per_trial``; the final-pose errors are
 those of the ``reorient`` task, None for ``pick``), ``DIR/trials.json`` (every trial),
@@ -29,6 +29,8 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shlex
+import subprocess
 import sys
 import time
 from dataclasses import asdict, replace
@@ -285,6 +287,7 @@ def run_trials_command(args: argparse.Namespace) -> int:
         "look_again_policy": (config.pipeline.look_again
                               or LookAgainPolicy.calibrated(args.refs)).describe(),
         "wall_s": wall, "trial_config": _jsonable(asdict(config)),
+        "command": "graspkit " + shlex.join(args.argv), "commit": _git_commit(),
     }
     results = {"config": run_config, "rows": rows}
     with open(os.path.join(args.out, "results.json"), "w") as f:
@@ -407,8 +410,20 @@ def _jsonable(value):
     return value
 
 
+def _git_commit() -> str | None:
+    """The short commit of the checkout the command runs from, or None outside git."""
+    try:
+        out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
+                             text=True, cwd=os.path.dirname(os.path.abspath(__file__)), timeout=10)
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return out.stdout.strip() or None
+
+
 def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
     args = build_parser().parse_args(argv)
+    args.argv = argv  # recorded in the results, so a figure names the command that made it
     if args.command == "trials":
         return run_trials_command(args)
     if args.command == "sensitivity":
