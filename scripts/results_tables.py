@@ -5,7 +5,14 @@
 
 After a fresh ``coordar bench --out bench_out/main``, copy its ``results.json`` over
 ``docs/results/01_test_seed0.json`` (keeping the config's ``title``, ``command`` and ``note``)
-and run the script again.
+and run the script again. The grasping trials' table is made from ``graspkit trials`` runs::
+
+    .venv/bin/python scripts/results_tables.py --trials-from out/trials_*/results.json
+
+writes ``docs/results/04_pick_and_place.json`` (``--trials-out``) from their rows and commands
+(one row per task and pose source; the runs must share objects, trials, seed and references),
+then renders the pages as usual; a block between ``<!-- trials:begin -->`` and
+``<!-- trials:end -->`` in a Markdown file gets the success rates from that table.
 
 Inputs (default ``docs/results/NN_*.json``, the numbered files, in name order: one section of the
 page each): ``results.json`` files as ``coordar bench`` writes them, or subsets of that schema
@@ -19,6 +26,7 @@ from __future__ import annotations
 
 import argparse
 import glob
+import json
 import os
 import sys
 
@@ -51,6 +59,116 @@ ceiling, not a selector. When to look again before acting on an estimate is
 `coordar.LookAgainPolicy.calibrated(k)`, calibrated on development sets (docs/architecture.md)."""
 
 
+TRIALS_JSON = os.path.join(ROOT, "docs", "results", "04_pick_and_place.json")
+#: Pose sources in table order, and their names there ({refs}: the reference views).
+TRIAL_SOURCES = {"gt": "ground truth", "coordar": "CoordAR ({refs} references, default preset)",
+                 "o3d": "Open3D FPFH + RANSAC + ICP"}
+TRIAL_TASKS = ("pick", "reorient")
+#: Run settings that every run of one table must share.
+TRIAL_SHARED = ("objects", "trials", "seed", "refs", "references", "look_again", "distractors",
+                "no_depth_noise")
+
+
+TRIALS_BEGIN, TRIALS_END = "<!-- trials:begin -->", "<!-- trials:end -->"
+
+
+def trials_summary(table: dict) -> str:
+    """The README's grasping block: success % per task (rows) and pose source (columns), from
+    the table :func:`trials_table` made."""
+    sources = list(dict.fromkeys(row[1] for row in table["rows"]))
+    tasks = list(dict.fromkeys(row[0] for row in table["rows"]))
+    cells = {(row[0], row[1]): row[3] for row in table["rows"]}
+    trials = sorted({row[2] for row in table["rows"]})
+    lines = ["| task (success %) | " + " | ".join(sources) + " |",
+             "|---" + "|---:" * len(sources) + "|"]
+    for task in tasks:
+        lines.append(f"| `{task}` | " + " | ".join(cells.get((task, s), "-") for s in sources)
+                     + " |")
+    return "\n".join(lines + ["", f"{' / '.join(trials)} trials per task and pose source; "
+                               "the failure reasons and pose errors are in "
+                               "[docs/results.md](docs/results.md#grasping-trials-pick-and-reorient)."])
+
+
+def _fmt(x, digits: int = 1, unit: str = "") -> str:
+    return "-" if x is None else f"{x:.{digits}f}{unit}"
+
+
+def trials_table(runs: list[dict]) -> dict:
+    """The ``"kind": "table"`` file of grasping trials from ``graspkit trials`` results.
+
+    Args:
+        runs: ``results.json`` dicts (``{"config": {...}, "rows": [...]}``) of one or more
+            runs, e.g. one per task and pose source; their configs must agree on
+            :data:`TRIAL_SHARED` and name their ``command``.
+
+    Returns:
+        ``{"kind": "table", "title", "command": [one per run], "note", "columns", "rows"}``:
+        a row per task (pick, then reorient) and pose source (gt, coordar, o3d, then others).
+
+    Raises:
+        ValueError: no runs, a run without rows or command, runs that disagree on a shared
+            setting, or one task and source measured twice.
+    """
+    if not runs:
+        raise ValueError("runs: give at least one graspkit trials results.json")
+    shared = {}
+    for i, run in enumerate(runs):
+        config = run.get("config") or {}
+        if not run.get("rows") or not config.get("command"):
+            raise ValueError(f"runs[{i}]: expected 'rows' and a 'command' in its 'config' "
+                             "(graspkit trials results.json)")
+        for key in TRIAL_SHARED:
+            if key in shared and config.get(key) != shared[key]:
+                raise ValueError(f"runs[{i}]: {key} = {config.get(key)!r}, the other runs "
+                                 f"{shared[key]!r}: one table holds runs of one setting")
+            shared.setdefault(key, config.get(key))
+    found = {}
+    for i, run in enumerate(runs):
+        for row in run["rows"]:
+            key = (row["task"], row["pose_source"])
+            if key in found:
+                raise ValueError(f"runs[{i}]: task {key[0]!r} and source {key[1]!r} measured "
+                                 "twice")
+            found[key] = (row, run["config"].get("commit"))
+    order = list(TRIAL_SOURCES) + sorted({s for _, s in found} - set(TRIAL_SOURCES))
+    keys = sorted(found, key=lambda k: (TRIAL_TASKS.index(k[0]) if k[0] in TRIAL_TASKS
+                                        else len(TRIAL_TASKS), k[0], order.index(k[1])))
+    rows = []
+    for task, source in keys:
+        r, _ = found[(task, source)]
+        reasons = ", ".join(f"{k} {v}" for k, v in sorted(r["failure_reasons"].items()))
+        gave_up = ", ".join(f"{k} {v}" for k, v in sorted(r.get("gave_up_reasons", {}).items()))
+        final = ("-" if r.get("median_final_pos_err_cm") is None else
+                 f"{10 * r['median_final_pos_err_cm']:.1f} mm, "
+                 f"{r['median_final_rot_err_deg']:.1f}°")
+        rows.append([task, TRIAL_SOURCES.get(source, source).format(refs=shared["refs"]),
+                     str(r["trials"]), _fmt(r["success_rate"]), _fmt(r["pick_rate"]),
+                     reasons + (f"; gave up: {gave_up}" if gave_up else "") or "none",
+                     _fmt(r["mean_rot_err_deg"], 0, "°"), _fmt(r["mean_trans_err_mm"], 1, " mm"),
+                     final, _fmt(r["s_per_trial"], 2)])
+    commits = sorted({c or "unknown" for _, c in found.values()})
+    note = (
+        f"A Franka Panda in PyBullet, Pinocchio IK, model-free antipodal grasps from "
+        f"{shared['refs']} reference views of the registration station, a cluttered table, "
+        f"depth noise {'off' if shared['no_depth_noise'] else 'on'}, look again "
+        f"{'on' if shared['look_again'] else 'off'}; {shared['trials']} trials per task and "
+        f"pose source on the `{shared['objects']}` objects, seed {shared['seed']} (every source "
+        "and both tasks see the same scenes). `pick` succeeds when the object is put down "
+        "within 3 cm of a spot, in any orientation, so it barely tests the pose; `reorient` "
+        "when the object's final true pose is within 1.5 cm and 15° of a target (the spot and "
+        "a yaw drawn per trial, the same face up), placed from the estimated pose, so an "
+        "orientation error fails it. Estimate errors are means over the trials that produced "
+        "a pose; the final-pose error is the median over the trials whose object was put "
+        f"down. Measured at commit {', '.join(commits)}; s/trial is the wall time on a "
+        "2-core machine shared with other jobs.")
+    return {"kind": "table", "title": "Grasping trials: pick and reorient",
+            "command": [run["config"]["command"] for run in runs], "note": note,
+            "columns": ["task", "pose source", "trials", "success %", "pick %",
+                        "failures", "mean rot. err", "mean trans. err",
+                        "final pose err (median)", "s/trial"],
+            "rows": rows}
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("files", nargs="*",
@@ -64,7 +182,31 @@ def main(argv: list[str] | None = None) -> int:
                         help="Markdown files whose results block gets the summary table")
     parser.add_argument("--check", action="store_true",
                         help="write nothing; exit 1 if an output differs from its rendering")
+    parser.add_argument("--trials-from", nargs="+", default=None, metavar="RESULTS_JSON",
+                        help="graspkit trials results.json files: (re)make the trials table "
+                             "from them first")
+    parser.add_argument("--trials-out", default=TRIALS_JSON,
+                        help="where the trials table goes (default docs/results/"
+                             "04_pick_and_place.json)")
     args = parser.parse_args(argv)
+
+    stale = []
+    if args.trials_from:
+        runs = []
+        for path in args.trials_from:
+            with open(path) as f:
+                runs.append(json.load(f))
+        try:
+            text = json.dumps(trials_table(runs), indent=1, ensure_ascii=False) + "\n"
+        except ValueError as err:
+            print(f"error: {err}", file=sys.stderr)
+            return 2
+        old = open(args.trials_out).read() if os.path.exists(args.trials_out) else None
+        if old != text:
+            stale.append(args.trials_out)
+            if not args.check:  # written first: the pages below are rendered from it
+                with open(args.trials_out, "w") as f:
+                    f.write(text)
 
     paths = args.files or sorted(
         glob.glob(os.path.join(ROOT, "docs", "results", "[0-9][0-9]_*.json")))
@@ -74,11 +216,15 @@ def main(argv: list[str] | None = None) -> int:
     files = [load_results(p) for p in paths]
     summary = load_results(args.summary) if args.summary else files[0]
     outputs = {args.out: results_markdown(files, PREAMBLE)}
+    trials = next((f for f, p in zip(files, paths)
+                   if os.path.abspath(p) == os.path.abspath(args.trials_out)), None)
     for path in args.blocks:
         with open(path) as f:
-            outputs[path] = replace_block(f.read(), summary_table(summary))
+            text = replace_block(f.read(), summary_table(summary))
+        if trials is not None and TRIALS_BEGIN in text:
+            text = replace_block(text, trials_summary(trials), TRIALS_BEGIN, TRIALS_END)
+        outputs[path] = text
 
-    stale = []
     for path, text in outputs.items():
         old = open(path).read() if os.path.exists(path) else None
         if old == text:

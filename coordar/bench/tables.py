@@ -14,7 +14,7 @@ does not write:
 
 A file with ``"kind": "table"`` holds the figures of another command (pick-and-place trials,
 tracking, latency) as ``{"kind": "table", "title", "command", "columns": [...], "rows": [[...]]}``
-and renders as it is.
+and renders as it is; its ``command`` may be a list when several runs made the figures.
 
 :func:`summary_table` is the README's table; :func:`results_markdown` is ``docs/results.md``;
 :func:`replace_block` puts a rendered table between two marker lines of a Markdown file.
@@ -110,7 +110,14 @@ def row_role(row: dict) -> str | None:
 
 
 def _command(config: dict) -> list[str]:
-    return [f"`{config['command']}`", ""] if config.get("command") else []
+    """The command line under a section's title: one in a code span, several (a list) in a
+    shell block, one a line."""
+    command = config.get("command")
+    if not command:
+        return []
+    if isinstance(command, list):
+        return ["```bash", *command, "```", ""]
+    return [f"`{command}`", ""]
 
 
 def _commit_cells(rows: Sequence[dict]) -> tuple[str, str, callable]:

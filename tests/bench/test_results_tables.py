@@ -141,3 +141,89 @@ def test_the_committed_docs_are_the_rendering_of_the_committed_json():
     """README.md, docs/model_card.md and docs/results.md hold what the script renders from
     docs/results/NN_*.json: run `python scripts/results_tables.py` after changing either."""
     assert _script().main(["--check"]) == 0
+
+
+def _trials_run(task, sources, success, **config):
+    """A results.json as ``graspkit trials`` writes it (the keys the table reads)."""
+    base = {"objects": "test", "trials": 50, "seed": 0, "refs": 8, "references": "station",
+            "look_again": False, "distractors": [2, 5], "no_depth_noise": False,
+            "task": task, "commit": "abc1234",
+            "command": f"graspkit trials --task {task} --pose-source {','.join(sources)}"}
+    rows = []
+    for source, rate in zip(sources, success):
+        rows.append({"pose_source": source, "task": task, "trials": 50, "success_rate": rate,
+                     "pick_rate": 100.0, "failure_reasons": {} if rate == 100 else
+                     {"missed_target": 2, "dropped": 1}, "gave_up_reasons": {},
+                     "mean_rot_err_deg": 0.0 if source == "gt" else 41.6,
+                     "mean_trans_err_mm": 0.0 if source == "gt" else 3.25,
+                     "median_final_pos_err_cm": 0.08 if task == "reorient" else None,
+                     "median_final_rot_err_deg": 2.44 if task == "reorient" else None,
+                     "s_per_trial": 4.321})
+    return {"config": {**base, **config}, "rows": rows}
+
+
+def test_the_trials_table_has_a_row_per_task_and_source_and_every_command():
+    table = _script().trials_table([_trials_run("reorient", ["o3d", "gt"], [48.0, 94.0]),
+                                    _trials_run("pick", ["gt"], [100.0]),
+                                    _trials_run("pick", ["coordar"], [98.0])])
+    assert check_results(table) is table
+    assert table["command"] == ["graspkit trials --task reorient --pose-source o3d,gt",
+                                "graspkit trials --task pick --pose-source gt",
+                                "graspkit trials --task pick --pose-source coordar"]
+    assert [row[:4] for row in table["rows"]] == [
+        ["pick", "ground truth", "50", "100.0"],
+        ["pick", "CoordAR (8 references, default preset)", "50", "98.0"],
+        ["reorient", "ground truth", "50", "94.0"],
+        ["reorient", "Open3D FPFH + RANSAC + ICP", "50", "48.0"]]
+    assert table["rows"][0][5:] == ["none", "0°", "0.0 mm", "-", "4.32"]
+    assert table["rows"][3][5:] == ["dropped 1, missed_target 2", "42°", "3.2 mm",
+                                    "0.8 mm, 2.4°", "4.32"]
+    assert "50 trials per task" in table["note"] and "seed 0" in table["note"]
+    assert "commit abc1234" in table["note"]
+    page = results_markdown([table])
+    assert "```bash\ngraspkit trials --task reorient --pose-source o3d,gt\n" in page
+
+
+@pytest.mark.parametrize("runs, match", [
+    ([], "at least one"),
+    ([_trials_run("pick", ["gt"], [100.0]), _trials_run("pick", ["gt"], [98.0], seed=1)],
+     "seed"),
+    ([_trials_run("pick", ["gt"], [100.0]), _trials_run("pick", ["gt"], [98.0])], "twice"),
+    ([_trials_run("pick", ["gt"], [100.0], command=None)], "command"),
+])
+def test_the_trials_table_refuses_runs_it_cannot_put_in_one_table(runs, match):
+    with pytest.raises(ValueError, match=match):
+        _script().trials_table(runs)
+
+
+def test_the_script_makes_the_trials_table_then_renders_it(tmp_path):
+    runs = []
+    for i, task in enumerate(("pick", "reorient")):
+        path = tmp_path / f"run{i}.json"
+        path.write_text(json.dumps(_trials_run(task, ["gt"], [100.0])))
+        runs.append(str(path))
+    table = tmp_path / "04_trials.json"
+    readme = tmp_path / "README.md"
+    readme.write_text(f"{BEGIN_MARKER}\n{END_MARKER}\n<!-- trials:begin -->\nold\n"
+                      "<!-- trials:end -->\n")
+    bench = tmp_path / "01.json"
+    bench.write_text(json.dumps({"config": {}, "rows": []}))
+    argv = [str(bench), str(table), "--out", str(tmp_path / "results.md"), "--blocks",
+            str(readme), "--trials-out", str(table), "--trials-from", *runs]
+    assert _script().main(argv) == 0
+    assert json.loads(table.read_text())["rows"][1][:2] == ["reorient", "ground truth"]
+    assert "| reorient | ground truth | 50 | 100.0 |" in (tmp_path / "results.md").read_text()
+    block = readme.read_text().split("<!-- trials:begin -->\n")[1].split("\n<!-- trials:end")[0]
+    assert block.splitlines()[:4] == ["| task (success %) | ground truth |", "|---|---:|",
+                                      "| `pick` | 100.0 |", "| `reorient` | 100.0 |"]
+    assert _script().main(argv + ["--check"]) == 0
+
+
+def test_the_trials_summary_puts_sources_in_columns():
+    table = _script().trials_table([_trials_run("pick", ["gt", "o3d"], [100.0, 92.0]),
+                                    _trials_run("reorient", ["gt"], [96.0])])
+    lines = _script().trials_summary(table).splitlines()
+    assert lines[:4] == ["| task (success %) | ground truth | Open3D FPFH + RANSAC + ICP |",
+                         "|---|---:|---:|", "| `pick` | 100.0 | 92.0 |",
+                         "| `reorient` | 96.0 | - |"]
+    assert lines[5].startswith("50 trials per task and pose source")
