@@ -266,6 +266,7 @@ def run_trials_command(args: argparse.Namespace) -> int:
                          references=args.references, look_again=args.look_again,
                          pipeline=PipelineConfig(max_looks=args.max_looks))
     os.makedirs(os.path.join(args.out, "snapshots"), exist_ok=True)
+    commit = _git_commit()  # the code the trials run, before anyone commits more
     t0 = time.perf_counter()
 
     def progress(rec) -> None:
@@ -287,7 +288,7 @@ def run_trials_command(args: argparse.Namespace) -> int:
         "look_again_policy": (config.pipeline.look_again
                               or LookAgainPolicy.calibrated(args.refs)).describe(),
         "wall_s": wall, "trial_config": _jsonable(asdict(config)),
-        "command": "graspkit " + shlex.join(args.argv), "commit": _git_commit(),
+        "command": "graspkit " + shlex.join(args.argv), "commit": commit,
     }
     results = {"config": run_config, "rows": rows}
     with open(os.path.join(args.out, "results.json"), "w") as f:
