@@ -27,22 +27,13 @@ leaving a hole in the coverage. A viewpoint is skipped when no camera roll of ``
 any of its distances has an IK solution, when the arm would touch an obstacle (the table, the
 object itself), or when too little of the object is seen.
 
-Whatever roll the arm reached a viewpoint with, the image is turned by a multiple of 90 degrees
-about the optical axis so that the world's up points to its top, as a tripod camera (and the
-query camera of a robot looking at a table) sees the object: :func:`upright_turns`,
-:func:`turn_image`. The turn is exact (a pixel permutation; ``K`` follows it) and each view's
-``T_world_cam`` is the turned camera's, the physical one composed with the turn about its
-optical axis.
-
 The sensor is anything with ``capture() -> (rgb, depth, mask)`` for the wrist camera where it
 physically is (:class:`SimWristCamera` renders PyBullet from the hand link's simulated state
 and takes the mask from the simulator's segmentation, as a user's segmenter would give it).
 
 A set is saved as a folder: ``view_000.npz ...`` (:meth:`coordar.types.RGBDView.save`) and
 ``onboarding.json`` (the frame definition, hand-eye transform, joint angles per view, the
-quarter turns each image was given, the number of views, the wrist camera's intrinsics ``K``
-and image size; a view turned by 90 degrees is portrait and carries its own ``K``);
-:func:`load_onboarding` reads it back.
+number of views, intrinsics ``K`` and image size); :func:`load_onboarding` reads it back.
 """
 
 from __future__ import annotations
@@ -115,9 +106,6 @@ class OnboardConfig:
             until one is reachable (clipped to ``distance_m``).
         rolls_deg: camera rolls about the optical axis tried, in order, at each distance until
             IK succeeds.
-        upright: turn every image by a multiple of 90 degrees so that the world's up is at
-            its top (see the module docstring); False keeps the images as the arm's roll took
-            them.
         survey_height_m: height of the survey camera above the search point (looking down).
         survey_tries: survey views at most; after one that sees the object with fewer than
             ``min_mask_px`` pixels, the next is centred on what it saw and
@@ -136,7 +124,6 @@ class OnboardConfig:
     distance_m: tuple[float, float] = (0.15, 0.55)
     distance_scales: tuple[float, ...] = (1.0, 0.8, 1.25)
     rolls_deg: tuple[float, ...] = (0.0, 180.0, 90.0, -90.0)
-    upright: bool = True
     survey_height_m: float = 0.45
     survey_tries: int = 3
     survey_approach: float = 0.65
@@ -189,9 +176,6 @@ class Onboarding:
         T_hand_cam: 4x4 hand-eye transform used.
         frame: how the object frame was defined (origin, axes, the view that fixed it).
         skipped: viewpoints given up, by reason (``ik``, ``collision``, ``not_visible``).
-        turns: (K,) quarter turns each image was given (:func:`turn_image`; 0 = as taken):
-            a view's ``T_world_cam`` is the physical camera's composed with
-            :func:`turn_transform` of it.
     """
 
     views: list[RGBDView]
@@ -201,14 +185,6 @@ class Onboarding:
     T_hand_cam: np.ndarray
     frame: dict = field(default_factory=dict)
     skipped: dict[str, int] = field(default_factory=dict)
-    turns: tuple[int, ...] = ()
-
-    def __post_init__(self) -> None:
-        if not self.turns:
-            self.turns = (0,) * len(self.views)
-        if len(self.turns) != len(self.views):
-            raise InputError(f"turns: {len(self.turns)} values for {len(self.views)} views")
-        self.turns = tuple(int(t) % 4 for t in self.turns)
 
     @property
     def T_world_obj(self) -> np.ndarray:
@@ -300,76 +276,6 @@ def viewpoint_directions(n: int, elevation_deg: tuple[float, float],
     d = candidate_directions(n, elevation_deg)
     start = np.array([np.cos(first_azimuth), np.sin(first_azimuth), 0.0])
     return d[plan_viewpoints(d, n, start, lambda i: True)]
-
-
-def turn_transform(turns: int) -> np.ndarray:
-    """``T_cam_turned`` (4x4): a camera turned by ``turns`` quarter turns about its optical
-    axis (z), counter-clockwise as the image is seen; ``p_cam = T_cam_turned @ p_turned``."""
-    a = 0.5 * np.pi * (int(turns) % 4)
-    c, s = np.rint(np.cos(a)), np.rint(np.sin(a))
-    return make_transform(np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]), np.zeros(3))
-
-
-def upright_turns(T_base_cam: np.ndarray, up: Sequence[float] = (0.0, 0.0, 1.0)) -> int:
-    """The quarter turns (0-3, :func:`turn_transform`) about the optical axis that put ``up``
-    (base frame, default z) nearest the top of the image: the turned camera's y axis (image
-    down) points most against ``up``.
-
-    Args:
-        T_base_cam: 4x4 camera pose (OpenCV axes) in the base frame.
-        up: (3,) the world's up in the base frame.
-    """
-    R = check_transform(T_base_cam, "T_base_cam")[:3, :3]
-    u = np.asarray(up, dtype=np.float64).reshape(-1)
-    if u.shape != (3,) or not np.all(np.isfinite(u)) or np.linalg.norm(u) == 0:
-        raise InputError(f"up: expected 3 finite values, not all 0, got {up}")
-    down_axes = [(R @ turn_transform(k)[:3, :3])[:, 1] for k in range(4)]   # image-down axes
-    return int(np.argmin([axis @ u for axis in down_axes]))
-
-
-def turn_intrinsics(K: np.ndarray, shape: tuple[int, int], turns: int) -> np.ndarray:
-    """3x3 intrinsics of a camera (``K`` without skew, image ``shape`` (H, W) pixels) turned by
-    ``turns`` quarter turns about its optical axis (:func:`turn_transform`, :func:`turn_image`);
-    odd turns swap the focal lengths, and the principal point goes where the pixel holding it
-    goes."""
-    K = np.asarray(K, dtype=np.float64)
-    if K.shape != (3, 3) or K[0, 1] != 0.0:
-        raise InputError(f"K: expected 3x3 intrinsics without skew, got {K.tolist()}")
-    H, W = (int(x) for x in shape)
-    fx, fy, cx, cy = K[0, 0], K[1, 1], K[0, 2], K[1, 2]
-    # one counter-clockwise turn takes pixel (u, v) to (v, W - 1 - u)
-    fx2, fy2, cx2, cy2 = [(fx, fy, cx, cy), (fy, fx, cy, W - 1 - cx),
-                          (fx, fy, W - 1 - cx, H - 1 - cy),
-                          (fy, fx, H - 1 - cy, cx)][int(turns) % 4]
-    return np.array([[fx2, 0.0, cx2], [0.0, fy2, cy2], [0.0, 0.0, 1.0]])
-
-
-def turn_image(rgb: np.ndarray, depth: np.ndarray, mask: np.ndarray, K: np.ndarray,
-               turns: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """The images of a camera turned by ``turns`` quarter turns about its optical axis
-    (:func:`turn_transform`): an exact pixel permutation (``np.rot90``), with the turned
-    camera's intrinsics (:func:`turn_intrinsics`). Odd turns swap the width and height.
-
-    Args:
-        rgb: HxWx3, depth: HxW (metres), mask: HxW, K: 3x3 intrinsics without skew.
-        turns: quarter turns, any integer (taken modulo 4).
-
-    Returns:
-        (rgb, depth, mask, K) of the turned camera: a point ``p`` of the original camera is
-        ``inv(turn_transform(turns)) @ p`` in the turned one and projects through the new
-        ``K`` onto the pixel where the new images hold what the old ones held at ``p``.
-    """
-    depth = np.asarray(depth)
-    if depth.ndim != 2 or np.shape(rgb)[:2] != depth.shape or np.shape(mask) != depth.shape:
-        raise InputError(f"rgb, depth, mask: shapes {np.shape(rgb)}, {depth.shape}, "
-                         f"{np.shape(mask)} do not match")
-    K2 = turn_intrinsics(K, depth.shape, turns)
-    k = int(turns) % 4
-
-    def turned(a: np.ndarray) -> np.ndarray:
-        return np.ascontiguousarray(np.rot90(np.asarray(a), k))
-
-    return turned(rgb), turned(depth), turned(mask), K2
 
 
 def pose_in_mesh_frame(T_cam_obj: np.ndarray, T_mesh_obj: np.ndarray) -> np.ndarray:
@@ -504,8 +410,7 @@ def onboard(robot: PandaRobot, sensor: WristSensor, search_point_base: np.ndarra
         obstacles: PyBullet bodies the arm must not touch (the table, the object itself).
         kinematics: the robot model (default :class:`PandaKinematics`).
         config: viewpoint planning settings.
-        camera: the wrist camera model (its ``K`` goes into every view not turned by 90
-            degrees).
+        camera: the wrist camera model (its ``K`` goes into every view).
         T_hand_cam: the hand-eye transform.
 
     Returns:
@@ -535,7 +440,7 @@ def onboard(robot: PandaRobot, sensor: WristSensor, search_point_base: np.ndarra
 
     # The views: the first nearest the robot (the base is at the origin of its own frame),
     # each next one farthest from those taken.
-    views_q, frames, images, turns = [], [], [], []
+    views_q, frames, images = [], [], []
     directions = candidate_directions(config.candidates, config.elevation_deg)
 
     def visit(i: int) -> bool:
@@ -548,12 +453,9 @@ def onboard(robot: PandaRobot, sensor: WristSensor, search_point_base: np.ndarra
         if int((mask & (depth > 0)).sum()) < config.min_mask_px:
             reasons["not_visible"] = reasons.get("not_visible", 0) + 1
             return False
-        T_base_cam = camera_pose_from_joints(kin, q_meas, T_hand_cam)
-        k = upright_turns(T_base_cam) if config.upright else 0
         views_q.append(q_meas)
-        frames.append(T_base_cam @ turn_transform(k))                # the turned camera
-        images.append(turn_image(rgb, depth, mask, K, k))
-        turns.append(k)
+        frames.append(camera_pose_from_joints(kin, q_meas, T_hand_cam))      # T_base_cam
+        images.append((rgb, depth, mask))
         return True
 
     plan_viewpoints(directions, config.views, np.array([-center[0], -center[1], 0.0]), visit)
@@ -563,16 +465,16 @@ def onboard(robot: PandaRobot, sensor: WristSensor, search_point_base: np.ndarra
                          f"were reachable, collision-free and saw the object (skipped: "
                          f"{reasons}); lower the number of views or move the object closer")
 
-    _, depth0, mask0, K0 = images[0]
-    T_base_obj = frame_from_view(depth0, mask0, K0, frames[0])
-    views = [RGBDView(rgb, depth, mask, K_view, T_cam_obj=invert(T_base_cam) @ T_base_obj,
+    _, depth0, mask0 = images[0]
+    T_base_obj = frame_from_view(depth0, mask0, K, frames[0])
+    views = [RGBDView(rgb, depth, mask, K, T_cam_obj=invert(T_base_cam) @ T_base_obj,
                       T_world_cam=robot.T_world_base @ T_base_cam)
-             for (rgb, depth, mask, K_view), T_base_cam in zip(images, frames)]
+             for (rgb, depth, mask), T_base_cam in zip(images, frames)]
     frame = {"origin": FRAME_ORIGIN, "axes": FRAME_AXES, "defined_by_view": 0,
              "hand_frame": HAND_FRAME, "survey_center_base": center.tolist(),
              "estimated_diameter_m": diameter, "view_distance_m": distance}
     return Onboarding(views, np.array(views_q), T_base_obj, robot.T_world_base.copy(),
-                      T_hand_cam.copy(), frame, reasons, tuple(turns))
+                      T_hand_cam.copy(), frame, reasons)
 
 
 # ----------------------------------------------------------------------------------- I/O
@@ -586,13 +488,10 @@ def save_onboarding(onboarding: Onboarding, folder: str | os.PathLike) -> str:
     for i, view in enumerate(onboarding.views):
         names.append(f"view_{i:03d}.npz")
         view.save(os.path.join(folder, names[-1]))
-    # the wrist camera's size and intrinsics: view 0 turned back to the camera's roll
-    first, back = onboarding.views[0], -onboarding.turns[0]
-    height, width = np.rot90(first.depth, back).shape
+    height, width = onboarding.views[0].shape
     meta = {
         "views": names, "num_views": len(names), "image_size": [width, height],
-        "K": turn_intrinsics(first.K, first.shape, back).tolist(),
-        "turns": list(onboarding.turns),
+        "K": onboarding.views[0].K.tolist(),
         "frame": {**onboarding.frame, "T_base_obj": onboarding.T_base_obj.tolist()},
         "T_world_base": onboarding.T_world_base.tolist(),
         "T_hand_cam": onboarding.T_hand_cam.tolist(),
@@ -619,7 +518,7 @@ def load_onboarding(folder: str | os.PathLike) -> Onboarding:
     T_base_obj = np.array(frame.pop("T_base_obj"))
     return Onboarding(views, np.array(meta["joint_q"]), T_base_obj,
                       np.array(meta["T_world_base"]), np.array(meta["T_hand_cam"]), frame,
-                      dict(meta.get("skipped", {})), tuple(meta.get("turns", ())))
+                      dict(meta.get("skipped", {})))
 
 
 # ----------------------------------------------------------------------- in a simulation

@@ -15,7 +15,7 @@ from coordar_cli.graspkit_main import main
 from graspkit.kinematics import PandaKinematics
 from graspkit.onboard import (
     HAND_FRAME, T_HAND_CAM, OnboardConfig, SimWristCamera, WristCamera, camera_pose_from_joints,
-    load_onboarding, onboard, save_onboarding, turn_transform, viewpoint_directions,
+    load_onboarding, onboard, save_onboarding, viewpoint_directions,
 )
 from graspkit.robot import HAND_LINK
 from sim_scenes.camera import render
@@ -92,11 +92,8 @@ def test_onboarded_poses_recover_the_true_pose(onboarded):
     # The frame's origin is the first view's visible-surface centroid: on the box's near half.
     T_box_obj = invert(T_world_box) @ result.T_world_obj
     assert np.all(np.abs(T_box_obj[:3, 3]) <= np.array([0.025, 0.02, 0.03]) + 1e-3)
-    # Every view's T_cam_obj, mapped onto the box by the truth, is the rendered truth (of the
-    # simulated camera turned as its image was).
-    assert len(result.turns) == len(result.views)
-    for view, T_world_cam, turns in zip(result.views, true_cams, result.turns):
-        T_world_cam = T_world_cam @ turn_transform(turns)
+    # Every view's T_cam_obj, mapped onto the box by the truth, is the rendered truth.
+    for view, T_world_cam in zip(result.views, true_cams):
         T_cam_box_true = invert(T_world_cam) @ T_world_box
         T_cam_box = view.T_cam_obj @ invert(T_box_obj)
         assert np.linalg.norm(T_cam_box[:3, 3] - T_cam_box_true[:3, 3]) < 1e-3

@@ -1,19 +1,15 @@
-"""Onboarding's viewpoint planning and upright images: the next viewpoint is chosen against
-the views actually taken (a refused direction is replaced by a reachable neighbour, no hole is
-left), images are turned exactly about the optical axis so that the world's up is at the top,
-and the survey finds a small, off-centre object by re-centring and coming closer."""
+"""Onboarding's viewpoint planning: the next viewpoint is chosen against the views actually
+taken (a refused direction is replaced by a reachable neighbour, no hole is left), and the
+survey finds a small, off-centre object by re-centring and coming closer."""
 
 import numpy as np
 import pytest
 
 from coordar.errors import InputError
-from coordar.geometry.camera import backproject
-from coordar.geometry.transforms import invert, look_at, make_transform, transform_points
-from coordar.types import RGBDView
+from coordar.geometry.transforms import invert
 from graspkit.onboard import (
-    OnboardConfig, Onboarding, SimWristCamera, WristCamera, candidate_directions,
-    load_onboarding, onboard, plan_viewpoints, save_onboarding, turn_image, turn_intrinsics,
-    turn_transform, upright_turns, viewpoint_directions,
+    OnboardConfig, SimWristCamera, WristCamera, candidate_directions, onboard, plan_viewpoints,
+    viewpoint_directions,
 )
 from tests.graspkit.conftest import BoxWorld, body_pose
 from tests.graspkit.test_onboard import _Scene
@@ -107,94 +103,6 @@ def test_bad_new_config_refused(kwargs):
         OnboardConfig(**kwargs)
 
 
-# ---------------------------------------------------------------------------- upright turns
-@pytest.mark.parametrize("turns", [0, 1, 2, 3])
-def test_turned_image_is_the_turned_camera(turns):
-    """Points back-projected from the turned images (turned K) are the original camera's
-    points seen from the turned camera, pixel for pixel; turning back restores everything.
-    The principal point is off-centre so that every term of the intrinsics is exercised."""
-    H, W = 6, 9
-    K = np.array([[50.0, 0.0, 3.7], [0.0, 40.0, 2.2], [0.0, 0.0, 1.0]])
-    rng = np.random.default_rng(turns)
-    rgb = rng.integers(0, 255, (H, W, 3), dtype=np.uint8)
-    depth = rng.uniform(0.3, 0.6, (H, W)).astype(np.float32)
-    mask = rng.random((H, W)) > 0.3
-    rgb2, depth2, mask2, K2 = turn_image(rgb, depth, mask, K, turns)
-    assert depth2.shape == ((W, H) if turns % 2 else (H, W)) and mask2.sum() == mask.sum()
-    T = turn_transform(turns)
-    full = np.ones_like(mask)
-    ones2 = np.ones(depth2.shape, dtype=bool)
-    points = backproject(depth, K, full)[0]                         # (H*W, 3) original camera
-    expected = transform_points(invert(T), points)                  # in the turned camera
-    uv = expected[:, :2] / expected[:, 2:] * np.diag(K2)[:2] + K2[:2, 2]
-    px = np.rint(uv).astype(int)
-    np.testing.assert_allclose(uv, px, atol=1e-9)                   # lands on pixel centres
-    np.testing.assert_allclose(depth2[px[:, 1], px[:, 0]], depth.reshape(-1), rtol=1e-6)
-    assert np.array_equal(rgb2[px[:, 1], px[:, 0]], rgb.reshape(-1, 3))
-    assert np.array_equal(mask2[px[:, 1], px[:, 0]], mask.reshape(-1))
-    assert len(backproject(depth2, K2, ones2)[0]) == H * W
-    back = turn_image(rgb2, depth2, mask2, K2, -turns)
-    for a, b in zip(back, (rgb, depth, mask, K)):
-        np.testing.assert_array_equal(a, b)
-    np.testing.assert_allclose(turn_intrinsics(K, (H, W), turns), K2)
-
-
-def test_convention_a_quarter_turn_is_counter_clockwise_in_the_image():
-    """One turn: the camera's old x axis (image right) is the turned camera's -y (image up),
-    so what was at the right edge is at the top, as ``np.rot90`` shows it."""
-    T = turn_transform(1)
-    np.testing.assert_allclose(invert(T)[:3, :3] @ [1.0, 0.0, 0.0], [0.0, -1.0, 0.0], atol=1e-12)
-    img = np.zeros((2, 3), dtype=np.float32)
-    img[0, 2] = 1.0                                                 # top-right pixel
-    _, turned, _, _ = turn_image(np.zeros((2, 3, 3), np.uint8), img, img > 0,
-                                 np.array([[1.0, 0, 1.0], [0, 1.0, 0.5], [0, 0, 1]]), 1)
-    assert turned[0, 0] == 1.0                                      # now top-left
-    np.testing.assert_allclose(turn_transform(4), np.eye(4))
-    np.testing.assert_allclose(turn_transform(2)[:3, :3], np.diag([-1.0, -1.0, 1.0]),
-                               atol=1e-12)
-
-
-@pytest.mark.parametrize("roll_deg, expected", [(0.0, 0), (180.0, 2), (90.0, 3), (-90.0, 1),
-                                                (170.0, 2), (60.0, 3)])
-def test_upright_turns_undo_the_roll(roll_deg, expected):
-    T = look_at(np.array([0.3, 0.2, 0.25]), np.zeros(3))           # upright, looking down-ish
-    a = np.deg2rad(roll_deg)
-    T[:3, :3] = T[:3, :3] @ np.array([[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0],
-                                      [0, 0, 1.0]])
-    k = upright_turns(T)
-    assert k == expected
-    down = (T @ turn_transform(k))[:3, 1]                           # turned image's down axis
-    assert down[2] < 0 and down[2] <= min((T @ turn_transform(j))[2, 1] for j in range(4))
-    with pytest.raises(InputError):
-        upright_turns(T, up=(0.0, 0.0, 0.0))
-
-
-def test_turns_survive_save_and_load_and_json_keeps_the_camera(tmp_path):
-    """A set with a portrait (turned) first view: the JSON still gives the wrist camera's K
-    and size, every view keeps its own K, and the turns come back."""
-    K = WristCamera(width=16, height=12, fov_y_deg=50.0).K
-    depth = np.full((12, 16), 0.4, np.float32)
-    mask = np.zeros((12, 16), bool)
-    mask[3:8, 4:10] = True
-    views, turns = [], (1, 2)
-    for k in turns:
-        rgb2, depth2, mask2, K2 = turn_image(np.zeros((12, 16, 3), np.uint8), depth, mask, K, k)
-        views.append(RGBDView(rgb2, depth2, mask2, K2, T_cam_obj=np.eye(4),
-                              T_world_cam=make_transform(np.eye(3), [0, 0, 1.0])))
-    onboarding = Onboarding(views, np.zeros((2, 7)), np.eye(4), np.eye(4), np.eye(4),
-                            {"origin": "test"}, {}, turns)
-    import json
-    with open(save_onboarding(onboarding, tmp_path)) as f:
-        meta = json.load(f)
-    assert meta["image_size"] == [16, 12] and meta["turns"] == [1, 2]
-    np.testing.assert_allclose(meta["K"], K)
-    back = load_onboarding(tmp_path)
-    assert back.turns == turns and back.views[0].shape == (16, 12)
-    np.testing.assert_allclose(back.views[0].K, views[0].K)
-    with pytest.raises(InputError, match="turns"):
-        Onboarding(views, np.zeros((2, 7)), np.eye(4), np.eye(4), np.eye(4), turns=(0,))
-
-
 # ------------------------------------------------------------------------- in the box world
 CAMERA = WristCamera(width=160, height=120)
 
@@ -226,22 +134,18 @@ def test_survey_recentres_on_a_small_off_centre_object_and_comes_closer():
         world.close()
 
 
-def test_onboarded_views_are_upright_and_cover_the_far_side():
-    """Eight views of a box 0.5 m in front of the robot: every image has the world's up at its
-    top, and some view looks from within 30 degrees of azimuth of the far side (the robot's
-    arm cannot reach its lowest viewpoint there)."""
+def test_onboarded_views_cover_the_far_side():
+    """Eight views of a box 0.5 m in front of the robot: the arm cannot reach the lowest
+    viewpoint on the far side, and a view from within 30 degrees of azimuth of it is taken
+    instead (the plan fixed before the arm moved left none nearer than 41 degrees)."""
     world = BoxWorld(xy=(0.0, 0.0), yaw=0.4)
     try:
         result = _onboard_box(world, (0.0, 0.0), OnboardConfig(views=8))
         assert len(result.views) == 8
-        assert result.skipped.get("ik", 0) >= 1                    # the far side, lowest
+        assert result.skipped.get("ik", 0) >= 1
         centre = result.T_world_obj[:3, 3]
         azimuths = []
         for view in result.views:
-            R = view.T_world_cam[:3, :3]
-            assert R[2, 1] < -0.3                                   # image down = world down
-            assert R[2, 1] <= min((view.T_world_cam @ turn_transform(k))[2, 1]
-                                  for k in range(4)) + 1e-9
             offset = view.T_world_cam[:3, 3] - centre
             azimuths.append(np.degrees(np.arctan2(offset[1], offset[0])))
         assert min(abs(a) for a in azimuths) < 30.0
