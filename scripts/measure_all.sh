@@ -4,8 +4,8 @@
 #   bash scripts/measure_all.sh                      # all: bench resting-poses seed1 latency trials onboarding track demo
 #   WHAT="bench" CKPT=runs/estimator2/model OUT=bench_out/v2 bash scripts/measure_all.sh
 #   WHAT=dev bash scripts/measure_all.sh             # the three development sets (tuning only)
-# About 100 minutes on 2 cores (estimated; the two-resting-pose run and the second draw add about 25
-# each); the bench's rendered cases are cached in OUT/cases.
+# About 130 minutes on 2 cores (estimated; the grasping trials about 35 of them, the two-resting-pose
+# run and the second draw add about 25 each); the bench's rendered cases are cached in OUT/cases.
 # The figures of docs/results.md are rendered from docs/results/NN_*.json by scripts/results_tables.py.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -26,8 +26,15 @@ for part in $WHAT; do
     steps) $C bench --objects test --pairs 40 --refs 1 --seed 0 --methods coordar --steps 1,4,16 \
              $ckpt_flag --out "$OUT-steps" ;;
     latency) .venv/bin/python benchmarks/bench_latency.py $ckpt_flag ;;
-    trials) .venv/bin/graspkit trials --objects test --trials 30 --pose-source gt,coordar,o3d \
-              --refs 8 --seed 0 --out out/trials ;;
+    trials) runs=()  # one run per task and pose source, each well under 10 minutes
+            for task in pick reorient; do
+              for src in gt coordar o3d; do
+                .venv/bin/graspkit trials --objects test --trials 50 --pose-source $src \
+                  --task $task --seed 0 --out "out/trials_${task}_$src"
+                runs+=("out/trials_${task}_$src/results.json")
+              done
+            done
+            .venv/bin/python scripts/results_tables.py --trials-from "${runs[@]}" ;;
     onboarding) .venv/bin/python benchmarks/bench_onboarding.py --objects test --num-objects 20 \
                   --queries 4 --seed 0 $ckpt_flag --records out/onboarding.jsonl \
                   --json out/onboarding.json ;;

@@ -159,7 +159,8 @@ def trials_table(runs: list[dict]) -> dict:
         "a yaw drawn per trial, the same face up), placed from the estimated pose, so an "
         "orientation error fails it. Estimate errors are means over the trials that produced "
         "a pose; the final-pose error is the median over the trials whose object was put "
-        f"down. Measured at commit {', '.join(commits)}; s/trial is the wall time on a "
+        f"down. Measured at commit{'s' if len(commits) > 1 else ''} {', '.join(commits)}; "
+        "s/trial is the wall time on a "
         "2-core machine shared with other jobs.")
     return {"kind": "table", "title": "Grasping trials: pick and reorient",
             "command": [run["config"]["command"] for run in runs], "note": note,
