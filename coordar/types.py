@@ -163,8 +163,10 @@ class LookAgainPolicy:
     ADD(-S) < 0.1 d), each threshold the lowest whose accepted estimates are right at least
     95 % of the time by the one-sided 95 % Wilson lower bound: one reference, 98.3 % right
     among the 29.5 % accepted (84 % right in all); eight references, 98.1 % right among the
-    79 % accepted (92 % in all). Held-out objects are right less often at the same scores,
-    and a lower-resolution camera scores lower: the development queries are 640 x 480.
+    79 % accepted (92 % in all). The same rules hold at 320 x 240 (eight references in one
+    resting pose or over four: 95.3 % / 97.8 % right among the 85 % / 89.5 % accepted; one
+    reference: 100 % among 19-21 %). Held-out objects score lower, so the rule refuses more of
+    their right estimates.
 
     Re-derive them after a change to the estimator: run ``coordar bench --dev`` on the
     development sets and ``scripts/calibrate_confidence.py ... --bound`` on its output folders

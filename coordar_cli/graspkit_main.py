@@ -18,8 +18,8 @@ scene after the place). ``--references onboard`` takes each object's references 
 arm's wrist camera (:mod:`graspkit.onboard`) instead of the registration station.
 ``--look-again on`` refuses estimates the pipeline's look-again policy does not accept and
 moves the camera to look again (up to ``--max-looks``), then grasps or gives up; ``off`` (the
-default: the policy is calibrated on 640 x 480 views and refuses most right estimates at the
-trial camera's 320 x 240) acts on the first estimate whatever its scores.
+default: calibrated on training objects, the policy refuses most right estimates of the held-out
+objects) acts on the first estimate whatever its scores.
 ``sensitivity``: see :mod:`graspkit.sensitivity`. ``onboard`` records an object's reference
 set with the wrist camera and writes it to ``DIR`` (``view_000.npz ...``, ``onboarding.json``).
 """

@@ -107,8 +107,8 @@ class TrialConfig:
         reorient: the reorient task's target range and tolerances.
         look_again: refuse estimates the pipeline's ``look_again`` policy does not accept and
             look again from other viewpoints (up to ``pipeline.max_looks``); off (the default:
-            the policy is calibrated on 640 x 480 views and refuses most right estimates at
-            this camera's 320 x 240), one look and its estimate is acted on whatever its scores.
+            calibrated on training objects, the policy refuses most right estimates of
+            held-out objects), one look and its estimate is acted on whatever its scores.
         pipeline: grasp selection and the look-again policy.
     """
 
