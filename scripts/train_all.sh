@@ -12,14 +12,15 @@
 #            regression head on the stage-2 encoders (fresh decoder), both sets, 100 minutes;
 #            writes RUNS/reg/model. Bench it with `coordar bench --checkpoint RUNS/reg/model`.
 #   Campaign: the long fine-tune of the shipped estimator on broad data: pairs with depth
-#            noise of the train split and of the procedural train families, of which it trains
-#            on those within ROT_MAX degrees (default 90: 0-180 at once undoes the network's
-#            small-rotation skill; widen ROT_MAX over the runs), one cosine schedule over
+#            noise of the train split (0-180 degrees, and DATA3 within 90) and of the procedural
+#            train families (0-180), of which it trains on those within ROT_MAX degrees
+#            (default 90: 0-180 at once undoes the network's small-rotation skill; widen
+#            ROT_MAX over the runs), one cosine schedule over
 #            PLAN_MIN minutes spread across as many resumed runs as it takes (CAMPAIGN_MIN each;
 #            SIGTERM stops a run cleanly), snapshots every 15 minutes for
 #            scripts/learning_curve.py. Keep RUNS and the data outside the work tree:
 #   RUNS=~/coordar-runs DATA2=~/coordar-runs/data/train180 DATAP=~/coordar-runs/data/proc180 \
-#     CAMPAIGN_MIN=120 STAGES=campaign bash scripts/train_all.sh
+#     DATA3=~/coordar-runs/data/train90n CAMPAIGN_MIN=120 STAGES=campaign bash scripts/train_all.sh
 #   TOK_MIN=20 EST_MIN=100 DEC_MIN=25 PAIRS=12000 bash scripts/train_all.sh   # stages 1 and 3
 # To fine-tune the shipped model when the scratch state is gone (fresh machine), run a stage
 # alone from it: INIT=coordar/checkpoints/coordar_small STAGES=2 bash scripts/train_all.sh
@@ -36,6 +37,7 @@ CAMPAIGN_MIN=${CAMPAIGN_MIN:-120}
 PLAN_MIN=${PLAN_MIN:-600}
 ROT_MAX=${ROT_MAX:-90}
 DATAP=${DATAP:-data/proc180}
+DATA3=${DATA3:-data/train90n}
 STAGES=${STAGES:-1 3}
 DATA=${DATA:-data/train}
 DATA2=${DATA2:-data/train180}
@@ -105,7 +107,8 @@ if [[ " $STAGES " == *" campaign "* ]]; then
   INIT=${INIT:-coordar/checkpoints/coordar_small}
   generate "$DATA2" 2 --rot-max 180 --noise on
   OBJECTS=procedural:train generate "$DATAP" 4 --rot-max 180 --noise on
-  $C train estimator --data "$DATA2" "$DATAP" --init "$INIT" --out "$RUNS/campaign" \
+  generate "$DATA3" 6 --rot-max 90 --noise on
+  $C train estimator --data "$DATA2" "$DATAP" "$DATA3" --init "$INIT" --out "$RUNS/campaign" \
      --minutes "$CAMPAIGN_MIN" --plan-minutes "$PLAN_MIN" --lr 1e-4 --warmup-steps 200 \
      --rot-max-deg "$ROT_MAX" --threads "${THREADS:-1}" $(native_bf16) \
      --checkpoint-minutes 10 --snapshot-minutes 15 \

@@ -113,13 +113,25 @@ class PairTensors:
         return out
 
 
-def split_indices(n: int, val_count: int, seed: int = 0) -> tuple[torch.Tensor, torch.Tensor]:
-    """A fixed ``(train, val)`` split of ``range(n)``; ``val`` has ``min(val_count, n // 10)``
-    pairs (none for tiny sets), drawn with ``seed``."""
+def split_indices(n: int, val_count: int, seed: int = 0, pool: int | None = None
+                  ) -> tuple[torch.Tensor, torch.Tensor]:
+    """A fixed ``(train, val)`` split of ``range(n)``; ``val`` has ``min(val_count, pool // 10)``
+    pairs (none for tiny sets), drawn with ``seed`` from the first ``pool`` pairs (default all
+    ``n``); the pairs from ``pool`` on are all for training. So a run resumed with a dataset
+    appended to its sources keeps its held-out pairs, which it has never trained on.
+
+    Raises:
+        InputError: ``pool`` outside ``[1, n]``.
+    """
+    pool = n if pool is None else int(pool)
+    if not 1 <= pool <= n:
+        raise InputError(f"pool: expected 1 <= pool <= {n} (the pairs given), got {pool}: a "
+                         f"resumed run needs its first sources, in order, then any new ones")
     g = torch.Generator().manual_seed(seed)
-    perm = torch.randperm(n, generator=g)
-    k = min(val_count, n // 10)
-    return perm[k:].sort().values, perm[:k].sort().values
+    perm = torch.randperm(pool, generator=g)
+    k = min(val_count, pool // 10)
+    train = torch.cat([perm[k:], torch.arange(pool, n)])
+    return train.sort().values, perm[:k].sort().values
 
 
 def rotation_deg(T_ref_query: torch.Tensor) -> torch.Tensor:

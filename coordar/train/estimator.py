@@ -147,7 +147,9 @@ def train_estimator(arrays: dict, run_dir: str | Path, tokenizer_path: str | Non
         run_dir: output folder. tokenizer_path: trained tokenizer checkpoint.
         cfg: training configuration. resume: continue ``run_dir/state.*`` (the model config is
             read from it). init: start from this CoordAR checkpoint's weights.
-        val_count: held-out pairs (at most a tenth of the data).
+        val_count: held-out pairs (at most a tenth of the data), drawn from the pairs the run
+            started with (``split_pairs`` in ``config.json``): a resume may append sources to
+            ``arrays`` (after the first ones, in order) and their pairs are all trained on.
         model_config: build exactly this model instead (its tokenizer is still loaded from
             ``tokenizer_path``).
     """
@@ -155,8 +157,9 @@ def train_estimator(arrays: dict, run_dir: str | Path, tokenizer_path: str | Non
     run_dir = Path(run_dir)
     device, dist_info = start_process(loop)
     R = int(arrays["ref_rgb"].shape[1])
-    if resume and (run_dir / "config.json").exists():
-        saved = json.loads((run_dir / "config.json").read_text())
+    saved = (json.loads((run_dir / "config.json").read_text())
+             if resume and (run_dir / "config.json").exists() else None)
+    if saved is not None:
         net = CoordARNet(CoordARConfig.from_dict(saved["model"]))
     elif model_config is not None:
         net = CoordARNet(model_config)
@@ -167,7 +170,10 @@ def train_estimator(arrays: dict, run_dir: str | Path, tokenizer_path: str | Non
     net = net.to(device)
     head = net.config.head
     pairs = PairTensors(arrays)
-    train_idx, val_idx = split_indices(len(pairs), val_count, seed=loop.seed)
+    # the held-out pairs are drawn from the sources the run started with, so sources appended
+    # on a resume add training pairs only
+    split_pairs = int(saved.get("split_pairs", len(pairs))) if saved else len(pairs)
+    train_idx, val_idx = split_indices(len(pairs), val_count, seed=loop.seed, pool=split_pairs)
     train_idx = within_rotation(pairs, train_idx, cfg.rot_max_deg)
     val_idx = within_rotation(pairs, val_idx, cfg.rot_max_deg) if len(val_idx) else val_idx
     gen, gen_hooks = batch_generator(loop, dist_info)
@@ -201,7 +207,8 @@ def train_estimator(arrays: dict, run_dir: str | Path, tokenizer_path: str | Non
         return loss, {"token_acc": acc.item(), "mask_ratio": masked.float().mean().item()}
 
     run_config = {"train": config_to_dict(cfg), "model": net.config.to_dict(),
-                  "tokenizer_checkpoint": str(tokenizer_path or ""), "init": str(init or "")}
+                  "tokenizer_checkpoint": str(tokenizer_path or ""), "init": str(init or ""),
+                  "split_pairs": split_pairs}
     evaluate = ((lambda: evaluate_estimator(net, pairs, val_idx, device))
                 if len(val_idx) else None)
     trainer = Trainer(net, step_fn, loop, run_dir, kind=MODEL_KIND, export=net.checkpoint,

@@ -98,11 +98,14 @@ def test_cli_tokenizer_then_estimator_then_init_and_regression(tmp_path):
     assert not net.config.query_geometry
     resumed = list(common)
     resumed[resumed.index("--max-steps") + 1] = "4"  # 4 steps in total
-    assert cli_main(["train", "estimator", "--data", str(data), "--tokenizer",
+    assert json.loads((tmp_path / "e" / "config.json").read_text())["split_pairs"] == 12
+    # resumed with a source appended: the held-out pairs stay drawn from the first 12
+    assert cli_main(["train", "estimator", "--data", str(data), str(data), "--tokenizer",
                      str(tmp_path / "t" / "model"), "--out", str(tmp_path / "e"), "--resume",
                      *resumed]) == 0
     state = json.loads((tmp_path / "e" / "state.json").read_text())
     assert state["meta"]["step"] == 4
+    assert json.loads((tmp_path / "e" / "config.json").read_text())["split_pairs"] == 12
     assert not CoordARNet.from_checkpoint(tmp_path / "e" / "model").config.query_geometry
     # fine-tune from the shipped-style checkpoint, no tokenizer needed
     assert cli_main(["train", "estimator", "--data", str(data), "--init",
@@ -322,3 +325,18 @@ def test_rotation_filter_keeps_the_pairs_within_the_angle():
         within_rotation(pairs, idx, 5.0)
     with pytest.raises(InputError, match="rot_max_deg"):
         within_rotation(pairs, idx, 0.0)
+
+
+def test_split_keeps_its_held_out_pairs_when_sources_are_appended():
+    from coordar.train.data import split_indices
+
+    train, val = split_indices(200, 15, seed=4)
+    assert len(val) == 15 and len(train) == 185
+    assert set(train.tolist()) | set(val.tolist()) == set(range(200))
+    # the same run resumed with 120 pairs appended: same held-out pairs, the new ones all train
+    train2, val2 = split_indices(320, 15, seed=4, pool=200)
+    assert val2.tolist() == val.tolist()
+    assert train2.tolist() == train.tolist() + list(range(200, 320))
+    assert split_indices(320, 15, seed=4)[1].tolist() != val.tolist()  # without the pool
+    with pytest.raises(InputError, match="pool"):
+        split_indices(100, 15, seed=4, pool=200)
