@@ -13,6 +13,8 @@ writes ``docs/results/04_pick_and_place.json`` (``--trials-out``) from their row
 (one row per task and pose source; the runs must share objects, trials, seed and references),
 then renders the pages as usual; a block between ``<!-- trials:begin -->`` and
 ``<!-- trials:end -->`` in a Markdown file gets the success rates from that table.
+``--sensitivity-from OUT/sensitivity.json`` (a ``graspkit sensitivity`` run) writes
+``docs/results/09_sensitivity.json`` the same way.
 
 Inputs (default ``docs/results/NN_*.json``, the numbered files, in name order: one section of the
 page each): ``results.json`` files as ``coordar bench`` writes them, or subsets of that schema
@@ -170,6 +172,58 @@ def trials_table(runs: list[dict]) -> dict:
             "rows": rows}
 
 
+SENSITIVITY_JSON = os.path.join(ROOT, "docs", "results", "09_sensitivity.json")
+
+
+def sensitivity_table(run: dict) -> dict:
+    """The ``"kind": "table"`` file of a ``graspkit sensitivity`` run.
+
+    Args:
+        run: its ``sensitivity.json`` (``{"config": {...}, "rows": [...]}``, a row per task and
+            error bin), whose config names its ``command``.
+
+    Returns:
+        ``{"kind": "table", "title", "command", "note", "columns", "rows"}``: a row per task,
+        success % per injected rotation (degrees), then per injected translation (mm).
+
+    Raises:
+        ValueError: a run without rows or command.
+    """
+    config = run.get("config") or {}
+    if not run.get("rows") or not config.get("command"):
+        raise ValueError("run: expected 'rows' and a 'command' in its 'config' "
+                         "(graspkit sensitivity sensitivity.json)")
+    bins = []  # (sweep, size) in the run's order: the rotation sweep (0 included) first
+    for r in run["rows"]:
+        b = ("rotation", r["rotation_deg"]) if r["sweep"] == "rotation" else \
+            ("translation", r["translation_mm"])
+        if b not in bins:
+            bins.append(b)
+    tasks = list(dict.fromkeys(r["task"] for r in run["rows"]))
+    cells = {(r["task"], ("rotation", r["rotation_deg"]) if r["sweep"] == "rotation"
+              else ("translation", r["translation_mm"])): r["success_rate"] for r in run["rows"]}
+    rows = [[task] + [_fmt(cells.get((task, b)), 0) for b in bins] for task in tasks]
+    columns = ["task"] + [f"{v:g}°" if sweep == "rotation" else f"{v:g} mm"
+                          for sweep, v in bins]
+    errors = config.get("source_median_errors") or {}
+    names = {"coordar": "CoordAR", "o3d": "Open3D", "gt": "ground truth"}
+    seen = "; ".join(f"{names.get(k, k)} {v[0]:.1f}°, {v[1]:.1f} mm"
+                     for k, v in sorted(errors.items()))
+    note = (
+        f"Success % of each task with the ground-truth pose turned by exactly the column's "
+        f"angle about a random axis (through the object's centre), or moved by exactly its "
+        f"distance in a random direction; {config['trials_per_bin']} trials per bin and task on "
+        f"the `{config['objects']}` objects, seed {config['seed']}, {config['refs']} reference "
+        "views; trial i of every bin sees the same scene and target. "
+        + (f"Median estimate errors of the pose sources in the reorient trials: {seen}. "
+           if seen else "")
+        + f"Measured at commit {config.get('commit') or 'unknown'}; the plot is "
+        "docs/images/sensitivity.png.")
+    return {"kind": "table", "title": "How accurate must a pose be? Success against injected "
+            "pose error", "command": [config["command"]], "note": note, "columns": columns,
+            "rows": rows}
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("files", nargs="*",
@@ -189,9 +243,26 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--trials-out", default=TRIALS_JSON,
                         help="where the trials table goes (default docs/results/"
                              "04_pick_and_place.json)")
+    parser.add_argument("--sensitivity-from", default=None, metavar="SENSITIVITY_JSON",
+                        help="a graspkit sensitivity sensitivity.json: (re)make its table "
+                             "(docs/results/09_sensitivity.json) from it first")
     args = parser.parse_args(argv)
 
     stale = []
+    if args.sensitivity_from:
+        with open(args.sensitivity_from) as f:
+            try:
+                text = json.dumps(sensitivity_table(json.load(f)), indent=1,
+                                  ensure_ascii=False) + "\n"
+            except ValueError as err:
+                print(f"error: {err}", file=sys.stderr)
+                return 2
+        old = open(SENSITIVITY_JSON).read() if os.path.exists(SENSITIVITY_JSON) else None
+        if old != text:
+            stale.append(SENSITIVITY_JSON)
+            if not args.check:
+                with open(SENSITIVITY_JSON, "w") as f:
+                    f.write(text)
     if args.trials_from:
         runs = []
         for path in args.trials_from:

@@ -227,3 +227,30 @@ def test_the_trials_summary_puts_sources_in_columns():
                          "|---|---:|---:|", "| `pick` | 100.0 | 92.0 |",
                          "| `reorient` | 96.0 | - |"]
     assert lines[5].startswith("50 trials per task and pose source")
+
+
+def _sensitivity_run(**config):
+    """A sensitivity.json as ``graspkit sensitivity`` writes it (the keys the table reads)."""
+    base = {"rotation_deg": [0.0, 45.0], "translation_mm": [10.0], "trials_per_bin": 4,
+            "tasks": ["pick", "reorient"], "seed": 0, "objects": "test", "refs": 8,
+            "source_median_errors": {"o3d": [44.85, 0.71], "coordar": [1.54, 0.49]},
+            "command": "graspkit sensitivity --trials-per-bin 4", "commit": "abc1234"}
+    rows = []
+    for task, rates in (("pick", (100.0, 75.0, 100.0)), ("reorient", (100.0, 25.0, 50.0))):
+        for (sweep, rot, trans), rate in zip((("rotation", 0.0, 0.0), ("rotation", 45.0, 0.0),
+                                              ("translation", 0.0, 10.0)), rates):
+            rows.append({"task": task, "sweep": sweep, "rotation_deg": rot,
+                         "translation_mm": trans, "trials": 4, "success_rate": rate})
+    return {"config": {**base, **config}, "rows": rows}
+
+
+def test_the_sensitivity_table_has_a_row_per_task_and_a_column_per_bin():
+    table = _script().sensitivity_table(_sensitivity_run())
+    assert check_results(table) is table
+    assert table["columns"] == ["task", "0°", "45°", "10 mm"]
+    assert table["rows"] == [["pick", "100", "75", "100"], ["reorient", "100", "25", "50"]]
+    assert table["command"] == ["graspkit sensitivity --trials-per-bin 4"]
+    assert "4 trials per bin" in table["note"] and "commit abc1234" in table["note"]
+    assert "CoordAR 1.5°, 0.5 mm; Open3D 44.9°, 0.7 mm" in table["note"]
+    with pytest.raises(ValueError, match="command"):
+        _script().sensitivity_table(_sensitivity_run(command=None))
