@@ -14,7 +14,9 @@ writes ``docs/results/04_pick_and_place.json`` (``--trials-out``) from their row
 then renders the pages as usual; a block between ``<!-- trials:begin -->`` and
 ``<!-- trials:end -->`` in a Markdown file gets the success rates from that table.
 ``--sensitivity-from OUT/sensitivity.json`` (a ``graspkit sensitivity`` run) writes
-``docs/results/09_sensitivity.json`` the same way.
+``docs/results/09_sensitivity.json`` the same way. A block
+``<!-- table NN_name.json | column | column -->`` ... ``<!-- table end -->`` in those Markdown
+files gets the named columns of that table file.
 
 Inputs (default ``docs/results/NN_*.json``, the numbered files, in name order: one section of the
 page each): ``results.json`` files as ``coordar bench`` writes them, or subsets of that schema
@@ -30,13 +32,14 @@ import argparse
 import glob
 import json
 import os
+import re
 import sys
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, ROOT)
 
 from coordar.bench.tables import (  # noqa: E402
-    load_results, replace_block, results_markdown, summary_table,
+    load_results, plain_table, replace_block, results_markdown, summary_table,
 )
 
 PREAMBLE = """\
@@ -174,6 +177,36 @@ def trials_table(runs: list[dict]) -> dict:
 
 SENSITIVITY_JSON = os.path.join(ROOT, "docs", "results", "09_sensitivity.json")
 
+#: A block of chosen columns of one ``"kind": "table"`` file: the line
+#: ``<!-- table 08_onboarding.json | references | ADD(-S) | AR -->``, the table, then
+#: ``<!-- table end -->`` (file names are in docs/results/, columns by their names).
+TABLE_BLOCK = re.compile(r"^<!-- table (\S+) \| (.+?) -->\n.*?^<!-- table end -->$",
+                         re.MULTILINE | re.DOTALL)
+
+
+def column_blocks(text: str, tables: dict[str, dict]) -> str:
+    """``text`` with every :data:`TABLE_BLOCK` rendered from ``tables`` (file name -> table).
+
+    Raises:
+        ValueError: a block naming a file that is not a table, or a column it lacks.
+    """
+    def render(match: re.Match) -> str:
+        name, wanted = match.group(1), [c.strip() for c in match.group(2).split("|")]
+        table = tables.get(name)
+        if table is None or table.get("kind") != "table":
+            raise ValueError(f"table block: {name!r} is not a 'kind: table' file of "
+                             "docs/results/")
+        missing = [c for c in wanted if c not in table["columns"]]
+        if missing:
+            raise ValueError(f"table block: {name} has no columns {missing} "
+                             f"(it has {table['columns']})")
+        cols = [table["columns"].index(c) for c in wanted]
+        body = plain_table({"columns": wanted,
+                            "rows": [[row[i] for i in cols] for row in table["rows"]]})
+        return f"{match.group(0).split(chr(10))[0]}\n{body}<!-- table end -->"
+
+    return TABLE_BLOCK.sub(render, text)
+
 
 def sensitivity_table(run: dict) -> dict:
     """The ``"kind": "table"`` file of a ``graspkit sensitivity`` run.
@@ -295,6 +328,11 @@ def main(argv: list[str] | None = None) -> int:
             text = replace_block(f.read(), summary_table(summary))
         if trials is not None and TRIALS_BEGIN in text:
             text = replace_block(text, trials_summary(trials), TRIALS_BEGIN, TRIALS_END)
+        try:
+            text = column_blocks(text, {os.path.basename(p): f for p, f in zip(paths, files)})
+        except ValueError as err:
+            print(f"error: {os.path.relpath(path)}: {err}", file=sys.stderr)
+            return 2
         outputs[path] = text
 
     for path, text in outputs.items():

@@ -254,3 +254,19 @@ def test_the_sensitivity_table_has_a_row_per_task_and_a_column_per_bin():
     assert "CoordAR 1.5°, 0.5 mm; Open3D 44.9°, 0.7 mm" in table["note"]
     with pytest.raises(ValueError, match="command"):
         _script().sensitivity_table(_sensitivity_run(command=None))
+
+
+def test_a_table_block_gets_the_named_columns_of_its_file():
+    tables = {"08_x.json": {"kind": "table", "columns": ["references", "queries", "ADD(-S)"],
+                            "rows": [["station", "80", "86.2"], ["onboard", "80", "50.0"]]}}
+    text = ("intro\n<!-- table 08_x.json | references | ADD(-S) -->\nstale\n"
+            "<!-- table end -->\noutro\n")
+    out = _script().column_blocks(text, tables)
+    assert out == ("intro\n<!-- table 08_x.json | references | ADD(-S) -->\n"
+                   "| references | ADD(-S) |\n|---|---:|\n| station | 86.2 |\n"
+                   "| onboard | 50.0 |\n<!-- table end -->\noutro\n")
+    assert _script().column_blocks(out, tables) == out  # rendering is stable
+    with pytest.raises(ValueError, match="no columns"):
+        _script().column_blocks(text.replace("| ADD(-S) -->", "| AR -->"), tables)
+    with pytest.raises(ValueError, match="not a"):
+        _script().column_blocks(text.replace("08_x", "09_y"), tables)
