@@ -17,9 +17,10 @@ those of the ``reorient`` task, None for ``pick``), ``DIR/trials.json`` (every t
 scene after the place). ``--references onboard`` takes each object's references with the
 arm's wrist camera (:mod:`graspkit.onboard`) instead of the registration station.
 ``--look-again on`` refuses estimates the pipeline's look-again policy does not accept and
-moves the camera to look again (up to ``--max-looks``), then grasps or gives up; ``off`` (the
-default: calibrated on training objects, the policy refuses most right estimates of the held-out
-objects) acts on the first estimate whatever its scores.
+moves the camera to look again (up to ``--max-looks``), each look judged alone, then grasps or
+gives up; ``fuse`` looks again while the estimate is a close call (margin < 0.1) and combines
+the looks (every look's best hypotheses scored in every view), then grasps on the combined
+estimate; ``off`` (the default) acts on the first estimate whatever its scores.
 ``sensitivity``: see :mod:`graspkit.sensitivity`. ``onboard`` records an object's reference
 set with the wrist camera and writes it to ``DIR`` (``view_000.npz ...``, ``onboarding.json``).
 """
@@ -38,7 +39,6 @@ from dataclasses import asdict, replace
 import numpy as np
 
 from coordar.types import LookAgainPolicy
-from coordar_cli.commands._shared import on_off
 from graspkit.onboard import OnboardConfig
 from graspkit.pipeline import PipelineConfig
 from graspkit.pose_sources import PoseSourceUnavailable, make_pose_source, pose_source_names
@@ -47,6 +47,8 @@ from graspkit.tasks import PICK, REORIENT, TASKS, ReorientConfig
 from graspkit.trials import REFERENCE_SOURCES, STATION
 
 SENSITIVITY = SensitivityConfig()
+#: ``--look-again`` values: one look; each look judged alone; the looks combined.
+LOOK_AGAIN_MODES = ("off", "on", "fuse")
 
 
 def _positive_int(text: str) -> int:
@@ -129,14 +131,16 @@ def build_parser() -> argparse.ArgumentParser:
                    help="station: references from the registration station (knows the "
                         "object's pose); onboard: from the arm's wrist camera, frames from its "
                         "kinematics, in a scene of the object's own before its trials")
-    t.add_argument("--look-again", type=on_off, default=False, metavar="on|off",
+    t.add_argument("--look-again", choices=LOOK_AGAIN_MODES, default="off",
                    help="on: an estimate the calibrated look-again policy refuses is not grasped: "
-                        "the robot moves the camera and estimates again, then grasps or gives up; "
-                        "off: it acts on the first estimate (default off: the policy is "
-                        "calibrated on 640x480 views and refuses most right estimates at the "
-                        "trial camera's 320x240)")
+                        "the robot moves the camera and estimates again, each look judged "
+                        "alone, then grasps or gives up (on held-out objects it gives up on "
+                        "many right poses); fuse: while the estimate is a close call (margin "
+                        "< 0.1) the robot looks again and combines the looks, every look's "
+                        "best hypotheses scored in every view, and grasps on the combined "
+                        "estimate; off (the default): it acts on the first estimate")
     t.add_argument("--max-looks", type=_positive_int, default=PipelineConfig().max_looks,
-                   help="viewpoints tried with --look-again on, the first included")
+                   help="viewpoints tried with --look-again on or fuse, the first included")
     o = sub.add_parser("onboard", help="record an object's reference views with the arm's "
                                        "wrist camera (frames from forward kinematics)")
     o.add_argument("--objects", default="test",
@@ -239,6 +243,9 @@ def summary_markdown(results: dict) -> str:
 def _look_again_words(cfg: dict) -> str:
     if not cfg.get("look_again", False):
         return "off"
+    if cfg.get("look_mode") == "fuse":
+        return (f"fuse (up to {cfg.get('max_looks', '?')} looks combined, grasp when "
+                f"{cfg.get('look_again_policy', '?')})")
     return f"on (up to {cfg.get('max_looks', '?')} looks, accept {cfg.get('look_again_policy', '?')})"
 
 
@@ -263,8 +270,9 @@ def run_trials_command(args: argparse.Namespace) -> int:
     config = TrialConfig(refs=args.refs, distractors=tuple(args.distractors),
                          depth_noise=not args.no_depth_noise, snapshots=max(0, args.snapshots),
                          task=args.task, reorient=_reorient_config(args),
-                         references=args.references, look_again=args.look_again,
-                         pipeline=PipelineConfig(max_looks=args.max_looks))
+                         references=args.references, look_again=args.look_again != "off",
+                         pipeline=PipelineConfig(max_looks=args.max_looks,
+                                                 fuse_looks=args.look_again == "fuse"))
     os.makedirs(os.path.join(args.out, "snapshots"), exist_ok=True)
     commit = _git_commit()  # the code the trials run, before anyone commits more
     t0 = time.perf_counter()
@@ -284,8 +292,10 @@ def run_trials_command(args: argparse.Namespace) -> int:
         "refs": args.refs, "references": args.references, "seed": args.seed,
         "distractors": list(args.distractors),
         "no_depth_noise": args.no_depth_noise, "objects_skipped": lib.skipped,
-        "look_again": args.look_again, "max_looks": args.max_looks,
-        "look_again_policy": (config.pipeline.look_again
+        "look_again": args.look_again != "off", "look_mode": args.look_again,
+        "max_looks": args.max_looks,
+        "look_again_policy": (config.pipeline.fuse_policy if config.pipeline.fuse_looks
+                              else config.pipeline.look_again
                               or LookAgainPolicy.calibrated(args.refs)).describe(),
         "wall_s": wall, "trial_config": _jsonable(asdict(config)),
         "command": "graspkit " + shlex.join(args.argv), "commit": commit,
@@ -344,6 +354,7 @@ def run_sensitivity_command(args: argparse.Namespace) -> int:
                                depth_noise=not args.no_depth_noise, snapshots=0,
                                reorient=_reorient_config(args))
     os.makedirs(args.out, exist_ok=True)
+    commit = _git_commit()  # the code the trials run, before anyone commits more
 
     def progress(row: dict, rec) -> None:
         status = "ok" if rec.success else rec.failure
@@ -357,7 +368,8 @@ def run_sensitivity_command(args: argparse.Namespace) -> int:
                               "distractors": list(args.distractors),
                               "no_depth_noise": args.no_depth_noise,
                               "reorient": _jsonable(asdict(trial_config.reorient)),
-                              "source_median_errors": source_errors})
+                              "source_median_errors": source_errors,
+                              "command": "graspkit " + shlex.join(args.argv), "commit": commit})
     with open(os.path.join(args.out, "sensitivity.json"), "w") as f:
         json.dump(results, f, indent=2)
     plot_sensitivity(results, os.path.join(args.out, "sensitivity.png"), source_errors)

@@ -19,7 +19,11 @@ the arm configurations of the pre-grasp and the grasp, or the reason it declines
 
 :meth:`GraspPipeline.plan_looks` is the robot's loop around :meth:`GraspPipeline.plan`: while the
 estimate is refused (or the estimator fails), move the camera to another viewpoint and estimate
-again, up to ``PipelineConfig.max_looks`` looks; then grasp, or give up with the reason.
+again, up to ``PipelineConfig.max_looks`` looks; then grasp, or give up with the reason. Each
+look is judged alone, or, with ``PipelineConfig.fuse_looks``, the looks are combined
+(:meth:`GraspPipeline.fuse_looks`): the best hypotheses of every look so far are scored in
+every look's view, so a half-turn one viewpoint cannot tell from the true pose is settled by
+the next.
 
 Nothing here needs PyBullet; pass a ``collision_checker`` (e.g.
 :class:`graspkit.collision.PyBulletCollisionChecker`) to test the arm against the world.
@@ -42,8 +46,13 @@ from typing import Callable, Protocol, Sequence, Union, runtime_checkable
 import numpy as np
 
 from coordar.errors import InputError
+from coordar.geometry.roc import estimate_diameter
 from coordar.geometry.transforms import invert, transform_points
-from coordar.types import LookAgainPolicy, PoseEstimate, RGBDView
+from coordar.pose.flips import distinct_poses
+from coordar.selection.config import SelectionConfig
+from coordar.selection.multiview import choose_across_views
+from coordar.selection.surface import fused_reference_surface
+from coordar.types import Hypothesis, LookAgainPolicy, PoseEstimate, RGBDView
 from coordar.validation import check_transform
 from graspkit.collision import PlaneCheck, gripper_min_heights
 from graspkit.grasps import (
@@ -69,6 +78,11 @@ class PoseEstimatorLike(Protocol):
 EstimatorArg = Union[PoseEstimatorLike, Callable[[RGBDView, Sequence[RGBDView]], PoseEstimate]]
 
 
+#: When a combined estimate (``PipelineConfig.fuse_looks``) is sure enough to stop looking and
+#: grasp: chosen on development objects (training split), see ``PipelineConfig.fuse_policy``.
+FUSE_POLICY = LookAgainPolicy(min_margin=0.1)
+
+
 class ConfigurationChecker(Protocol):
     """Collision test of an arm configuration: returns a truthy value when it collides."""
 
@@ -86,6 +100,19 @@ class PipelineConfig:
             :meth:`coordar.types.LookAgainPolicy.calibrated`.
         max_looks: viewpoints :meth:`GraspPipeline.plan_looks` tries, the first included,
             before it gives up.
+        fuse_looks: :meth:`GraspPipeline.plan_looks` combines the looks
+            (:meth:`GraspPipeline.fuse_looks`) instead of judging each alone: after each extra
+            look the estimate is the candidate that best explains every view so far.
+        fuse_policy: with ``fuse_looks``, when the estimate (the first look's, then the
+            combined one) is sure enough to stop looking and grasp. The default,
+            :data:`FUSE_POLICY` (``margin >= 0.1``), asks for another view exactly when two
+            different answers explain the views about equally (most wrong estimates are such
+            close calls: a half-turn of a near-symmetric object).
+        fuse_final: with ``fuse_looks``, after the last look the combined estimate is grasped
+            when this accepts it, else the robot gives up (default: accept all; the combined
+            choice of several views is right far more often than a refusal would save).
+        fuse_candidates: with ``fuse_looks``, how many of each look's best distinct hypotheses
+            become candidates.
         max_tilt_deg: approaches more than this from straight down are not considered.
         align_max_deg: candidates are turned about their closing axis toward a vertical
             approach by up to this much (the synthesis samples approaches every 30 degrees).
@@ -110,6 +137,10 @@ class PipelineConfig:
 
     look_again: LookAgainPolicy | None = None
     max_looks: int = 3
+    fuse_looks: bool = False
+    fuse_policy: LookAgainPolicy = FUSE_POLICY
+    fuse_final: LookAgainPolicy = LookAgainPolicy()
+    fuse_candidates: int = 4
     max_tilt_deg: float = 60.0
     align_max_deg: float = 20.0
     level_max_deg: float = 10.0
@@ -129,6 +160,14 @@ class PipelineConfig:
                              f"{type(self.look_again).__name__}")
         if not (isinstance(self.max_looks, int) and self.max_looks >= 1):
             raise InputError(f"max_looks: expected an int >= 1, got {self.max_looks!r}")
+        for name in ("fuse_policy", "fuse_final"):
+            if not isinstance(getattr(self, name), LookAgainPolicy):
+                raise InputError(f"{name}: expected a LookAgainPolicy, got "
+                                 f"{type(getattr(self, name)).__name__}")
+        if not (isinstance(self.fuse_candidates, int) and not isinstance(self.fuse_candidates, bool)
+                and self.fuse_candidates >= 1):
+            raise InputError(f"fuse_candidates: expected an int >= 1, got "
+                             f"{self.fuse_candidates!r}")
 
 
 #: Declines that refuse to grasp for want of a trustworthy pose: after the last look they are
@@ -157,8 +196,9 @@ class GraspPlan:
         timing_ms: wall time per stage.
         T_world_cam: 4x4 camera pose of the view the plan was made from, or None.
         looks: viewpoints looked from (:meth:`GraspPipeline.plan_looks`; 1 for :meth:`plan`).
-        look_scores: ``LookAgainPolicy.score`` (confidence x margin) of each look's estimate,
-            NaN for a look without one.
+        look_scores: ``LookAgainPolicy.score`` (confidence x margin) of the estimate after each
+            look (with ``fuse_looks``, the combined one from the second look on), NaN for a
+            look without one.
     """
 
     pose: PoseEstimate | None = None
@@ -276,6 +316,7 @@ class GraspPipeline:
         self.T_world_base = check_transform(T_world_base, "T_world_base")
         self.collision_checker = collision_checker
         self.support_height_m = support_height_m
+        self._surfaces: dict = {}  # the references' fused surface per selection settings
         #: the look-again policy in force: the config's, else the calibrated one
         self.policy = (config.look_again if config.look_again is not None
                        else LookAgainPolicy.calibrated(max(1, len(self.references))))
@@ -333,9 +374,20 @@ class GraspPipeline:
             policy: overrides :attr:`policy` for this call (``LookAgainPolicy.accept_all()``
                 acts on every estimate).
         """
+        policy = self.policy if policy is None else policy
+        plan = self._estimated(query)
+        if plan.decline_reason is not None:
+            return plan
+        return self._grasp_if_accepted(plan, policy, q_current, T_world_base=T_world_base,
+                                       collision_checker=collision_checker,
+                                       support_height_m=support_height_m)
+
+    def _estimated(self, query: RGBDView) -> GraspPlan:
+        """A plan holding the estimate of ``query`` (``pose``, ``look_scores``), not yet judged
+        or grasped; declined with ``no_pose`` when the estimator fails or its pose is not a
+        rigid transform."""
         if query.T_world_cam is None:
             raise InputError("query: T_world_cam (camera extrinsics) is required")
-        policy = self.policy if policy is None else policy
         plan = GraspPlan(object_center_obj=self.cloud.center, T_world_cam=query.T_world_cam)
         t0 = time.perf_counter()
         try:
@@ -349,54 +401,75 @@ class GraspPipeline:
         plan.pose = estimate
         plan.look_scores = [LookAgainPolicy.score(estimate)]
         try:
-            T_cam_obj = check_transform(estimate.T_cam_obj, "estimate.T_cam_obj")
+            check_transform(estimate.T_cam_obj, "estimate.T_cam_obj")
         except ValueError as err:
             plan.decline_reason, plan.detail = NO_POSE, str(err)
-            return plan
-        why_not = policy.why_not(estimate)
+        return plan
+
+    def _grasp_if_accepted(self, plan: GraspPlan, policy: LookAgainPolicy,
+                           q_current: np.ndarray | None, **world) -> GraspPlan:
+        """Decline ``plan`` (its ``pose`` set, in the camera ``plan.T_world_cam``) with
+        ``low_confidence`` when ``policy`` refuses the estimate, else choose its grasp."""
+        why_not = policy.why_not(plan.pose)
         if why_not is not None:
             plan.decline_reason = LOW_CONFIDENCE
             plan.detail = f"not sure enough to grasp ({why_not}): look again"
             return plan
-        plan.T_world_obj = query.T_world_cam @ T_cam_obj
+        plan.T_world_obj = plan.T_world_cam @ plan.pose.T_cam_obj
         t1 = time.perf_counter()
-        self.select(plan, plan.T_world_obj, q_current, T_world_base=T_world_base,
-                    collision_checker=collision_checker, support_height_m=support_height_m)
+        self.select(plan, plan.T_world_obj, q_current, **world)
         plan.timing_ms["select"] = 1000 * (time.perf_counter() - t1)
         return plan
 
     def plan_looks(self, look: Callable[[int], RGBDView | None],
                    q_current: np.ndarray | None = None, *, max_looks: int | None = None,
-                   policy: LookAgainPolicy | None = None, **world) -> GraspPlan:
+                   policy: LookAgainPolicy | None = None, fuse: bool | None = None,
+                   **world) -> GraspPlan:
         """Look, estimate, and while the estimate is refused look again from elsewhere.
 
         ``look(i)`` moves the camera to its ``i``-th viewpoint (``i`` = 0 is the first) and
         returns the view (``T_world_cam`` set), or None when the target cannot be seen from
-        there. The first look whose estimate ``policy`` accepts is planned (:meth:`plan`): it
-        is the best estimate above the threshold, since no earlier look reached it; a plan
-        that then finds no reachable grasp is returned as it is (looking again would not
-        move the object). After ``max_looks`` looks without an accepted estimate the robot
-        gives up: the plan of the best-scored look, declined with ``low_confidence`` (or
-        ``no_pose`` when no look gave an estimate), whose detail lists every look's score.
+        there.
+
+        Each look judged alone (``fuse`` off): the first look whose estimate ``policy``
+        accepts is planned (:meth:`plan`): it is the best estimate above the threshold, since
+        no earlier look reached it. After ``max_looks`` looks without an accepted estimate the
+        robot gives up: the plan of the best-scored look, declined with ``low_confidence``.
+
+        Looks combined (``fuse`` on): the first look's estimate, then after each further look
+        the combined estimate of all looks so far (:meth:`fuse_looks`, in the latest look's
+        camera), is planned as soon as ``config.fuse_policy`` (or ``policy``) accepts it.
+        After ``max_looks`` looks the last combined estimate is planned when
+        ``config.fuse_final`` accepts it; otherwise the robot gives up with ``low_confidence``.
+
+        Either way a plan that finds no reachable grasp is returned as it is (looking again
+        would not move the object), and a give-up is ``no_pose`` when no look gave an
+        estimate; its detail lists the score after every look.
 
         Args:
             look: the viewpoint callback, see above.
             q_current: (7,) current arm joint angles (IK seed).
             max_looks: overrides ``config.max_looks`` (1 = no second look).
-            policy: overrides :attr:`policy`.
+            policy: overrides :attr:`policy` (each look alone) or ``config.fuse_policy``.
+            fuse: overrides ``config.fuse_looks``.
             world: ``T_world_base``, ``collision_checker``, ``support_height_m`` as in
                 :meth:`plan`, the same for every look.
 
         Returns:
             the :class:`GraspPlan`, with ``looks`` (how many viewpoints were used) and
-            ``look_scores`` (confidence x margin per look, NaN when a look had no estimate).
+            ``look_scores`` (confidence x margin after each look, NaN when a look had no
+            estimate).
         """
         max_looks = self.config.max_looks if max_looks is None else max_looks
         if not (isinstance(max_looks, int) and max_looks >= 1):
             raise InputError(f"max_looks: expected an int >= 1, got {max_looks!r}")
-        policy = self.policy if policy is None else policy
         if not callable(look):
             raise InputError("look: expected a callable look(i) -> RGBDView | None")
+        if self.config.fuse_looks if fuse is None else fuse:
+            return self._plan_fused_looks(look, q_current, max_looks,
+                                          self.config.fuse_policy if policy is None else policy,
+                                          world)
+        policy = self.policy if policy is None else policy
         scores: list[float] = []
         best: GraspPlan | None = None
         for i in range(max_looks):
@@ -413,15 +486,134 @@ class GraspPipeline:
                     best.pose is None or LookAgainPolicy.score(plan.pose)
                     > LookAgainPolicy.score(best.pose))):
                 best = plan
-        if best is None:
-            best = GraspPlan(object_center_obj=self.cloud.center, decline_reason=NO_POSE,
+        return self._gave_up(best, max_looks, scores, f"accepted: {policy.describe()}")
+
+    def _gave_up(self, plan: GraspPlan | None, looks: int, scores: list[float],
+                 rule: str) -> GraspPlan:
+        """``plan`` (or a ``no_pose`` plan when no look was seen) as the robot giving up."""
+        if plan is None:
+            plan = GraspPlan(object_center_obj=self.cloud.center, decline_reason=NO_POSE,
                              detail="the target was seen from no viewpoint")
         shown = ", ".join("-" if np.isnan(x) else f"{x:.2f}" for x in scores)
-        best.detail = (f"gave up after {max_looks} look{'s' if max_looks > 1 else ''} "
-                       f"(confidence x margin: {shown}; accepted: {policy.describe()}); "
-                       f"best look: {best.detail}")
-        best.looks, best.look_scores = max_looks, scores
-        return best
+        plan.detail = (f"gave up after {looks} look{'s' if looks > 1 else ''} "
+                       f"(confidence x margin: {shown}; {rule}); best look: {plan.detail}")
+        plan.looks, plan.look_scores = looks, scores
+        return plan
+
+    def _plan_fused_looks(self, look: Callable[[int], RGBDView | None],
+                          q_current: np.ndarray | None, max_looks: int,
+                          policy: LookAgainPolicy, world: dict) -> GraspPlan:
+        """:meth:`plan_looks` with the looks combined (see there)."""
+        seen: list[tuple[RGBDView, PoseEstimate]] = []
+        scores: list[float] = []
+        current: GraspPlan | None = None   # the plan of the latest estimate (or failure)
+        for i in range(max_looks):
+            query = look(i)
+            if query is None:
+                scores.append(float("nan"))
+                continue
+            plan = self._estimated(query)
+            if plan.pose is None or plan.decline_reason is not None:
+                scores.append(float("nan"))
+                current = current if current is not None and current.pose is not None else plan
+                continue
+            seen.append((query, plan.pose))
+            if len(seen) > 1:
+                t0 = time.perf_counter()
+                plan.pose = self.fuse_looks(seen)
+                plan.timing_ms["fuse"] = 1000 * (time.perf_counter() - t0)
+            scores.append(LookAgainPolicy.score(plan.pose))
+            current = plan
+            if policy.accepts(plan.pose):
+                plan = self._grasp_if_accepted(plan, policy, q_current, **world)
+                plan.looks, plan.look_scores = i + 1, scores
+                return plan
+        final = self.config.fuse_final
+        if current is not None and current.pose is not None and final.accepts(current.pose):
+            plan = self._grasp_if_accepted(current, final, q_current, **world)
+            plan.looks, plan.look_scores = max_looks, scores
+            return plan
+        if current is not None and current.pose is not None:
+            current.decline_reason = LOW_CONFIDENCE
+            current.detail = (f"not sure enough to grasp ({final.why_not(current.pose)}) "
+                              f"after {len(seen)} look{'s' if len(seen) != 1 else ''} combined")
+        return self._gave_up(current, max_looks, scores,
+                             f"looks combined, accepted: {policy.describe()}, after the last: "
+                             f"{final.describe()}")
+
+    def fuse_looks(self, looks: Sequence[tuple[RGBDView, PoseEstimate]]) -> PoseEstimate:
+        """The estimate of a static object from several looks at it, each judged in them all.
+
+        The candidates are the ``config.fuse_candidates`` best distinct hypotheses of each
+        look's estimate (its chosen pose first; the pose alone for an estimator that gives no
+        hypotheses), mapped to the world by that look's ``T_world_cam``; each is scored in
+        every look's view by the estimator's own selector and the best mean wins
+        (:func:`coordar.selection.multiview.choose_across_views`).
+
+        Args:
+            looks: (view, estimate) pairs, the view with its ``T_world_cam``; the object must
+                not have moved between them.
+
+        Returns:
+            a :class:`PoseEstimate` in the camera of the last look: ``T_cam_obj`` the chosen
+            candidate, ``confidence`` its geometric consistency averaged over the views,
+            ``margin`` how clearly its mean score beats the best different candidate's,
+            ``hypotheses`` every candidate (in that camera) with its mean score,
+            ``reference_index`` and ``inlier_ratio`` those of the chosen candidate's look.
+
+        Raises:
+            InputError: no looks, or a view without ``T_world_cam``.
+        """
+        looks = list(looks)
+        if not looks:
+            raise InputError("looks: need at least one (view, estimate) pair")
+        candidates: list[np.ndarray] = []          # (4, 4) world poses
+        origin: list[Hypothesis] = []              # the hypothesis each came from
+        for k, (view, estimate) in enumerate(looks):
+            if not isinstance(view, RGBDView) or view.T_world_cam is None:
+                raise InputError(f"looks[{k}]: expected a view with T_world_cam set")
+            chosen = Hypothesis(estimate.T_cam_obj, estimate.reference_index,
+                                estimate.inlier_ratio, float("nan"))
+            ranked = [chosen] + sorted(estimate.hypotheses, key=lambda h: -(
+                h.score if np.isfinite(h.score) else -np.inf))
+            diameter = estimate_diameter(view.depth, view.mask, view.K)
+            keep = distinct_poses([h.T_cam_obj for h in ranked], diameter)
+            for j in keep[:self.config.fuse_candidates]:
+                candidates.append(view.T_world_cam @ ranked[j].T_cam_obj)
+                origin.append(ranked[j])
+        diameter = float(np.max(self.cloud.extent)) if len(self.cloud.points) else 0.1
+        unique = distinct_poses(candidates, diameter)
+        selector, selection = self._selection_settings()
+        choice = choose_across_views([v for v, _ in looks],
+                                     np.stack([candidates[j] for j in unique]),
+                                     self.references, selector, selection,
+                                     self._surface(selector, selection))
+        T_cam_world = invert(looks[-1][0].T_world_cam)
+        hypotheses = [replace(origin[j], T_cam_obj=T_cam_world @ candidates[j], score=float(s),
+                              roc_map=None)
+                      for j, s in zip(unique, choice.mean_scores)]
+        best = hypotheses[choice.best]
+        return PoseEstimate(T_cam_obj=best.T_cam_obj, reference_index=best.reference_index,
+                            confidence=choice.confidence, inlier_ratio=best.inlier_ratio,
+                            margin=choice.margin, hypotheses=hypotheses)
+
+    def _selection_settings(self) -> tuple[str, SelectionConfig]:
+        """The estimator's selector and tolerances (``config.selector``, ``config.selection``
+        of a :class:`coordar.estimator.PoseEstimator`), else the estimator's defaults."""
+        config = getattr(self.estimator, "config", None)
+        selector = getattr(config, "selector", None)
+        selection = getattr(config, "selection", None)
+        return (selector if isinstance(selector, str) else "fused+color",
+                selection if isinstance(selection, SelectionConfig) else SelectionConfig())
+
+    def _surface(self, selector: str, selection: SelectionConfig
+                 ) -> tuple[np.ndarray, np.ndarray]:
+        """The references' fused surface as the estimator makes it, made once per settings."""
+        key = (selector == "fused+color", selection)
+        if key not in self._surfaces:
+            self._surfaces[key] = fused_reference_surface(
+                self.references, shading_free=key[0], config=selection)
+        return self._surfaces[key]
 
     # ----------------------------------------------------------------------------- selection
     def _aligned(self, T_world_obj: np.ndarray, candidates: list[GraspCandidate]) -> np.ndarray:

@@ -19,8 +19,11 @@ One trial (:func:`run_trial`), for a given object, seed and pose source:
    ``look_again`` on, an estimate the pipeline's :class:`coordar.types.LookAgainPolicy`
    refuses is not grasped: the camera moves to another viewpoint (drawn as in step 2) and the
    pose is estimated again, up to ``PipelineConfig.max_looks`` looks, after which the robot
-   gives up (``gave_up``: a refused grasp, counted apart from the failures). Off, the first
-   estimate is acted on whatever its scores. The
+   gives up (``gave_up``: a refused grasp, counted apart from the failures). With
+   ``pipeline.fuse_looks`` as well, the looks are combined instead of judged each alone
+   (:meth:`graspkit.pipeline.GraspPipeline.fuse_looks`): a second viewpoint is taken while the
+   estimate is a close call (``PipelineConfig.fuse_policy``) and the candidates of every look
+   are scored in every view. Off, the first estimate is acted on whatever its scores. The
    references come from sim_scenes' registration station (``references="station"``, sessions
    with different resting poses, in the mesh frame) or from onboarding with the arm's wrist
    camera in a scene of the object's own (``references="onboard"``,
@@ -106,10 +109,11 @@ class TrialConfig:
         task: ``pick`` or ``reorient`` (see :mod:`graspkit.tasks`).
         reorient: the reorient task's target range and tolerances.
         look_again: refuse estimates the pipeline's ``look_again`` policy does not accept and
-            look again from other viewpoints (up to ``pipeline.max_looks``); off (the default:
-            calibrated on training objects, the policy refuses most right estimates of
-            held-out objects), one look and its estimate is acted on whatever its scores.
-        pipeline: grasp selection and the look-again policy.
+            look again from other viewpoints (up to ``pipeline.max_looks``), or, with
+            ``pipeline.fuse_looks``, look again while the combined estimate is a close call
+            (``pipeline.fuse_policy``); off (the default), one look and its estimate is acted
+            on whatever its scores.
+        pipeline: grasp selection, the look-again policy and whether the looks are combined.
     """
 
     refs: int = 8
@@ -151,7 +155,7 @@ class TrialRecord:
     margin of each look's estimate; ``gave_up`` marks a trial where the robot refused to grasp
     for want of a trustworthy pose (``failure`` says why: ``low_confidence`` or ``no_pose``),
     which is not a failed grasp. The estimate's fields are those of the look acted on (or,
-    when it gave up, of its best look).
+    when it gave up, of its best look); with the looks combined, of the combined estimate.
     """
 
     trial: int
@@ -434,6 +438,7 @@ def run_trial(trial: int, record, pool: Sequence, source: str, planner: ObjectPl
             look, q_current=world.robot.arm_q(),
             max_looks=cfg.pipeline.max_looks if cfg.look_again else 1,
             policy=None if cfg.look_again else LookAgainPolicy.accept_all(),
+            fuse=cfg.look_again and cfg.pipeline.fuse_looks,
             T_world_base=world.robot.T_world_base, collision_checker=checker,
             support_height_m=0.0)
         out.looks, out.look_scores = plan.looks, [float(x) for x in plan.look_scores]

@@ -22,6 +22,17 @@ def asymmetric_object() -> o3d.geometry.TriangleMesh:
     return mesh
 
 
+def box_with_back_knob() -> o3d.geometry.TriangleMesh:
+    """A 10 x 6 x 6 cm box centred on the origin (it maps onto itself under a half turn about
+    x) with a 2 cm knob off-centre on its -x face: seen head-on from +x the knob is hidden, so
+    the pose and its half turn about x look alike from there and differ from behind."""
+    box = o3d.geometry.TriangleMesh.create_box(0.10, 0.06, 0.06)
+    box.translate((-0.05, -0.03, -0.03))
+    knob = o3d.geometry.TriangleMesh.create_box(0.02, 0.02, 0.02)
+    knob.translate((-0.07, 0.005, 0.005))
+    return box + knob
+
+
 def render_view(mesh: o3d.geometry.TriangleMesh, T_cam_obj: np.ndarray,
                 K: np.ndarray | None = None, shape: tuple[int, int] = (120, 160),
                 seed: int = 0, texture=None) -> RGBDView:

@@ -187,8 +187,125 @@ def test_cli_look_again_flag():
     from coordar_cli.graspkit_main import build_parser
 
     parser = build_parser()
-    assert parser.parse_args(["trials", "--out", "x"]).look_again is False
+    assert parser.parse_args(["trials", "--out", "x"]).look_again == "off"
     args = parser.parse_args(["trials", "--look-again", "on", "--max-looks", "2", "--out", "x"])
-    assert args.look_again is True and args.max_looks == 2
+    assert args.look_again == "on" and args.max_looks == 2
+    assert parser.parse_args(["trials", "--look-again", "fuse", "--out", "x"]).look_again == "fuse"
     with pytest.raises(SystemExit):
         parser.parse_args(["trials", "--look-again", "maybe", "--out", "x"])
+
+
+# -- the looks combined -------------------------------------------------------------------------
+HALF_TURN_X = np.diag([1.0, -1.0, -1.0, 1.0])
+T_WORLD_KNOB = make_transform(np.eye(3), [0.0, 0.0, 0.03])   # the box resting on the table
+
+
+@pytest.fixture(scope="module")
+def knob_box():
+    """References and two query views of a box whose half turn about x only a view from
+    behind tells apart (``tests.synthetic.box_with_back_knob``): front (ambiguous), back."""
+    from dataclasses import replace
+
+    from tests.synthetic import box_with_back_knob, camera_pose_on_sphere, render_view
+
+    mesh = box_with_back_knob()
+    refs = [render_view(mesh, camera_pose_on_sphere(az, el))
+            for az, el in ((0, 30), (90, 30), (180, 30), (270, 30), (135, -25), (315, -25))]
+    views = []
+    for az, el in ((0, 0), (180, 25)):
+        T_cam_obj = camera_pose_on_sphere(az, el, 0.45)
+        views.append(replace(render_view(mesh, T_cam_obj), T_cam_obj=None,
+                             T_world_cam=T_WORLD_KNOB @ invert(T_cam_obj)))
+    return refs, views
+
+
+class HalfTurnUnsure:
+    """Chooses the half-turned pose with a near-zero margin at every look, the true pose its
+    equal runner-up (a close call it cannot settle alone)."""
+
+    def __init__(self, margin=0.0):
+        self.margin = margin
+        self.cameras = []
+
+    def estimate(self, query, references):
+        from coordar.types import Hypothesis
+
+        self.cameras.append(query.T_world_cam)
+        T_true = invert(query.T_world_cam) @ T_WORLD_KNOB
+        T_turned = T_true @ HALF_TURN_X
+        return PoseEstimate(T_cam_obj=T_turned, reference_index=0, confidence=0.8,
+                            inlier_ratio=1.0, margin=self.margin,
+                            hypotheses=[Hypothesis(T_turned, 0, 1.0, 1.0, score=0.5),
+                                        Hypothesis(T_true, 1, 1.0, 1.0, score=0.5)])
+
+
+def _knob_pipeline(knob_box, estimator, **config):
+    refs, _ = knob_box
+    return GraspPipeline(refs, estimator, PandaKinematics(), ROBOT_BASE,
+                         PipelineConfig(runtime_seeds=0, fuse_looks=True, **config),
+                         support_height_m=0.0)
+
+
+def _angle_deg(T_a, T_b):
+    from coordar.geometry.transforms import rotation_angle
+
+    return float(np.degrees(rotation_angle(T_a, T_b)))
+
+
+def test_combined_looks_settle_a_half_turn_neither_look_settles_alone(knob_box):
+    _, views = knob_box
+    est = HalfTurnUnsure()
+    plan = _knob_pipeline(knob_box, est).plan_looks(lambda i: views[i] if i < 2 else None)
+    assert len(est.cameras) == 2 and plan.looks == 2          # the first look was a close call
+    # both looks chose the half turn; scored in both views, the true pose wins
+    assert _angle_deg(plan.T_world_obj, T_WORLD_KNOB) < 1e-6
+    assert _angle_deg(plan.T_world_obj, T_WORLD_KNOB @ HALF_TURN_X) == pytest.approx(180.0)
+    np.testing.assert_allclose(plan.T_world_cam, views[1].T_world_cam)  # in the last camera
+    np.testing.assert_allclose(plan.T_world_cam @ plan.pose.T_cam_obj, T_WORLD_KNOB, atol=1e-9)
+    assert plan.pose.margin >= PipelineConfig().fuse_policy.min_margin
+    assert plan.look_scores[0] == 0.0 and plan.look_scores[1] > 0.0
+    assert plan.ok, plan.detail
+    # each look judged alone, the same estimator's half turn would be acted on
+    alone = _knob_pipeline(knob_box, HalfTurnUnsure()).plan_looks(
+        lambda i: views[i], fuse=False, max_looks=1, policy=LookAgainPolicy.accept_all())
+    assert _angle_deg(alone.T_world_obj, T_WORLD_KNOB) == pytest.approx(180.0)
+
+
+def test_a_sure_first_look_is_grasped_without_combining(knob_box):
+    _, views = knob_box
+    est = HalfTurnUnsure(margin=0.9)
+    plan = _knob_pipeline(knob_box, est).plan_looks(lambda i: views[i])
+    assert len(est.cameras) == 1 and plan.looks == 1 and "fuse" not in plan.timing_ms
+    assert _angle_deg(plan.T_world_obj, T_WORLD_KNOB) == pytest.approx(180.0)  # as estimated
+
+
+def test_combined_looks_give_up_when_the_last_estimate_is_refused(knob_box):
+    _, views = knob_box
+    plan = _knob_pipeline(knob_box, HalfTurnUnsure(), max_looks=2,
+                          fuse_final=LookAgainPolicy(min_margin=0.99),
+                          fuse_policy=LookAgainPolicy(min_margin=0.99)).plan_looks(
+        lambda i: views[i])
+    assert plan.refused and plan.decline_reason == LOW_CONFIDENCE and plan.looks == 2
+    assert "gave up after 2 looks" in plan.detail and "combined" in plan.detail
+    assert plan.T_world_grip is None
+    # no look seen at all: no pose
+    plan = _knob_pipeline(knob_box, HalfTurnUnsure()).plan_looks(lambda i: None)
+    assert plan.decline_reason == NO_POSE and plan.looks == 3
+
+
+def test_fuse_settings_and_inputs_are_checked(knob_box):
+    with pytest.raises(InputError, match="fuse_policy"):
+        PipelineConfig(fuse_policy=0.1)
+    with pytest.raises(InputError, match="fuse_final"):
+        PipelineConfig(fuse_final=None)
+    with pytest.raises(InputError, match="fuse_candidates"):
+        PipelineConfig(fuse_candidates=0)
+    pipeline = _knob_pipeline(knob_box, HalfTurnUnsure())
+    with pytest.raises(InputError, match="looks"):
+        pipeline.fuse_looks([])
+    _, views = knob_box
+    from dataclasses import replace
+
+    estimate = HalfTurnUnsure().estimate(views[0], [])
+    with pytest.raises(InputError, match=r"looks\[0\]"):
+        pipeline.fuse_looks([(replace(views[0], T_world_cam=None), estimate)])

@@ -2,28 +2,17 @@
 told apart by a second view (``coordar.selection.multiview``)."""
 
 import numpy as np
-import open3d as o3d
 import pytest
 from dataclasses import replace
 
 from coordar.errors import InputError
 from coordar.geometry.transforms import invert, make_transform
 from coordar.selection.multiview import choose_across_views
-from tests.synthetic import camera_pose_on_sphere, render_view
+from tests.synthetic import box_with_back_knob, camera_pose_on_sphere, render_view
 
 #: half turn about the object's x axis: the box maps onto itself, the knob does not
 HALF_TURN_X = np.diag([1.0, -1.0, -1.0, 1.0])
 T_WORLD_OBJ = make_transform(np.eye(3), [0.4, -0.1, 0.05])
-
-
-def _box_with_back_knob() -> o3d.geometry.TriangleMesh:
-    """A 10 x 6 x 6 cm box centred on the origin (symmetric under a half turn about x) with a
-    2 cm knob off-centre on its -x face: seen head-on from +x, the knob is hidden."""
-    box = o3d.geometry.TriangleMesh.create_box(0.10, 0.06, 0.06)
-    box.translate((-0.05, -0.03, -0.03))
-    knob = o3d.geometry.TriangleMesh.create_box(0.02, 0.02, 0.02)
-    knob.translate((-0.07, 0.005, 0.005))
-    return box + knob
 
 
 def _query(mesh, azimuth_deg, elevation_deg):
@@ -35,12 +24,12 @@ def _query(mesh, azimuth_deg, elevation_deg):
 
 @pytest.fixture(scope="module")
 def scene():
-    mesh = _box_with_back_knob()
+    mesh = box_with_back_knob()
     refs = [render_view(mesh, camera_pose_on_sphere(az, el))
             for az, el in ((0, 30), (90, 30), (180, 30), (270, 30), (135, -25), (315, -25))]
     front = _query(mesh, 0, 0)       # sees the +x face only: true and half-turned look alike
     back = _query(mesh, 180, 25)     # sees the knob
-    # candidates: the true pose, its half turn, and the true pose 3 cm off
+    # candidates: the half turn, the true pose, and the true pose 3 cm off
     shifted = T_WORLD_OBJ.copy()
     shifted[:3, 3] += [0.0, 0.03, 0.0]
     candidates = np.stack([T_WORLD_OBJ @ HALF_TURN_X, T_WORLD_OBJ, shifted])
