@@ -58,18 +58,25 @@ from coordar.bench.runner import CaseEvaluator, Outcome, Variant, make_record  #
 from coordar.errors import InputError  # noqa: E402
 from coordar.geometry.transforms import rotation_angle, translation_distance  # noqa: E402
 from coordar.metrics import ADD_RECALL_FRACTION  # noqa: E402
-from graspkit.onboard import pose_in_mesh_frame  # noqa: E402
+from graspkit.onboard import OnboardConfig, pose_in_mesh_frame  # noqa: E402
 from graspkit.trials import ONBOARD, STATION, TrialConfig  # noqa: E402
 
 #: The control: the station's references from one resting pose, as the arm sees the object.
 STATION_ONE_POSE = "station-1pose"
+#: Onboarded by the arm over two resting poses (``--resting-poses 2``).
+ONBOARD_TWO_POSES = "onboard-2poses"
 #: Reference source -> (the trial settings that take its references, its name in the table).
 SOURCES = {
     STATION: (dict(references=STATION), "registration station, 4 resting poses"),
     STATION_ONE_POSE: (dict(references=STATION, ref_sessions=1),
                        "registration station, 1 resting pose"),
     ONBOARD: (dict(references=ONBOARD), "onboarded by the arm, 1 resting pose"),
+    ONBOARD_TWO_POSES: (dict(references=ONBOARD,
+                             onboard=replace(OnboardConfig(), resting_poses=2)),
+                        "onboarded by the arm, 2 resting poses"),
 }
+#: The sources run by default (``--resting-poses 2`` adds :data:`ONBOARD_TWO_POSES`).
+DEFAULT_SOURCES = [STATION, STATION_ONE_POSE, ONBOARD]
 
 
 def nearest_reference(references_mesh, T_cam_mesh_gt: np.ndarray) -> tuple[int, float]:
@@ -121,6 +128,49 @@ def paired_counts(records: list[dict], a: str, b: str) -> dict:
     return out
 
 
+def two_pose_references(record, planner, fact: dict):
+    """The references of ``record`` onboarded over two resting poses, taken as
+    ``planner`` (an :class:`~graspkit.trials.ObjectPlanner` of the onboarded source) would
+    take them (the same seed and settings), and ``T_mesh_ref``; the second pass's status and,
+    from the simulator's truth, its link errors go into ``fact``."""
+    from graspkit.onboard import onboard_in_sim
+
+    cfg = planner.config
+    truth: dict = {}
+    onboarding, T_mesh_ref = onboard_in_sim(
+        record, seed=planner.seed * 100_003 + record.object_id,
+        config=replace(cfg.onboard, views=cfg.refs), robot_distance_m=cfg.robot_distance_m,
+        kinematics=planner.kin, truth=truth)
+    second = onboarding.resting_poses[1]
+    fact["second_pose"] = {"status": second["status"], "views": second["views"],
+                           **({"detail": second["detail"]} if "detail" in second else {}),
+                           **truth.get("link", {})}
+    return onboarding.views, T_mesh_ref
+
+
+def link_stats(facts: dict) -> dict:
+    """How many objects got a second pass linked into their set, and the link errors (from
+    the simulator's truth) of the kinematic and the refined links, over the objects whose
+    second pass was viewed (linked or rejected)."""
+    seconds = [o["second_pose"] for o in facts["per_object"] if "second_pose" in o]
+    viewed = [s for s in seconds if "kinematic_rot_deg" in s and "refined_rot_deg" in s]
+    linked = [s for s in viewed if s["status"] == "linked"]
+    statuses: dict[str, int] = {}
+    for s in seconds:
+        statuses[s["status"]] = statuses.get(s["status"], 0) + 1
+
+    def stat(rows, key):
+        values = [r[key] for r in rows]
+        return ({"median": float(np.median(values)), "max": float(np.max(values))}
+                if values else None)
+
+    return {"objects": len(seconds), "statuses": statuses, "linked": len(linked),
+            **{f"{group}_{name}_{key}": stat(rows, f"{name}_{key}")
+               for group, rows in (("viewed", viewed), ("linked", linked))
+               for name in ("kinematic", "refined")
+               for key in ("rot_deg", "trans_mm", "add_frac")}}
+
+
 def run(args) -> tuple[list[dict], dict]:
     """Every per-query record of both sources, and facts about the run (onboardings)."""
     import torch
@@ -156,7 +206,10 @@ def run(args) -> tuple[list[dict], dict]:
         for source in args.sources:
             t0 = time.perf_counter()
             try:
-                views, T_mesh_ref = planners[source].references(record)
+                if source == ONBOARD_TWO_POSES:
+                    views, T_mesh_ref = two_pose_references(record, planners[source], fact)
+                else:
+                    views, T_mesh_ref = planners[source].references(record)
                 # evaluation only: the references posed in the mesh frame, for rot_deg
                 refs[source] = (views, T_mesh_ref, [
                     replace(v, T_cam_obj=pose_in_mesh_frame(v.T_cam_obj, T_mesh_ref))
@@ -280,8 +333,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--queries", type=int, default=4, help="query views per object")
     parser.add_argument("--refs", type=int, default=TrialConfig().refs,
                         help="reference views per set, the same for every source")
-    parser.add_argument("--sources", type=_sources, default=list(SOURCES),
-                        help=f"comma-separated reference sources (default {','.join(SOURCES)})")
+    parser.add_argument("--sources", type=_sources, default=list(DEFAULT_SOURCES),
+                        help=f"comma-separated reference sources among {', '.join(SOURCES)} "
+                             f"(default {','.join(DEFAULT_SOURCES)})")
+    parser.add_argument("--resting-poses", type=int, default=1, choices=(1, 2),
+                        help=f"2: add the arm's set over two resting poses "
+                             f"({ONBOARD_TWO_POSES}) to the sources")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--checkpoint", default=None, help="default: the shipped checkpoint")
     parser.add_argument("--threads", type=int, default=1, help="torch CPU threads")
@@ -293,6 +350,8 @@ def main(argv: list[str] | None = None) -> int:
     for name in ("num_objects", "queries", "refs", "threads"):
         if getattr(args, name) < 1:
             parser.error(f"--{name.replace('_', '-')}: must be >= 1")
+    if args.resting_poses == 2 and ONBOARD_TWO_POSES not in args.sources:
+        args.sources.append(ONBOARD_TWO_POSES)
 
     t0 = time.perf_counter()
     records, facts = run(args)
@@ -309,14 +368,19 @@ def main(argv: list[str] | None = None) -> int:
         print(" | ".join(line))
     failed = [o["name"] for o in facts["per_object"] if f"{ONBOARD}_error" in o]
     n_queries = len({r["case_id"] for r in records})
+    links = link_stats(facts) if ONBOARD_TWO_POSES in args.sources else None
     print(f"{n_queries} queries; paired {paired}; onboarding failed for {failed or 'none'}; "
           f"{facts['queries_not_visible']} queries not visible; {wall:.0f} s")
+    if links is not None:
+        print(f"second resting pose: {json.dumps(links)}")
     if args.json:
         commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
                                 text=True, cwd=ROOT).stdout.strip() or "unknown"
         command = (f"python benchmarks/bench_onboarding.py --objects {args.objects} "
                    f"--num-objects {args.num_objects} --queries {args.queries} "
-                   f"--seed {args.seed} --json {args.json}")
+                   f"--seed {args.seed}"
+                   + (f" --resting-poses {args.resting_poses}" if args.resting_poses > 1 else "")
+                   + f" --json {args.json}")
         pairs = "; ".join(_paired_words(paired[f"{a}|{b}"], a, b) for a, b in _pairs(args.sources))
         note = (
             f"The same {n_queries} queries of {len(facts['per_object'])} objects ({args.objects} "
@@ -326,7 +390,15 @@ def main(argv: list[str] | None = None) -> int:
             "posed with the simulator's truth; its views split over four resting poses as the "
             "trials take them, or all in one) and the arm's wrist camera's (`graspkit "
             "onboard`: one resting pose, posed by forward kinematics in the frame of the first "
-            "view). The onboarded estimates are mapped onto the mesh with the simulator's "
+            "view"
+            + ("; and with `--resting-poses 2`: the object turned over by the arm and viewed "
+               "again, half the views from each pose, the second pose linked into the first "
+               "pose's frame by the grasp's kinematics refined by registration, the first "
+               "pose's views alone where it could not be turned or the link failed its check"
+               + (f" ({links['linked']} of {links['objects']} objects got a linked second "
+                  f"pose)" if links else "")
+               if ONBOARD_TWO_POSES in args.sources else "")
+            + "). The onboarded estimates are mapped onto the mesh with the simulator's "
             "truth for scoring only. Nearest reference: the rotation from the query to the "
             "closest view of the set (its median, and ADD(-S) by its bin). "
             + (f"Paired per query (ADD(-S) < 0.1 d), {pairs}. " if pairs else "")
@@ -345,7 +417,8 @@ def main(argv: list[str] | None = None) -> int:
                            "trial_config": json.loads(json.dumps(asdict(TrialConfig(
                                refs=args.refs)), default=str)),
                            **facts},
-                "sources": rows, "paired": paired}
+                "sources": rows, "paired": paired,
+                **({"second_pose": links} if links is not None else {})}
         with open(args.json, "w") as f:
             f.write(json.dumps(data, indent=1, allow_nan=False) + "\n")
         print(f"wrote {args.json}")

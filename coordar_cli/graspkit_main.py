@@ -7,6 +7,7 @@ Usage::
     graspkit trials --references onboard --sources gt --trials 10 --out out/o
     graspkit sensitivity --trials-per-bin 4 --out out/s
     graspkit onboard --objects test --object random_urdfs/130 --views 8 --out out/refs
+    graspkit onboard --object random_urdfs/130 --resting-poses 2 --out out/refs2
 
 ``trials`` writes ``DIR/results.json`` (``{"config": {...}, "rows": [...]}``, the config with the
 settings, the exact ``command`` and the code's git ``commit``; one row per pose source with ``pose_source, task, trials, success_rate, gave_up_rate, failure_rate, mean_looks,
@@ -22,7 +23,8 @@ gives up; ``fuse`` looks again while the estimate is a close call (margin < 0.1)
 the looks (every look's best hypotheses scored in every view), then grasps on the combined
 estimate; ``off`` (the default) acts on the first estimate whatever its scores.
 ``sensitivity``: see :mod:`graspkit.sensitivity`. ``onboard`` records an object's reference
-set with the wrist camera and writes it to ``DIR`` (``view_000.npz ...``, ``onboarding.json``).
+set with the wrist camera and writes it to ``DIR`` (``view_000.npz ...``, ``onboarding.json``);
+``--resting-poses 2`` turns the object over and views it again (:mod:`graspkit.resting_pose`).
 """
 
 from __future__ import annotations
@@ -150,6 +152,12 @@ def build_parser() -> argparse.ArgumentParser:
     o.add_argument("--object", required=True, help="name of the object in --objects")
     o.add_argument("--views", type=_positive_int, default=OnboardConfig().views,
                    help="reference views to record (K)")
+    o.add_argument("--resting-poses", type=int, choices=(1, 2),
+                   default=OnboardConfig().resting_poses,
+                   help="2: after the first views the arm turns the object onto another face "
+                        "and views it again, half the views from each pose, the second pose "
+                        "linked into the first pose's frame by the grasp (refined by "
+                        "registration, checked; the first pose's views alone when that fails)")
     o.add_argument("--seed", type=int, default=0, help="seed of the object's resting pose")
     o.add_argument("--out", required=True, help="output folder of the reference set")
     s = sub.add_parser("sensitivity",
@@ -396,7 +404,8 @@ def run_onboard_command(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     try:
         onboarding, _ = onboard_in_sim(records[0], seed=args.seed,
-                                       config=replace(OnboardConfig(), views=args.views))
+                                       config=replace(OnboardConfig(), views=args.views,
+                                                      resting_poses=args.resting_poses))
     except InputError as exc:
         print(f"graspkit onboard: {exc}", file=sys.stderr)
         return 1
@@ -405,6 +414,9 @@ def run_onboard_command(args: argparse.Namespace) -> int:
           f"object frame origin {np.round(onboarding.T_base_obj[:3, 3], 4).tolist()} m in the "
           f"robot base ({onboarding.frame['origin']}), viewpoints skipped "
           f"{onboarding.skipped or 'none'}; wrote {path}")
+    for record in onboarding.resting_poses[1:]:
+        print(f"second resting pose: {record['status']}, {record['views']} views"
+              + (f" ({record['detail']})" if record.get("detail") else ""))
     return 0
 
 

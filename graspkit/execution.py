@@ -102,6 +102,10 @@ class ExecutionResult:
         place_error_m: horizontal distance of the released object's centre to the spot, or NaN.
         sim_time_s: simulated time spent.
         stages: stage names reached, in order.
+        q_closed: (7,) arm joint angles measured once the fingers closed on the object
+            (radians), or None when the grasp was not reached.
+        q_released: (7,) arm joint angles measured where the lowering stopped, just before
+            the fingers opened (radians), or None when the object was not lowered.
     """
 
     picked: bool = False
@@ -111,6 +115,8 @@ class ExecutionResult:
     place_error_m: float = float("nan")
     sim_time_s: float = 0.0
     stages: list[str] = field(default_factory=list)
+    q_closed: np.ndarray | None = None
+    q_released: np.ndarray | None = None
 
     @property
     def success(self) -> bool:
@@ -341,6 +347,7 @@ class Executor:
         self.robot.command_gripper(max(0.0, opening_m - cfg.grip_squeeze_m))
         self._step(int(cfg.close_s / self.dt))
         result.stages.append("closed")
+        result.q_closed = self.robot.arm_q()
         if not any(self.robot.finger_contacts(object_body)):
             result.failure = MISSED_GRASP  # closed on air: the object was not where believed
             result.sim_time_s = self._steps * self.dt
@@ -372,6 +379,7 @@ class Executor:
         if not any(self.robot.finger_contacts(object_body)):
             result.failure = DROPPED
         result.stages.append("lowered")
+        result.q_released = self.robot.arm_q()
 
         # Release and retreat (planned from wherever the guarded lowering stopped).
         if self._release(object_body, opening_m, preshape_m):

@@ -31,16 +31,36 @@ The sensor is anything with ``capture() -> (rgb, depth, mask)`` for the wrist ca
 physically is (:class:`SimWristCamera` renders PyBullet from the hand link's simulated state
 and takes the mask from the simulator's segmentation, as a user's segmenter would give it).
 
+Two resting poses (``OnboardConfig.resting_poses = 2``): one pass shows the object's top and
+sides, never the face it rests on. After the first pass the arm grasps the object (its pose is
+the identity in the onboarded frame, so the ordinary grasp planner works on the first pass's
+references), turns it onto another face, puts it down where it was and backs off, and a second
+pass of views is planned and taken the same way around where the object now is
+(:mod:`graspkit.resting_pose`). The grasp links the two placements of the object frame::
+
+    T_base_obj2 = FK(q_released, "panda_hand") @ inv(FK(q_closed, "panda_hand")) @ T_base_obj
+
+and, since the object slips a little in the fingers and may tip as it settles, the link is
+refined by registering the second pass's fused points onto the first pass's and checked
+(enough overlap, no first-pass surface in front of what the second pass saw); the second
+pass's views are then posed in the first pass's object frame,
+``T_cam_obj = inv(T_base_cam) @ T_base_obj2``. The set keeps K views: the first pass's first
+``K - K // 2`` and the second pass's ``K // 2``. When the object cannot be turned (no grasp
+that the arm can turn and put down on a face it stands on), slips, or the link fails its
+check, the set is the first pass's K views and the reason is recorded.
+
 A set is saved as a folder: ``view_000.npz ...`` (:meth:`coordar.types.RGBDView.save`) and
 ``onboarding.json`` (the frame definition, hand-eye transform, joint angles per view, the
-number of views, intrinsics ``K`` and image size); :func:`load_onboarding` reads it back.
+number of views, intrinsics ``K`` and image size, the pass each view is from, ``view_pass``,
+and per pass how it was linked, ``resting_poses``); :func:`load_onboarding` reads it back (a
+set without ``view_pass`` is of one resting pose).
 """
 
 from __future__ import annotations
 
 import json
 import os
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Callable, Protocol, Sequence
 
 import numpy as np
@@ -53,6 +73,7 @@ from coordar.types import RGBDView
 from coordar.validation import check_transform
 from graspkit.collision import PyBulletCollisionChecker
 from graspkit.kinematics import IKConfig, PandaKinematics
+from graspkit.resting_pose import TurnOverConfig, link_frames, refine_link, turn_over
 from graspkit.robot import HAND_LINK, MAX_OPENING_M, PandaRobot
 
 #: Frame the wrist camera is mounted on (Pinocchio name; PyBullet link :data:`HAND_LINK`).
@@ -115,6 +136,11 @@ class OnboardConfig:
         settle_steps: physics steps the arm is held at a viewpoint before the joints are read.
         collision_margin_m: the arm keeps this far from the table and the object.
         ik: IK settings of the viewpoints.
+        resting_poses: 1, or 2 to turn the object over after the first pass and view it
+            again (:mod:`graspkit.resting_pose`); the set still holds ``views`` views, the
+            second pass's ``views // 2`` of them (fewer when fewer were reachable) in place of
+            the first pass's last ones. A second pass that fails leaves the first pass's set.
+        turn: how the object is turned over and the two passes linked.
     """
 
     views: int = 8
@@ -131,10 +157,17 @@ class OnboardConfig:
     settle_steps: int = 24
     collision_margin_m: float = 0.005
     ik: IKConfig = IKConfig(restarts=3)
+    resting_poses: int = 1
+    turn: TurnOverConfig = TurnOverConfig()
 
     def __post_init__(self) -> None:
         if not isinstance(self.views, (int, np.integer)) or self.views < 1:
             raise InputError(f"views: must be an integer >= 1, got {self.views!r}")
+        if self.resting_poses not in (1, 2) or isinstance(self.resting_poses, bool):
+            raise InputError(f"resting_poses: must be 1 or 2, got {self.resting_poses!r}")
+        if self.resting_poses == 2 and self.views < 2:
+            raise InputError(f"views: two resting poses need at least 2 views, got "
+                             f"{self.views}")
         if self.candidates < self.views:
             raise InputError(f"candidates: must be >= views ({self.views}), got "
                              f"{self.candidates}")
@@ -176,6 +209,12 @@ class Onboarding:
         T_hand_cam: 4x4 hand-eye transform used.
         frame: how the object frame was defined (origin, axes, the view that fixed it).
         skipped: viewpoints given up, by reason (``ik``, ``collision``, ``not_visible``).
+        view_pass: (K,) the resting pose (pass) each view was taken in, 0 or 1.
+        resting_poses: one record per pass tried: ``pass``, ``status`` (``frame`` for the
+            pass that defines the frame, ``linked``, or why a second pass was not used),
+            ``T_base_obj`` (the object frame in the base during that pass, for a linked pass),
+            ``views`` kept, and how the pass was linked (``link``: the kinematic link, the
+            registration's correction and its fit check).
     """
 
     views: list[RGBDView]
@@ -185,11 +224,28 @@ class Onboarding:
     T_hand_cam: np.ndarray
     frame: dict = field(default_factory=dict)
     skipped: dict[str, int] = field(default_factory=dict)
+    view_pass: list[int] = field(default_factory=list)
+    resting_poses: list[dict] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        if not self.view_pass:
+            self.view_pass = [0] * len(self.views)
+        if len(self.view_pass) != len(self.views):
+            raise InputError(f"view_pass: expected {len(self.views)} entries, got "
+                             f"{len(self.view_pass)}")
+        if not self.resting_poses:
+            self.resting_poses = [{"pass": 0, "status": "frame", "views": len(self.views),
+                                   "T_base_obj": np.asarray(self.T_base_obj).tolist()}]
 
     @property
     def T_world_obj(self) -> np.ndarray:
-        """4x4 onboarded object frame in the world at onboarding."""
+        """4x4 onboarded object frame in the world at the first pass."""
         return self.T_world_base @ self.T_base_obj
+
+    @property
+    def linked_passes(self) -> int:
+        """Resting poses whose views are in the set (1 or 2)."""
+        return len(set(self.view_pass))
 
 
 # ------------------------------------------------------------------------------ geometry
@@ -396,40 +452,27 @@ def _survey(robot: PandaRobot, sensor: WristSensor, kin: PandaKinematics,
                      f"object near {search}?")
 
 
-def onboard(robot: PandaRobot, sensor: WristSensor, search_point_base: np.ndarray,
-            obstacles: Sequence[int], kinematics: PandaKinematics | None = None,
-            config: OnboardConfig = OnboardConfig(), camera: WristCamera = WristCamera(),
-            T_hand_cam: np.ndarray = T_HAND_CAM) -> Onboarding:
-    """Record K reference views of the object near ``search_point_base`` with the wrist camera.
+@dataclass
+class _Pass:
+    """The views one pass took: measured joints, ``T_base_cam`` and images of each, and the
+    survey's estimate of the object (centre (3,) in the base, diameter, viewing distance)."""
 
-    Args:
-        robot: the Panda (its PyBullet world holds the object).
-        sensor: the wrist camera's driver (``capture() -> (rgb, depth, mask)``).
-        search_point_base: (3,) where the object roughly is, in the robot base (metres; a
-            point on the table): the survey camera looks straight down on it.
-        obstacles: PyBullet bodies the arm must not touch (the table, the object itself).
-        kinematics: the robot model (default :class:`PandaKinematics`).
-        config: viewpoint planning settings.
-        camera: the wrist camera model (its ``K`` goes into every view).
-        T_hand_cam: the hand-eye transform.
+    q: list[np.ndarray]
+    frames: list[np.ndarray]
+    images: list[tuple[np.ndarray, np.ndarray, np.ndarray]]
+    center: np.ndarray
+    diameter: float
+    distance: float
 
-    Returns:
-        :class:`Onboarding`; no object pose from outside is used.
 
-    Raises:
-        InputError: bad arguments; the survey views do not see the object; fewer than
-            ``config.views`` viewpoints were reachable, collision-free and saw the object.
-    """
-    T_hand_cam = check_transform(T_hand_cam, "T_hand_cam")
-    search = np.asarray(search_point_base, dtype=np.float64).reshape(-1)
-    if search.shape != (3,) or not np.all(np.isfinite(search)):
-        raise InputError(f"search_point_base: expected 3 finite values, got {search_point_base}")
-    kin = kinematics or PandaKinematics()
-    checker = PyBulletCollisionChecker(robot, obstacles, margin_m=config.collision_margin_m)
+def _take_pass(robot: PandaRobot, sensor: WristSensor, kin: PandaKinematics,
+               checker: PyBulletCollisionChecker, search: np.ndarray, count: int,
+               config: OnboardConfig, camera: WristCamera, T_hand_cam: np.ndarray,
+               reasons: dict[str, int]) -> _Pass:
+    """Survey the object near ``search`` (base frame) and take up to ``count`` views of it:
+    the first nearest the robot (the base is at the origin of its own frame), each next one
+    farthest from those taken (:func:`plan_viewpoints`); the arm goes home at the end."""
     K = camera.K
-    reasons: dict[str, int] = {}
-
-    # Survey: straight down on the search point, to find the object's centre and size.
     points = _survey(robot, sensor, kin, checker, search, config, camera, T_hand_cam)
     center = points.mean(axis=0)
     diameter = float(np.clip(2.0 * np.linalg.norm(points - center, axis=1).max(), 0.02, 0.5))
@@ -437,10 +480,7 @@ def onboard(robot: PandaRobot, sensor: WristSensor, search_point_base: np.ndarra
                              *config.distance_m))
     distances = list(dict.fromkeys(float(np.clip(distance * f, *config.distance_m))
                                    for f in config.distance_scales))
-
-    # The views: the first nearest the robot (the base is at the origin of its own frame),
-    # each next one farthest from those taken.
-    views_q, frames, images = [], [], []
+    taken = _Pass([], [], [], center, diameter, distance)
     directions = candidate_directions(config.candidates, config.elevation_deg)
 
     def visit(i: int) -> bool:
@@ -453,34 +493,160 @@ def onboard(robot: PandaRobot, sensor: WristSensor, search_point_base: np.ndarra
         if int((mask & (depth > 0)).sum()) < config.min_mask_px:
             reasons["not_visible"] = reasons.get("not_visible", 0) + 1
             return False
-        views_q.append(q_meas)
-        frames.append(camera_pose_from_joints(kin, q_meas, T_hand_cam))      # T_base_cam
-        images.append((rgb, depth, mask))
+        taken.q.append(q_meas)
+        taken.frames.append(camera_pose_from_joints(kin, q_meas, T_hand_cam))  # T_base_cam
+        taken.images.append((rgb, depth, mask))
         return True
 
-    plan_viewpoints(directions, config.views, np.array([-center[0], -center[1], 0.0]), visit)
+    plan_viewpoints(directions, count, np.array([-center[0], -center[1], 0.0]), visit)
     robot.reset(kin.home_q)
-    if len(views_q) < config.views:
-        raise InputError(f"config.views: only {len(views_q)} of {config.views} viewpoints "
+    return taken
+
+
+def _posed_views(taken: _Pass, T_base_obj: np.ndarray, K: np.ndarray,
+                 T_world_base: np.ndarray) -> list[RGBDView]:
+    """The views of a pass posed in the object frame placed at ``T_base_obj``."""
+    return [RGBDView(rgb, depth, mask, K, T_cam_obj=invert(T_base_cam) @ T_base_obj,
+                     T_world_cam=T_world_base @ T_base_cam)
+            for (rgb, depth, mask), T_base_cam in zip(taken.images, taken.frames)]
+
+
+def onboard(robot: PandaRobot, sensor: WristSensor, search_point_base: np.ndarray,
+            obstacles: Sequence[int], kinematics: PandaKinematics | None = None,
+            config: OnboardConfig = OnboardConfig(), camera: WristCamera = WristCamera(),
+            T_hand_cam: np.ndarray = T_HAND_CAM, object_body: int | None = None,
+            timestep_s: float = 1.0 / 240.0) -> Onboarding:
+    """Record K reference views of the object near ``search_point_base`` with the wrist camera.
+
+    With ``config.resting_poses`` = 2 the arm then turns the object over
+    (:func:`graspkit.resting_pose.turn_over`), views it again and links the second pass's
+    views into the first pass's object frame (see the module docstring); when any step of that
+    fails the first pass's set is returned, with the reason in ``resting_poses``.
+
+    Args:
+        robot: the Panda (its PyBullet world holds the object).
+        sensor: the wrist camera's driver (``capture() -> (rgb, depth, mask)``).
+        search_point_base: (3,) where the object roughly is, in the robot base (metres; a
+            point on the table): the survey camera looks straight down on it.
+        obstacles: PyBullet bodies the arm must not touch (the table, the object itself).
+        kinematics: the robot model (default :class:`PandaKinematics`).
+        config: viewpoint planning settings.
+        camera: the wrist camera model (its ``K`` goes into every view).
+        T_hand_cam: the hand-eye transform.
+        object_body: the object's PyBullet body, needed to turn it over (two resting poses:
+            the executor's contact signals).
+        timestep_s: the world's simulation step (seconds), for the turn-over's motions.
+
+    Returns:
+        :class:`Onboarding`; no object pose from outside is used.
+
+    Raises:
+        InputError: bad arguments; the survey views do not see the object; fewer than
+            ``config.views`` viewpoints of the first pass were reachable, collision-free and
+            saw the object.
+    """
+    T_hand_cam = check_transform(T_hand_cam, "T_hand_cam")
+    search = np.asarray(search_point_base, dtype=np.float64).reshape(-1)
+    if search.shape != (3,) or not np.all(np.isfinite(search)):
+        raise InputError(f"search_point_base: expected 3 finite values, got {search_point_base}")
+    if config.resting_poses == 2 and object_body is None:
+        raise InputError("object_body: two resting poses need the object's body to turn it over")
+    kin = kinematics or PandaKinematics()
+    checker = PyBulletCollisionChecker(robot, obstacles, margin_m=config.collision_margin_m)
+    K = camera.K
+    reasons: dict[str, int] = {}
+
+    first = _take_pass(robot, sensor, kin, checker, search, config.views, config, camera,
+                       T_hand_cam, reasons)
+    if len(first.q) < config.views:
+        raise InputError(f"config.views: only {len(first.q)} of {config.views} viewpoints "
                          f"were reachable, collision-free and saw the object (skipped: "
                          f"{reasons}); lower the number of views or move the object closer")
 
-    _, depth0, mask0 = images[0]
-    T_base_obj = frame_from_view(depth0, mask0, K, frames[0])
-    views = [RGBDView(rgb, depth, mask, K, T_cam_obj=invert(T_base_cam) @ T_base_obj,
-                      T_world_cam=robot.T_world_base @ T_base_cam)
-             for (rgb, depth, mask), T_base_cam in zip(images, frames)]
+    _, depth0, mask0 = first.images[0]
+    T_base_obj = frame_from_view(depth0, mask0, K, first.frames[0])
     frame = {"origin": FRAME_ORIGIN, "axes": FRAME_AXES, "defined_by_view": 0,
-             "hand_frame": HAND_FRAME, "survey_center_base": center.tolist(),
-             "estimated_diameter_m": diameter, "view_distance_m": distance}
-    return Onboarding(views, np.array(views_q), T_base_obj, robot.T_world_base.copy(),
-                      T_hand_cam.copy(), frame, reasons)
+             "hand_frame": HAND_FRAME, "survey_center_base": first.center.tolist(),
+             "estimated_diameter_m": first.diameter, "view_distance_m": first.distance}
+    result = Onboarding(_posed_views(first, T_base_obj, K, robot.T_world_base),
+                        np.array(first.q), T_base_obj, robot.T_world_base.copy(),
+                        T_hand_cam.copy(), frame, reasons)
+    if config.resting_poses == 1:
+        return result
+    return _second_pass(result, robot, sensor, kin, checker, int(object_body), obstacles,
+                        config, camera, timestep_s)
+
+
+def _second_pass(first: Onboarding, robot: PandaRobot, sensor: WristSensor,
+                 kin: PandaKinematics, checker: PyBulletCollisionChecker, object_body: int,
+                 obstacles: Sequence[int], config: OnboardConfig, camera: WristCamera,
+                 timestep_s: float) -> Onboarding:
+    """Turn the object over, view it again, link the frames; ``first`` when any step fails."""
+    record: dict = {"pass": 1, "views": 0}
+
+    def unchanged(status: str, detail: str) -> Onboarding:
+        record.update(status=status, detail=detail)
+        robot.reset(kin.home_q)
+        return replace(first, resting_poses=[*first.resting_poses, record])
+
+    turn = turn_over(robot, first.views, first.T_base_obj, object_body, obstacles, kin,
+                     config.turn, timestep_s)
+    record.update(grasps_tried=turn.tries, turn_deg=turn.angle_deg,
+                  support_margin_m=turn.support_margin_m)
+    if not turn.ok:
+        return unchanged(f"not_turned: {turn.reason}", turn.detail)
+    T_base_hand_closed = kin.forward(turn.q_closed, HAND_FRAME)
+    T_base_hand_released = kin.forward(turn.q_released, HAND_FRAME)
+    T_base_obj_kin = link_frames(T_base_hand_closed, T_base_hand_released, first.T_base_obj)
+    record["link"] = {"method": "grasp kinematics, refined by registration onto the first pass",
+                      "q_closed": turn.q_closed.tolist(), "q_released": turn.q_released.tolist(),
+                      "T_base_obj_kinematic": T_base_obj_kin.tolist()}
+    robot.reset(kin.home_q)
+
+    # Where the link says the object now is: survey there, then the views as in the first pass.
+    from coordar.selection.surface import fused_reference_cloud
+
+    cloud_obj = fused_reference_cloud(first.views)
+    cloud_base = transform_points(T_base_obj_kin, cloud_obj)
+    search = np.array([*cloud_base[:, :2].mean(axis=0), cloud_base[:, 2].min()])
+    reasons: dict[str, int] = {}
+    wanted = config.views // 2
+    try:
+        second = _take_pass(robot, sensor, kin, checker, search, wanted, config, camera,
+                            first.T_hand_cam, reasons)
+    except InputError as exc:
+        return unchanged("not_viewed", str(exc))
+    record["skipped"] = reasons
+    if not second.q:
+        return unchanged("not_viewed", f"no viewpoint of the second pass was usable "
+                                       f"(skipped: {reasons})")
+    views_kin = _posed_views(second, T_base_obj_kin, camera.K, first.T_world_base)
+    diameter = float(np.linalg.norm(np.ptp(cloud_obj, axis=0)))
+    fit = refine_link(first.views, views_kin, diameter, config.turn.link)
+    record["link"]["fit"] = fit.as_dict()
+    if not fit.accepted:
+        return unchanged("link_rejected", fit.reason)
+    T_kin_obj = invert(fit.T_obj_kin)
+    T_base_obj2 = T_base_obj_kin @ T_kin_obj
+    keep = config.views - len(second.q)
+    views = list(first.views[:keep]) + [replace(v, T_cam_obj=v.T_cam_obj @ T_kin_obj)
+                                        for v in views_kin]
+    record.update(status="linked", views=len(second.q), T_base_obj=T_base_obj2.tolist())
+    passes = [{**first.resting_poses[0], "views": keep}, record]
+    skipped = dict(first.skipped)
+    for key, n in reasons.items():
+        skipped[key] = skipped.get(key, 0) + n
+    return replace(first, views=views,
+                   joint_q=np.concatenate([first.joint_q[:keep], np.array(second.q)]),
+                   skipped=skipped, view_pass=[0] * keep + [1] * len(second.q),
+                   resting_poses=passes)
 
 
 # ----------------------------------------------------------------------------------- I/O
 def save_onboarding(onboarding: Onboarding, folder: str | os.PathLike) -> str:
-    """Write the set to ``folder``: ``view_000.npz ...`` and ``onboarding.json``; returns the
-    JSON path."""
+    """Write the set to ``folder``: ``view_000.npz ...`` and ``onboarding.json`` (with the pass
+    of each view, ``view_pass``, and how the passes were linked, ``resting_poses``); returns
+    the JSON path."""
     if not onboarding.views:
         raise InputError("onboarding: has no views")
     os.makedirs(folder, exist_ok=True)
@@ -497,6 +663,8 @@ def save_onboarding(onboarding: Onboarding, folder: str | os.PathLike) -> str:
         "T_hand_cam": onboarding.T_hand_cam.tolist(),
         "joint_q": np.asarray(onboarding.joint_q).tolist(),
         "skipped": onboarding.skipped,
+        "view_pass": [int(i) for i in onboarding.view_pass],
+        "resting_poses": onboarding.resting_poses,
     }
     path = os.path.join(folder, ONBOARDING_JSON)
     with open(path, "w") as f:
@@ -505,7 +673,8 @@ def save_onboarding(onboarding: Onboarding, folder: str | os.PathLike) -> str:
 
 
 def load_onboarding(folder: str | os.PathLike) -> Onboarding:
-    """Read a set written by :func:`save_onboarding`."""
+    """Read a set written by :func:`save_onboarding` (a set without ``view_pass`` is one of a
+    single resting pose)."""
     path = os.path.join(folder, ONBOARDING_JSON)
     if not os.path.exists(path):
         raise InputError(f"folder: no {ONBOARDING_JSON} in {folder}")
@@ -516,40 +685,86 @@ def load_onboarding(folder: str | os.PathLike) -> Onboarding:
         raise InputError(f"folder: a view in {folder} has no T_cam_obj")
     frame = dict(meta["frame"])
     T_base_obj = np.array(frame.pop("T_base_obj"))
+    # a set of one resting pose may carry neither key: every view is of the first pass
     return Onboarding(views, np.array(meta["joint_q"]), T_base_obj,
                       np.array(meta["T_world_base"]), np.array(meta["T_hand_cam"]), frame,
-                      dict(meta.get("skipped", {})))
+                      dict(meta.get("skipped", {})), list(meta.get("view_pass", [])),
+                      list(meta.get("resting_poses", [])))
 
 
 # ----------------------------------------------------------------------- in a simulation
 def onboard_in_sim(record, seed: int = 0, config: OnboardConfig = OnboardConfig(),
                    camera: WristCamera = WristCamera(), robot_distance_m: float = 0.5,
-                   kinematics: PandaKinematics | None = None,
+                   kinematics: PandaKinematics | None = None, truth: dict | None = None,
                    ) -> tuple[Onboarding, np.ndarray]:
     """Onboard ``record`` in a scene of its own: the object dropped at a seeded resting pose
     on a table (surface z = 0, near the origin), the Panda ``robot_distance_m`` behind it.
 
     The robot is told only where to search (the point on the table in front of it).
 
+    Args:
+        truth: when given, filled with evaluation-only facts from the simulator's truth: for a
+            second pass that got as far as a kinematic link, ``link``: the errors of the
+            kinematic and of the refined link against the object's true motion (rotation in
+            degrees, translation of the frame origin in millimetres, and the mean displacement
+            of the mesh's points as a fraction of the diameter), and the link's status.
+
     Returns:
         (onboarding, T_mesh_obj): the set, and for evaluation only the onboarded frame in the
-        object's mesh frame (``inv(T_world_mesh) @ T_world_obj``, from the simulator's truth
-        after the views were taken), which maps the onboarded frame onto the mesh
-        (:func:`pose_in_mesh_frame`).
+        object's mesh frame (``inv(T_world_mesh) @ T_world_obj`` with the object's true pose
+        during the first pass), which maps the onboarded frame onto the mesh for the views of
+        every pass (:func:`pose_in_mesh_frame`).
     """
-    from graspkit.robot import configure_physics
+    from graspkit.robot import PhysicsConfig, configure_physics
     from sim_scenes.scene import SceneConfig, TabletopScene
 
     scene = TabletopScene(SceneConfig(distractors=(0, 0)))
+    physics = PhysicsConfig()
     try:
         scene.build(record, np.random.default_rng([seed, 7]))
-        configure_physics(scene.client)
+        configure_physics(scene.client, physics)
         T_world_base = make_transform(np.eye(3), [-robot_distance_m, 0.0, 0.0])
         robot = PandaRobot(scene.client, T_world_base)
         sensor = SimWristCamera(scene, robot, scene.target.body_id, camera)
+        # the first pass's views leave the object where it rests (the arm never touches it)
+        T_world_mesh = scene.object_pose(scene.target)
         result = onboard(robot, sensor, np.array([robot_distance_m, 0.0, 0.0]),
-                         [scene.table_id, scene.target.body_id], kinematics, config, camera)
-        T_mesh_obj = invert(scene.object_pose(scene.target)) @ result.T_world_obj
+                         [scene.table_id, scene.target.body_id], kinematics, config, camera,
+                         object_body=scene.target.body_id, timestep_s=physics.timestep_s)
+        if config.resting_poses == 1:
+            T_world_mesh = scene.object_pose(scene.target)
+        T_mesh_obj = invert(T_world_mesh) @ result.T_world_obj
+        if truth is not None and len(result.resting_poses) > 1:
+            truth.clear()
+            second = result.resting_poses[1]
+            if "link" in second:
+                T_base_true = (invert(T_world_base) @ scene.object_pose(scene.target)
+                               @ T_mesh_obj)
+                truth["link"] = _link_errors(second, T_base_true, T_mesh_obj, record)
         return result, T_mesh_obj
     finally:
         scene.close()
+
+
+def _link_errors(second: dict, T_base_obj_true: np.ndarray, T_mesh_obj: np.ndarray,
+                 record) -> dict:
+    """Errors of a second pass's kinematic and refined links against the true placement of
+    the object frame (evaluation only)."""
+    from coordar.geometry.transforms import rotation_angle, translation_distance
+    from sim_scenes.objects import load_model_points
+
+    points_obj = transform_points(invert(T_mesh_obj), load_model_points(record, 1024))
+    link = second["link"]
+    kinematic = np.array(link["T_base_obj_kinematic"])
+    out = {"status": second["status"], "diameter_m": float(record.diameter_m)}
+    estimates = {"kinematic": kinematic}
+    if "fit" in link:
+        estimates["refined"] = kinematic @ invert(np.array(link["fit"]["T_obj_kin"]))
+        out.update(overlap=link["fit"]["overlap"], free_space=link["fit"]["free_space"])
+    for name, T in estimates.items():
+        E = invert(T_base_obj_true) @ T
+        shift = np.linalg.norm(transform_points(E, points_obj) - points_obj, axis=1).mean()
+        out[f"{name}_rot_deg"] = float(np.degrees(rotation_angle(T, T_base_obj_true)))
+        out[f"{name}_trans_mm"] = 1000.0 * translation_distance(T, T_base_obj_true)
+        out[f"{name}_add_frac"] = float(shift / record.diameter_m)
+    return out
