@@ -3,9 +3,9 @@
 After a first pass of views (:func:`graspkit.onboard.onboard`) the object's pose in the
 onboarded frame is known exactly: it is the identity at the first pass's placement
 ``T_base_obj``. So the robot can grasp it with the ordinary grasp planner on the first pass's
-references (:class:`graspkit.pipeline.GraspPipeline`), lift it, turn it by ``angle_deg`` about
-the (horizontal) closing axis of the grasp, put it down where it was and let go
-(:func:`turn_over`, executed by :class:`graspkit.execution.Executor`). A second pass of views
+references (:class:`graspkit.pipeline.GraspPipeline`), lift it, turn it about the (horizontal)
+closing axis of the grasp, put it down where it was and let go (:func:`turn_over`, executed by
+:class:`graspkit.execution.Executor`). A second pass of views
 then sees the faces the first could not, the underside among them.
 
 The grasp links the two placements of the object frame, from the measured joints alone::
@@ -22,9 +22,13 @@ a wrong link puts points where the camera looked through empty space). A link th
 check is reported and not used.
 
 The turn is chosen so that both the grasp and the place approach from above: a grasp whose
-approach is tilted by ``grasp_tilt_deg`` from straight down is turned by ``angle_deg`` about its
-closing axis, which leaves the approach tilted to the other side at the place
-(:func:`turned_placement`), and the object goes down with its lowest point on the table.
+approach is tilted by ``grasp_tilt_deg`` from straight down is turned by one of ``angles_deg``
+about its closing axis, which leaves the approach tilted to the other side at the place
+(:func:`turned_placement`), and the object goes down with its lowest point on the table. Of the
+turns the arm can place, the one on which the first pass's cloud would stand most stably is
+taken (:func:`support_margin`: its centroid inside the support polygon of its new lowest points
+by ``min_support_m``); an object put down on a face it does not stand on tips over as it is let
+go, which the registration must then undo.
 """
 
 from __future__ import annotations
@@ -413,8 +417,9 @@ def turn_over(robot: PandaRobot, references: Sequence[RGBDView], T_base_obj: np.
               config: TurnOverConfig = TurnOverConfig(),
               timestep_s: float = 1.0 / 240.0) -> TurnOver:
     """Grasp the object at ``T_base_obj`` (its pose is the identity in the frame of
-    ``references``), turn it by ``config.angle_deg`` about the grasp's closing axis, put it
-    down where it was, let go and back off; then leave it ``config.settle_s`` to settle.
+    ``references``), turn it about the grasp's closing axis onto a face it stands on (see the
+    module docstring), put it down where it was, let go and back off; then leave it
+    ``config.settle_s`` to settle.
 
     Args:
         robot: the Panda (physics configured, :func:`graspkit.robot.configure_physics`).
