@@ -11,7 +11,7 @@ import pytest
 
 from coordar.errors import InputError
 from coordar.geometry.transforms import (
-    axis_angle_to_matrix, invert, look_at, make_transform, random_rotation, rotation_angle,
+    axis_angle_to_matrix, invert, make_transform, random_rotation, rotation_angle,
     transform_points,
 )
 from graspkit.onboard import (
