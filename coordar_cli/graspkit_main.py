@@ -173,8 +173,9 @@ def build_parser() -> argparse.ArgumentParser:
                    default=SENSITIVITY.translation_mm,
                    help="injected translations (millimetres, random directions)")
     s.add_argument("--errors", nargs="*", metavar="TRIALS_JSON",
-                   help="trials.json files of 'graspkit trials' runs: their sources' median "
-                        "estimate errors are drawn on the plot")
+                   help="trials.json files of 'graspkit trials' runs: the distribution of "
+                        "their sources' estimate errors is drawn on the plot (and kept in the "
+                        "JSON)")
     return parser
 
 
@@ -339,7 +340,9 @@ def run_trials_command(args: argparse.Namespace) -> int:
 def run_sensitivity_command(args: argparse.Namespace) -> int:
     from sim_scenes.objects import library
 
-    from graspkit.sensitivity import plot_sensitivity, run_sensitivity, source_median_errors
+    from graspkit.sensitivity import (
+        plot_sensitivity, run_sensitivity, source_errors, source_median_errors,
+    )
     from graspkit.trials import TrialConfig
 
     try:
@@ -349,10 +352,12 @@ def run_sensitivity_command(args: argparse.Namespace) -> int:
     except ValueError as exc:
         print(f"graspkit sensitivity: {exc}", file=sys.stderr)
         return 2
-    source_errors = {}
+    errors, medians = {}, {}
     for path in args.errors or []:
         with open(path) as f:
-            source_errors.update(source_median_errors(json.load(f)))
+            rows = json.load(f)
+        errors.update(source_errors(rows))
+        medians.update(source_median_errors(rows))
     lib = library(args.objects, millimetres=args.millimetres)
     if not len(lib):
         print(f"graspkit sensitivity: no usable objects in {args.objects!r} "
@@ -376,11 +381,13 @@ def run_sensitivity_command(args: argparse.Namespace) -> int:
                               "distractors": list(args.distractors),
                               "no_depth_noise": args.no_depth_noise,
                               "reorient": _jsonable(asdict(trial_config.reorient)),
-                              "source_median_errors": source_errors,
+                              "source_median_errors": medians,
+                              "source_errors": {k: {"rot_deg": r, "trans_mm": t}
+                                                for k, (r, t) in errors.items()},
                               "command": "graspkit " + shlex.join(args.argv), "commit": commit})
     with open(os.path.join(args.out, "sensitivity.json"), "w") as f:
         json.dump(results, f, indent=2)
-    plot_sensitivity(results, os.path.join(args.out, "sensitivity.png"), source_errors)
+    plot_sensitivity(results, os.path.join(args.out, "sensitivity.png"), errors)
     for row in results["rows"]:
         print(f"{row['task']:8s} rot {row['rotation_deg']:5.1f} deg trans "
               f"{row['translation_mm']:5.1f} mm: success {row['success_rate']:5.1f}% "

@@ -10,7 +10,8 @@ sees the same scene, object and reorient target, and the error's axis and direct
 
 :func:`run_sensitivity` returns the figures as a JSON-friendly dict; :func:`plot_sensitivity`
 draws them (success against rotation, and against translation, one line per task), optionally
-with the median estimate errors that pose sources reached in ``graspkit trials`` runs.
+with the distribution of the estimate errors that pose sources made in ``graspkit trials`` runs
+(:func:`source_errors`) on the same axes.
 """
 
 from __future__ import annotations
@@ -201,13 +202,17 @@ def run_sensitivity(objects: Sequence, config: SensitivityConfig = SensitivityCo
 
 
 def plot_sensitivity(results: dict, path: str,
-                     source_errors: dict[str, tuple[float, float]] | None = None) -> None:
+                     source_errors: dict[str, tuple[Sequence[float], Sequence[float]]]
+                     | None = None) -> None:
     """Write the sensitivity figure as a PNG at ``path`` (matplotlib, Agg).
 
     Args:
         results: :func:`run_sensitivity`'s dict.
-        source_errors: optional ``{pose source: (median rotation error deg, median translation
-            error mm)}`` drawn as dashed vertical lines on the two panels.
+        source_errors: optional ``{pose source: (rotation errors deg, translation errors mm)}``
+            of measured estimates (:func:`source_errors`), drawn on the same axes as the share
+            of estimates within each error (a cumulative distribution, percent): where a
+            source's curve lies left of a task's success curve, its errors are ones the task
+            survives.
     """
     import matplotlib
 
@@ -215,43 +220,58 @@ def plot_sensitivity(results: dict, path: str,
     import matplotlib.pyplot as plt
 
     rows = results["rows"]
-    fig, axes = plt.subplots(1, 2, figsize=(10, 4), sharey=True)
-    for ax, sweep, key, label in ((axes[0], "rotation", "rotation_deg", "injected rotation (deg)"),
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4.2), sharey=True)
+    for ax, sweep, key, label in ((axes[0], "rotation", "rotation_deg", "rotation error (deg)"),
                                   (axes[1], "translation", "translation_mm",
-                                   "injected translation (mm)")):
+                                   "translation error (mm)")):
         for task in dict.fromkeys(r["task"] for r in rows):
             pts = [r for r in rows if r["task"] == task and (
                 r["sweep"] == sweep or (r["rotation_deg"] == 0 and r["translation_mm"] == 0))]
             pts.sort(key=lambda r: r[key])
             n = pts[0]["trials"] if pts else 0
             ax.plot([r[key] for r in pts], [r["success_rate"] for r in pts], "o-",
-                    label=f"{task} ({n} trials a bin)")
+                    label=f"{task} success, error injected ({n} trials a bin)")
+        hi = max((r[key] for r in rows), default=1.0)
         for k, (name, errs) in enumerate(sorted((source_errors or {}).items())):
-            value = errs[0] if sweep == "rotation" else errs[1]
-            if value is not None and np.isfinite(value):
-                ax.axvline(value, ls="--", color=f"C{k + 3}", label=f"{name} median error")
+            e = np.sort(np.asarray(errs[0] if sweep == "rotation" else errs[1], np.float64))
+            e = e[np.isfinite(e)]
+            if not len(e):
+                continue
+            share = 100.0 * np.arange(1, len(e) + 1) / len(e)
+            ax.step(np.concatenate([[0.0], np.minimum(e, hi), [hi]]),
+                    np.concatenate([[0.0], share, [share[-1]]]), where="post", ls="--",
+                    color=f"C{k + 3}",
+                    label=f"{name} estimates: % with a smaller error (of {len(e)})")
         ax.set_xlabel(label)
         ax.set_ylim(-5, 105)
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
-    axes[0].set_ylabel("success (%)")
-    fig.suptitle("Task success against pose error injected into the ground truth")
+        ax.legend(fontsize=7)
+    axes[0].set_ylabel("percent")
+    fig.suptitle("Task success against pose error injected into the ground truth, "
+                 "and the errors pose sources make")
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
 
 
-def source_median_errors(trial_rows: Sequence[dict]) -> dict[str, tuple[float, float]]:
-    """``{pose source: (median rot err deg, median trans err mm)}`` of the non-ground-truth
-    sources in ``graspkit trials``' ``trials.json`` rows."""
-    out: dict[str, tuple[float, float]] = {}
+def source_errors(trial_rows: Sequence[dict]) -> dict[str, tuple[list[float], list[float]]]:
+    """``{pose source: (rotation errors deg, translation errors mm)}`` of the estimates of the
+    non-ground-truth sources in ``graspkit trials``' ``trials.json`` rows (trials without an
+    estimate left out)."""
+    out: dict[str, tuple[list[float], list[float]]] = {}
     for name in dict.fromkeys(r["pose_source"] for r in trial_rows):
         if name == "gt":
             continue
-        rot = [r["rot_err_deg"] for r in trial_rows
+        rot = [float(r["rot_err_deg"]) for r in trial_rows
                if r["pose_source"] == name and r.get("rot_err_deg") is not None]
-        trans = [r["trans_err_mm"] for r in trial_rows
+        trans = [float(r["trans_err_mm"]) for r in trial_rows
                  if r["pose_source"] == name and r.get("trans_err_mm") is not None]
         if rot:
-            out[name] = (float(np.median(rot)), float(np.median(trans)) if trans else float("nan"))
+            out[name] = (rot, trans)
     return out
+
+
+def source_median_errors(trial_rows: Sequence[dict]) -> dict[str, tuple[float, float]]:
+    """``{pose source: (median rot err deg, median trans err mm)}`` of :func:`source_errors`."""
+    return {name: (float(np.median(rot)), float(np.median(trans)) if trans else float("nan"))
+            for name, (rot, trans) in source_errors(trial_rows).items()}

@@ -14,7 +14,7 @@ writes ``docs/results/04_pick_and_place.json`` (``--trials-out``) from their row
 then renders the pages as usual; a block between ``<!-- trials:begin -->`` and
 ``<!-- trials:end -->`` in a Markdown file gets the success rates from that table.
 ``--sensitivity-from OUT/sensitivity.json`` (a ``graspkit sensitivity`` run) writes
-``docs/results/09_sensitivity.json`` the same way. A block
+``docs/results/09_sensitivity.json`` the same way, and its figure ``docs/images/sensitivity.png``. A block
 ``<!-- table NN_name.json | column | column -->`` ... ``<!-- table end -->`` in those Markdown
 files gets the named columns of that table file.
 
@@ -176,6 +176,7 @@ def trials_table(runs: list[dict]) -> dict:
 
 
 SENSITIVITY_JSON = os.path.join(ROOT, "docs", "results", "09_sensitivity.json")
+SENSITIVITY_PNG = os.path.join(ROOT, "docs", "images", "sensitivity.png")
 
 #: A block of chosen columns of one ``"kind": "table"`` file: the line
 #: ``<!-- table 08_onboarding.json | references | ADD(-S) | AR -->``, the table, then
@@ -248,10 +249,11 @@ def sensitivity_table(run: dict) -> dict:
         f"distance in a random direction; {config['trials_per_bin']} trials per bin and task on "
         f"the `{config['objects']}` objects, seed {config['seed']}, {config['refs']} reference "
         "views; trial i of every bin sees the same scene and target. "
-        + (f"Median estimate errors of the pose sources in the reorient trials: {seen}. "
+        + (f"Median estimate errors of the pose sources in the `graspkit trials` runs given "
+              f"with `--errors`: {seen}. "
            if seen else "")
-        + f"Measured at commit {config.get('commit') or 'unknown'}; the plot is "
-        "docs/images/sensitivity.png.")
+        + f"Measured at commit {config.get('commit') or 'unknown'}; the plot, with the "
+        "distribution of the sources' errors, is docs/images/sensitivity.png.")
     return {"kind": "table", "title": "How accurate must a pose be? Success against injected "
             "pose error", "command": [config["command"]], "note": note, "columns": columns,
             "rows": rows}
@@ -296,6 +298,15 @@ def main(argv: list[str] | None = None) -> int:
             if not args.check:
                 with open(SENSITIVITY_JSON, "w") as f:
                     f.write(text)
+        if not args.check:  # the figure from the same run (and the errors it was given)
+            from graspkit.sensitivity import plot_sensitivity
+
+            with open(args.sensitivity_from) as f:
+                run = json.load(f)
+            errors = {k: (v["rot_deg"], v["trans_mm"])
+                      for k, v in (run["config"].get("source_errors") or {}).items()}
+            plot_sensitivity(run, SENSITIVITY_PNG, errors)
+            print(f"wrote: {os.path.relpath(SENSITIVITY_PNG)}")
     if args.trials_from:
         runs = []
         for path in args.trials_from:

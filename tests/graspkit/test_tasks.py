@@ -10,7 +10,8 @@ from coordar.geometry.transforms import (
 )
 from coordar_cli.graspkit_main import _reorient_config, build_parser, summary_markdown
 from graspkit.sensitivity import (
-    SensitivityConfig, perturb_pose, plot_sensitivity, random_unit, source_median_errors,
+    SensitivityConfig, perturb_pose, plot_sensitivity, random_unit, source_errors,
+    source_median_errors,
 )
 from graspkit.tasks import (
     PoseError, ReorientConfig, mesh_symmetries, object_symmetries, place_pose, reorient_error,
@@ -225,8 +226,11 @@ def test_sensitivity_plot_is_written(tmp_path):
                             ("translation", 0.0, 10.0))]
     trial_rows = [{"pose_source": "o3d", "rot_err_deg": e, "trans_err_mm": 3.0}
                   for e in (2.0, 4.0, 40.0)]
-    errors = source_median_errors(trial_rows + [{"pose_source": "gt", "rot_err_deg": 0.0}])
-    assert errors == {"o3d": (4.0, 3.0)}
+    rows_in = trial_rows + [{"pose_source": "gt", "rot_err_deg": 0.0},
+                            {"pose_source": "o3d", "rot_err_deg": None, "trans_err_mm": None}]
+    assert source_median_errors(rows_in) == {"o3d": (4.0, 3.0)}
+    errors = source_errors(rows_in)
+    assert errors == {"o3d": ([2.0, 4.0, 40.0], [3.0, 3.0, 3.0])}
     path = str(tmp_path / "s.png")
     plot_sensitivity({"rows": rows}, path, errors)
     with open(path, "rb") as f:
