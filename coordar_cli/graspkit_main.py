@@ -137,10 +137,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help="on: an estimate the calibrated look-again policy refuses is not grasped: "
                         "the robot moves the camera and estimates again, each look judged "
                         "alone, then grasps or gives up (on held-out objects it gives up on "
-                        "many right poses); fuse: while the estimate is a close call (margin "
-                        "< 0.1) the robot looks again and combines the looks, every look's "
-                        "best hypotheses scored in every view, and grasps on the combined "
-                        "estimate; off (the default): it acts on the first estimate")
+                        "many right poses); fuse: until the estimate passes "
+                        f"{PipelineConfig().fuse_policy.describe()} the robot looks again and "
+                        "combines the looks, every look's best hypotheses scored in every "
+                        "view, and after the last look grasps on the combined estimate; off "
+                        "(the default): it acts on the first estimate")
     t.add_argument("--max-looks", type=_positive_int, default=PipelineConfig().max_looks,
                    help="viewpoints tried with --look-again on or fuse, the first included")
     o = sub.add_parser("onboard", help="record an object's reference views with the arm's "

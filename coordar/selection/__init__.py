@@ -16,8 +16,9 @@ The selectors (:data:`SELECTORS`):
 One module per idea: ``config`` (:class:`~coordar.selection.config.SelectionConfig`, every
 tolerance, in units of the diameter), ``surface`` (the references' surface in the object frame,
 fused), ``render`` (points splatted through a pose), ``free_space``, ``shading``, ``color``,
-``consistency``, ``miou``, ``fused_color`` and ``margin`` (how clearly the choice beats the best
-different answer). Choosing with the ground truth (the oracle) is the benchmark's:
+``consistency``, ``miou``, ``fused_color``, ``margin`` (how clearly the choice beats the best
+different answer) and ``multiview`` (a choice among world poses scored in several views of a
+static object). Choosing with the ground truth (the oracle) is the benchmark's:
 :mod:`coordar.bench.oracles`.
 """
 
