@@ -109,8 +109,10 @@ class PipelineConfig:
             different answers explain the views about equally (most wrong estimates are such
             close calls: a half-turn of a near-symmetric object).
         fuse_final: with ``fuse_looks``, after the last look the combined estimate is grasped
-            when this accepts it, else the robot gives up (default: accept all; the combined
-            choice of several views is right far more often than a refusal would save).
+            when this accepts it, else the robot gives up (default: accept all; on the
+            development objects a margin threshold here refused at least as many right
+            combined estimates as wrong ones: a texture-less, near-symmetric object seen from
+            anywhere leaves its right and its half-turned pose equally close calls).
         fuse_candidates: with ``fuse_looks``, how many of each look's best distinct hypotheses
             become candidates.
         max_tilt_deg: approaches more than this from straight down are not considered.
