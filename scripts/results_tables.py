@@ -70,8 +70,13 @@ TRIAL_SOURCES = {"gt": "ground truth", "coordar": "CoordAR ({refs} references, d
                  "o3d": "Open3D FPFH + RANSAC + ICP"}
 TRIAL_TASKS = ("pick", "reorient")
 #: Run settings that every run of one table must share.
-TRIAL_SHARED = ("objects", "trials", "seed", "refs", "references", "look_again", "distractors",
+TRIAL_SHARED = ("objects", "trials", "seed", "refs", "references", "look_mode", "distractors",
                 "no_depth_noise")
+
+
+def _look_mode(config: dict) -> str:
+    """A run's ``--look-again`` (``off``, ``on``, ``fuse``; older runs record a boolean)."""
+    return config.get("look_mode") or ("on" if config.get("look_again") else "off")
 
 
 TRIALS_BEGIN, TRIALS_END = "<!-- trials:begin -->", "<!-- trials:end -->"
@@ -123,10 +128,11 @@ def trials_table(runs: list[dict]) -> dict:
             raise ValueError(f"runs[{i}]: expected 'rows' and a 'command' in its 'config' "
                              "(graspkit trials results.json)")
         for key in TRIAL_SHARED:
-            if key in shared and config.get(key) != shared[key]:
-                raise ValueError(f"runs[{i}]: {key} = {config.get(key)!r}, the other runs "
+            value = _look_mode(config) if key == "look_mode" else config.get(key)
+            if key in shared and value != shared[key]:
+                raise ValueError(f"runs[{i}]: {key} = {value!r}, the other runs "
                                  f"{shared[key]!r}: one table holds runs of one setting")
-            shared.setdefault(key, config.get(key))
+            shared.setdefault(key, value)
     found = {}
     for i, run in enumerate(runs):
         for row in run["rows"]:
@@ -156,7 +162,7 @@ def trials_table(runs: list[dict]) -> dict:
         f"A Franka Panda in PyBullet, Pinocchio IK, model-free antipodal grasps from "
         f"{shared['refs']} reference views of the registration station, a cluttered table, "
         f"depth noise {'off' if shared['no_depth_noise'] else 'on'}, look again "
-        f"{'on' if shared['look_again'] else 'off'}; {shared['trials']} trials per task and "
+        f"{shared['look_mode']}; {shared['trials']} trials per task and "
         f"pose source on the `{shared['objects']}` objects, seed {shared['seed']} (every source "
         "and both tasks see the same scenes). `pick` succeeds when the object is put down "
         "within 3 cm of a spot, in any orientation, so it barely tests the pose; `reorient` "

@@ -189,6 +189,8 @@ def test_the_trials_table_has_a_row_per_task_and_source_and_every_command():
     ([_trials_run("pick", ["gt"], [100.0]), _trials_run("pick", ["gt"], [98.0], seed=1)],
      "seed"),
     ([_trials_run("pick", ["gt"], [100.0]), _trials_run("pick", ["gt"], [98.0])], "twice"),
+    ([_trials_run("pick", ["gt"], [100.0]),
+      _trials_run("reorient", ["gt"], [98.0], look_again=True, look_mode="fuse")], "look_mode"),
     ([_trials_run("pick", ["gt"], [100.0], command=None)], "command"),
 ])
 def test_the_trials_table_refuses_runs_it_cannot_put_in_one_table(runs, match):
