@@ -3,7 +3,7 @@ training hours, one point per snapshot of a training run.
 
     python scripts/learning_curve.py RUN --set train --set procedural:train --pairs 100 \
         --out bench_out/curve --png docs/images/learning_curve.png \
-        --json docs/results/learning_curve.json
+        --json docs/results/learning_curve.json --label "run 2"
 
 ``RUN`` is a ``coordar train estimator`` folder trained with ``--snapshot-minutes``; its
 ``snapshots/stepN.*`` are the points, and ``--start`` (the checkpoint the run was initialised
@@ -12,6 +12,12 @@ the network alone (1 generation step, RANSAC, no ICP, no virtual views, one refe
 ``OUT/<set>/<point>/``; the points of a set share its rendered cases (``OUT/<set>/cases``), and
 a point already benched is not run again, so re-running after more training evaluates only the
 new snapshots.
+
+The JSON holds one entry per run (``--label``, by default the run folder's name): re-running
+replaces that run's entry and keeps the others, so a campaign whose runs started from
+different checkpoints (a fresh machine starts again from the shipped one) keeps every run's
+curve in one file and one plot. The plot draws each set in its colour and each run in its line
+style.
 
 Development sets only: the test split is never read here.
 """
@@ -61,19 +67,40 @@ def curve_point(results_json: Path, name: str, hours: float) -> dict:
             "by_rotation_bin": {b: v["add_s_01d"] for b, v in r["by_rotation_bin"].items()}}
 
 
-def plot(curves: dict[str, list[dict]], path: Path) -> None:
+def merge_runs(old: dict | None, entry: dict, pairs: int, seed: int) -> dict:
+    """The curve file with ``entry`` (``{label, start, curves}``) replacing its run's old entry.
+
+    Raises ValueError when ``old`` was measured on other cases (pairs or seed): its points
+    would not be comparable.
+    """
+    runs = []
+    if old is not None:
+        if (old["pairs"], old["seed"]) != (pairs, seed):
+            raise ValueError(f"the curve file holds --pairs {old['pairs']} --seed {old['seed']}, "
+                             f"not --pairs {pairs} --seed {seed}: write another --json")
+        runs = [r for r in old["runs"] if r["label"] != entry["label"]]
+    return {"pairs": pairs, "seed": seed, "runs": runs + [entry]}
+
+
+def plot(curves: dict, path: Path) -> None:
+    """Every run's curves: one colour per development set, one line style per run."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(6.4, 4.0), dpi=110)
-    for label, pts in curves.items():
-        ax.plot([p["hours"] for p in pts], [p["add_s_01d"] for p in pts], "o-", label=label)
-    ax.set_xlabel("training hours on a 2-core CPU (0 = the starting checkpoint)")
+    sets = sorted({s for run in curves["runs"] for s in run["curves"]})
+    styles = ["o-", "s--", "^:", "d-."]
+    for i, run in enumerate(curves["runs"]):
+        for objects, pts in run["curves"].items():
+            ax.plot([p["hours"] for p in pts], [p["add_s_01d"] for p in pts],
+                    styles[i % len(styles)], color=f"C{sets.index(objects)}", markersize=4,
+                    label=f"{run['label']}: {objects}")
+    ax.set_xlabel("training hours on a 2-core CPU (0 = the run's starting checkpoint)")
     ax.set_ylabel("network alone: ADD(-S) @ 0.1 d (%)")
     ax.set_ylim(0, 100)
     ax.grid(True, alpha=0.3)
-    ax.legend(title="development set (train-split objects)")
+    ax.legend(title="run: development set (train-split objects)", fontsize=8)
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path)
@@ -92,6 +119,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", type=Path, default=Path("bench_out/curve"))
     p.add_argument("--png", type=Path, default=Path("docs/images/learning_curve.png"))
     p.add_argument("--json", type=Path, default=Path("docs/results/learning_curve.json"))
+    p.add_argument("--label", help="the run's name in the JSON and the plot (default: RUN's name)")
     args = p.parse_args(argv)
     from coordar_cli.main import main as coordar_main
 
@@ -113,11 +141,17 @@ def main(argv: list[str] | None = None) -> int:
                     return rc
             pts.append(curve_point(out / "results.json", name, hours))
         curves[objects] = pts
-    plot(curves, args.png)
+    old = json.loads(args.json.read_text()) if args.json.exists() else None
+    entry = {"label": args.label or args.run.name, "start": args.start, "curves": curves}
+    try:
+        merged = merge_runs(old, entry, args.pairs, args.seed)
+    except ValueError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    plot(merged, args.png)
     args.json.parent.mkdir(parents=True, exist_ok=True)
     tmp = args.json.with_name(f".{args.json.name}.tmp")
-    tmp.write_text(json.dumps({"pairs": args.pairs, "seed": args.seed, "start": args.start,
-                               "curves": curves}, indent=2))
+    tmp.write_text(json.dumps(merged, indent=2))
     os.replace(tmp, args.json)
     for objects, pts in curves.items():
         print(objects + ": " + ", ".join(f"{p['hours']:.2f} h {p['add_s_01d']:.1f}" for p in pts))

@@ -16,7 +16,8 @@
 #            train families (0-180), of which it trains on those within ROT_MAX degrees
 #            (default 90: 0-180 at once undoes the network's small-rotation skill; widen
 #            ROT_MAX over the runs), one cosine schedule over
-#            PLAN_MIN minutes spread across as many resumed runs as it takes (CAMPAIGN_MIN each;
+#            PLAN_MIN minutes from a peak lr of CAMPAIGN_LR (1e-4),
+#            spread across as many resumed runs as it takes (CAMPAIGN_MIN each;
 #            SIGTERM stops a run cleanly), snapshots every 15 minutes for
 #            scripts/learning_curve.py. Keep RUNS and the data outside the work tree:
 #   RUNS=~/coordar-runs DATA2=~/coordar-runs/data/train180 DATAP=~/coordar-runs/data/proc180 \
@@ -35,6 +36,7 @@ DEC_MIN=${DEC_MIN:-25}
 REG_MIN=${REG_MIN:-100}
 CAMPAIGN_MIN=${CAMPAIGN_MIN:-120}
 PLAN_MIN=${PLAN_MIN:-600}
+CAMPAIGN_LR=${CAMPAIGN_LR:-1e-4}
 ROT_MAX=${ROT_MAX:-90}
 DATAP=${DATAP:-data/proc180}
 DATA3=${DATA3:-data/train90n}
@@ -109,7 +111,7 @@ if [[ " $STAGES " == *" campaign "* ]]; then
   OBJECTS=procedural:train generate "$DATAP" 4 --rot-max 180 --noise on
   generate "$DATA3" 6 --rot-max 90 --noise on
   $C train estimator --data "$DATA2" "$DATAP" "$DATA3" --init "$INIT" --out "$RUNS/campaign" \
-     --minutes "$CAMPAIGN_MIN" --plan-minutes "$PLAN_MIN" --lr 1e-4 --warmup-steps 200 \
+     --minutes "$CAMPAIGN_MIN" --plan-minutes "$PLAN_MIN" --lr "$CAMPAIGN_LR" --warmup-steps 200 \
      --rot-max-deg "$ROT_MAX" --threads "${THREADS:-1}" $(native_bf16) \
      --checkpoint-minutes 10 --snapshot-minutes 15 \
      $(resume_flag "$RUNS/campaign")

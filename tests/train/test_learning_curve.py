@@ -4,6 +4,8 @@ import importlib.util
 import json
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[2]
 spec = importlib.util.spec_from_file_location("learning_curve", ROOT / "scripts/learning_curve.py")
 lc = importlib.util.module_from_spec(spec)
@@ -41,3 +43,25 @@ def test_curve_point_reads_the_single_reference_network_row(tmp_path):
     got = lc.curve_point(results, "step000300", 0.5)
     assert (got["name"], got["hours"], got["n"], got["add_s_01d"]) == ("step000300", 0.5, 10, 41.0)
     assert got["by_rotation_bin"] == {"0-30": 42.0}
+
+
+def test_a_run_replaces_its_own_entry_and_keeps_the_other_runs(tmp_path):
+    def entry(label, value):
+        return {"label": label, "start": "ckpt",
+                "curves": {"train": [{"name": "start", "hours": 0.0, "add_s_01d": value}]}}
+
+    first = lc.merge_runs(None, entry("run 1", 40.0), 100, 11)
+    both = lc.merge_runs(first, entry("run 2", 45.0), 100, 11)
+    again = lc.merge_runs(both, entry("run 2", 47.0), 100, 11)
+    assert [r["label"] for r in again["runs"]] == ["run 1", "run 2"]
+    assert [r["curves"]["train"][0]["add_s_01d"] for r in again["runs"]] == [40.0, 47.0]
+    with pytest.raises(ValueError, match="--pairs 100"):  # other cases: not comparable
+        lc.merge_runs(again, entry("run 3", 50.0), 50, 11)
+    lc.plot(again, tmp_path / "curve.png")
+    assert (tmp_path / "curve.png").stat().st_size > 1000
+
+
+def test_the_shipped_curve_file_reads_as_runs():
+    curves = json.loads((ROOT / "docs/results/learning_curve.json").read_text())
+    assert curves["runs"] and all(r["curves"]["train"][0]["name"] == "start"
+                                  for r in curves["runs"])
