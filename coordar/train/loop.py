@@ -305,16 +305,9 @@ class Trainer:
         if not self.dist.is_main:
             return
         self.run_dir.mkdir(parents=True, exist_ok=True)
-        if self.evaluate is not None and self.history:
-            self.model.eval()
-            with torch.no_grad():
-                val = {f"val_{k}": float(v) for k, v in self.evaluate().items()}
-            self.model.train()
+        if self.history:
+            val = self.validate()
             self.history[-1].update(val)
-            with open(self.run_dir / "log.jsonl", "a") as f:
-                f.write(json.dumps({"step": self.step, **val}) + "\n")
-            print(f"step {self.step}: " + ", ".join(f"{k}={v:.4g}" for k, v in val.items()),
-                  file=sys.stderr, flush=True)
         tensors = {f"model.{k}": v for k, v in self.model.state_dict().items()}
         opt_t, opt_json = optimizer_state_tensors(self.opt)
         tensors.update(opt_t)
@@ -333,6 +326,22 @@ class Trainer:
             save_checkpoint(self.run_dir / "snapshots" / f"step{self.step:06d}", w,
                             kind=self.kind, config=c, meta=meta, half=True)
         plot_history(self.history, self.run_dir / "loss.png", f"{self.kind} training")
+
+    def validate(self) -> dict[str, float]:
+        """The held-out metrics (``evaluate``) of the model as it is now, appended to
+        ``log.jsonl`` as ``{"step", "val_<name>", ...}``; ``{}`` without ``evaluate``."""
+        if self.evaluate is None or not self.dist.is_main:
+            return {}
+        self.model.eval()
+        with torch.no_grad():
+            val = {f"val_{k}": float(v) for k, v in self.evaluate().items()}
+        self.model.train()
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+        with open(self.run_dir / "log.jsonl", "a") as f:
+            f.write(json.dumps({"step": self.step, **val}) + "\n")
+        print(f"step {self.step}: " + ", ".join(f"{k}={v:.4g}" for k, v in val.items()),
+              file=sys.stderr, flush=True)
+        return val
 
     def _snapshot_due(self) -> bool:
         """Whether a snapshot period (``loop.snapshot_minutes`` of training time, counted over
@@ -452,6 +461,8 @@ class Trainer:
         step_times: list[float] = []
         running: dict[str, float] = {}
         n_running = 0
+        if self.step == 0:
+            self.validate()  # the starting point (an --init checkpoint's), the curve's step 0
         self.model.train()
         last_metrics: dict = {}
         lr = self.loop.lr

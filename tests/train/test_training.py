@@ -56,6 +56,10 @@ def test_tokenizer_resume_continues_step_count(tokenizer_run, tmp_path):
     assert state["meta"]["step"] == 9
     with pytest.raises(CheckpointError, match="state.json.*missing"):
         train_tokenizer(ARRAYS, tmp_path / "empty", cfg, resume=True)
+    # the held-out metrics of the starting point are logged once, at step 0, not on a resume
+    log = [json.loads(line) for line in (tmp_path / "r" / "log.jsonl").read_text().splitlines()]
+    val_steps = [h["step"] for h in log if "val_error_mm" in h]
+    assert val_steps == [0, 6, 9]
 
 
 @pytest.mark.slow
