@@ -55,10 +55,6 @@ generate() {  # out seed extra-flags... (OBJECTS=... picks another source)
     $C generate --objects "$objects" --pairs "$PAIRS" --seed "$seed" --out "$out" --workers 2 "$@"
   fi
 }
-native_bf16() {  # bf16 autocast pays only on CPUs with native bf16 (or on a GPU)
-  if command -v nvidia-smi >/dev/null 2>&1 || grep -qE "amx_bf16|avx512_bf16" /proc/cpuinfo; then
-    echo --bf16; else echo --no-bf16; fi
-}
 generate_both() {  # the 0-90 degree set and the 0-180 degree set with depth noise
   generate "$DATA" 1
   generate "$DATA2" 2 --rot-max 180 --noise on
@@ -112,7 +108,7 @@ if [[ " $STAGES " == *" campaign "* ]]; then
   generate "$DATA3" 6 --rot-max 90 --noise on
   $C train estimator --data "$DATA2" "$DATAP" "$DATA3" --init "$INIT" --out "$RUNS/campaign" \
      --minutes "$CAMPAIGN_MIN" --plan-minutes "$PLAN_MIN" --lr "$CAMPAIGN_LR" --warmup-steps 200 \
-     --rot-max-deg "$ROT_MAX" --threads "${THREADS:-1}" $(native_bf16) \
+     --rot-max-deg "$ROT_MAX" --threads "${THREADS:-1}" \
      --checkpoint-minutes 10 --snapshot-minutes 15 \
      $(resume_flag "$RUNS/campaign")
   echo "trained: $RUNS/campaign/model (learning curve: python scripts/learning_curve.py $RUNS/campaign)"

@@ -68,7 +68,9 @@ class LoopConfig:
     threads: int = 2
     # Batches made this many steps ahead on a background thread (0: on the training thread).
     prefetch: int = 2
-    bf16: bool = True  # autocast to bfloat16 (CPU and CUDA)
+    # autocast to bfloat16; None: where it is native (a CUDA device with bf16, a CPU with AMX
+    # or AVX-512 BF16; coordar.train.loop.native_bf16), fp32 elsewhere
+    bf16: bool | None = None
     seed: int = 0
     device: str = "auto"  # auto = cuda if available else cpu
 

@@ -190,6 +190,26 @@ def resolve_device(name: str, local_rank: int = 0) -> torch.device:
     return dev
 
 
+#: CPU flags of native bfloat16 arithmetic (Intel AMX, AVX-512 BF16).
+NATIVE_BF16_FLAGS = ("amx_bf16", "avx512_bf16")
+
+
+def native_bf16(device: torch.device, cpuinfo: str | None = None) -> bool:
+    """Whether bf16 autocast is fast on ``device``: a CUDA device that supports it, or a CPU
+    whose flags (``cpuinfo``, the text of ``/proc/cpuinfo``, read when None) name native bf16.
+    Elsewhere bf16 is emulated and a step takes about twice as long as in fp32."""
+    if device.type == "cuda":
+        return bool(torch.cuda.is_bf16_supported())
+    if cpuinfo is None:
+        try:
+            cpuinfo = Path("/proc/cpuinfo").read_text()
+        except OSError:  # not Linux: no way to tell, fp32 is the safe choice
+            return False
+    flags = {w for line in cpuinfo.splitlines() if line.startswith("flags")
+             for w in line.split(":", 1)[-1].split()}
+    return any(f in flags for f in NATIVE_BF16_FLAGS)
+
+
 def _param_groups(model: nn.Module, weight_decay: float) -> list[dict]:
     decay, no_decay = [], []
     for p in model.parameters():
@@ -457,7 +477,12 @@ class Trainer:
             from tqdm import tqdm
             bar = tqdm(desc=f"train {self.kind}", unit="step", initial=self.step,
                        mininterval=1.0 if sys.stderr.isatty() else 30.0, dynamic_ncols=True)
-        autocast_dtype = torch.bfloat16 if loop.bf16 else None
+        bf16 = native_bf16(self.device) if loop.bf16 is None else loop.bf16
+        autocast_dtype = torch.bfloat16 if bf16 else None
+        if self.dist.is_main:
+            how = "chosen by the hardware" if loop.bf16 is None else "as asked"
+            print(f"precision: {'bf16 autocast' if bf16 else 'fp32'} ({how})", file=sys.stderr,
+                  flush=True)
         step_times: list[float] = []
         running: dict[str, float] = {}
         n_running = 0

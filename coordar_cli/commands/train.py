@@ -41,7 +41,8 @@ _LOOP_HELP = {
     "log_every": "steps between log lines",
     "threads": "torch.set_num_threads per process",
     "prefetch": "batches prepared ahead on a background thread (0: none)",
-    "bf16": "bfloat16 autocast",
+    "bf16": "bfloat16 autocast (--no-bf16: fp32); default: bf16 where the CPU or GPU has it "
+            "natively, fp32 elsewhere",
     "seed": "random seed",
     "device": "auto, cpu, cuda or cuda:N",
 }
@@ -52,7 +53,7 @@ def _add_dataclass_flags(parser: argparse.ArgumentParser, instance, helps: dict)
         default = getattr(instance, f.name)
         flag = "--" + f.name.replace("_", "-")
         kind = type(default)
-        if kind is bool:
+        if kind is bool or f.name == "bf16":  # bf16: None = decide by the hardware
             parser.add_argument(flag, dest=f.name, action=argparse.BooleanOptionalAction,
                                 default=default, help=helps.get(f.name, ""))
         else:

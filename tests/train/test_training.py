@@ -344,3 +344,15 @@ def test_split_keeps_its_held_out_pairs_when_sources_are_appended():
     assert split_indices(320, 15, seed=4)[1].tolist() != val.tolist()  # without the pool
     with pytest.raises(InputError, match="pool"):
         split_indices(100, 15, seed=4, pool=200)
+
+
+def test_bf16_is_native_only_where_the_cpu_flags_say_so():
+    from coordar.train.loop import native_bf16
+
+    cpu = torch.device("cpu")
+    amx = "processor\t: 0\nflags\t\t: fpu sse avx2 avx512f amx_bf16 amx_tile\n"
+    avx512_bf16 = "flags\t\t: fpu avx2 avx512f avx512_bf16\n"
+    avx2 = "flags\t\t: fpu sse avx2 fma\nbugs\t\t: amx_bf16\n"  # a flag outside 'flags' counts not
+    assert native_bf16(cpu, amx) and native_bf16(cpu, avx512_bf16)
+    assert not native_bf16(cpu, avx2) and not native_bf16(cpu, "")
+    assert LoopConfig().bf16 is None  # the default asks the hardware
