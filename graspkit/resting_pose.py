@@ -41,11 +41,12 @@ import pybullet as p
 from scipy.spatial import cKDTree
 
 from coordar.errors import InputError
-from coordar.geometry.camera import project
 from coordar.geometry.transforms import (
     axis_angle_to_matrix, invert, make_transform, transform_points,
 )
 from coordar.pose.icp import icp_refine_batch, surface_normals
+from coordar.selection.free_space import nearest_depth, seen_through_pixels
+from coordar.selection.render import pixels_of
 from coordar.selection.surface import fused_reference_cloud
 from coordar.types import RGBDView
 from coordar.validation import check_positive, check_transform
@@ -274,16 +275,11 @@ def free_space_fraction(points_obj: np.ndarray, views: Sequence[RGBDView],
     for i, view in enumerate(views):
         if view.T_cam_obj is None:
             raise InputError(f"views[{i}]: T_cam_obj is required")
-        uv, z = project(transform_points(view.T_cam_obj, points_obj), view.K)
-        h, w = view.shape
-        ok = np.isfinite(uv).all(axis=1) & (z > 0)
-        u = np.round(np.where(ok, uv[:, 0], -1)).astype(np.int64)
-        v = np.round(np.where(ok, uv[:, 1], -1)).astype(np.int64)
-        ok &= (u >= 0) & (u < w) & (v >= 0) & (v < h)
-        depth = view.depth[v[ok], u[ok]]
-        valid = depth > 0
-        seen += int(valid.sum())
-        violated += int((z[ok][valid] < depth[valid] - tolerance_m).sum())
+        nearest = nearest_depth(view, 1)  # the depth at each pixel, inf where none
+        u, v, z, inside = pixels_of(transform_points(view.T_cam_obj, points_obj), view.K,
+                                    nearest.shape)
+        seen += int((inside & np.isfinite(nearest[v, u])).sum())
+        violated += int(seen_through_pixels(u, v, z, inside, nearest, tolerance_m).sum())
     return violated / seen if seen else 1.0
 
 
