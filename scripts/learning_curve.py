@@ -7,7 +7,8 @@ training hours, one point per snapshot of a training run.
 
 ``RUN`` is a ``coordar train estimator`` folder trained with ``--snapshot-minutes``; its
 ``snapshots/stepN.*`` are the points, and ``--start`` (the checkpoint the run was initialised
-from, by default the shipped one) is hour 0. Each point is one ``coordar bench --dev`` run of
+from, by default the shipped one) is hour 0, or ``--start-hours`` when the run continues
+another run from that run's last checkpoint. Each point is one ``coordar bench --dev`` run of
 the network alone (1 generation step, RANSAC, no ICP, no virtual views, one reference) under
 ``OUT/<set>/<point>/``; the points of a set share its rendered cases (``OUT/<set>/cases``), and
 a point already benched is not run again, so re-running after more training evaluates only the
@@ -38,6 +39,13 @@ def snapshots(run: Path) -> list[tuple[str, Path, float]]:
         meta = json.loads(js.read_text())["meta"]
         out.append((js.stem, js.with_suffix(""), float(meta["elapsed_s"]) / 3600.0))
     return out
+
+
+def curve_checkpoints(start: str, start_hours: float, points: list[tuple[str, Path, float]]
+                      ) -> list[tuple[str, str, float]]:
+    """``(name, checkpoint, hours)`` of every point: the starting checkpoint at
+    ``start_hours``, then the run's snapshots (:func:`snapshots`) with their hours after it."""
+    return [("start", start, start_hours)] + [(n, str(p), start_hours + h) for n, p, h in points]
 
 
 def bench_args(objects: str, pairs: int, seed: int, out: Path, checkpoint: str) -> list[str]:
@@ -96,7 +104,7 @@ def plot(curves: dict, path: Path) -> None:
             ax.plot([p["hours"] for p in pts], [p["add_s_01d"] for p in pts],
                     styles[i % len(styles)], color=f"C{sets.index(objects)}", markersize=4,
                     label=f"{run['label']}: {objects}")
-    ax.set_xlabel("training hours on a 2-core CPU (0 = the run's starting checkpoint)")
+    ax.set_xlabel("fine-tuning hours on a 2-core CPU since the shipped checkpoint")
     ax.set_ylabel("network alone: ADD(-S) @ 0.1 d (%)")
     ax.set_ylim(0, 100)
     ax.grid(True, alpha=0.3)
@@ -116,6 +124,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seed", type=int, default=11, help="seed of the cases")
     p.add_argument("--start", default="coordar/checkpoints/coordar_small",
                    help="the checkpoint the run started from (hour 0)")
+    p.add_argument("--start-hours", type=float, default=0.0,
+                   help="training hours behind --start when it is another run's checkpoint "
+                        "(the run continues that one): added to every point")
     p.add_argument("--out", type=Path, default=Path("bench_out/curve"))
     p.add_argument("--png", type=Path, default=Path("docs/images/learning_curve.png"))
     p.add_argument("--json", type=Path, default=Path("docs/results/learning_curve.json"))
@@ -132,8 +143,7 @@ def main(argv: list[str] | None = None) -> int:
     for objects in args.sets or ["train"]:
         set_dir = args.out / objects.replace(":", "_")
         pts = []
-        for name, checkpoint, hours in [("start", args.start, 0.0)] + [
-                (n, str(p), h) for n, p, h in points]:
+        for name, checkpoint, hours in curve_checkpoints(args.start, args.start_hours, points):
             out = point_dir(set_dir, name)
             if not (out / "results.json").exists():
                 rc = coordar_main(bench_args(objects, args.pairs, args.seed, out, checkpoint))

@@ -32,6 +32,14 @@ def test_snapshots_are_points_in_hours_benched_alone_on_shared_cases(tmp_path):
     assert (b / "cases" / "case.npz").read_text() == "x"  # one cache for every point
 
 
+def test_a_run_that_continues_another_starts_at_its_hours(tmp_path):
+    _snapshot(tmp_path, 300, 1800.0)
+    pts = lc.curve_checkpoints("prev/model", 1.5, lc.snapshots(tmp_path))
+    assert [(n, c, h) for n, c, h in pts] == [
+        ("start", "prev/model", 1.5), ("step000300", str(tmp_path / "snapshots/step000300"), 2.0)]
+    assert lc.curve_checkpoints("shipped", 0.0, [])[0] == ("start", "shipped", 0.0)
+
+
 def test_curve_point_reads_the_single_reference_network_row(tmp_path):
     def row(method, value, refs=1, selector="single"):
         return {"method": method, "refs": refs, "selector": selector, "n": 10,
