@@ -23,6 +23,14 @@
 #   RUNS=~/coordar-runs DATA2=~/coordar-runs/data/train180 DATAP=~/coordar-runs/data/proc180 \
 #     DATA3=~/coordar-runs/data/train90n CAMPAIGN_MIN=120 STAGES=campaign bash scripts/train_all.sh
 #   TOK_MIN=20 EST_MIN=100 DEC_MIN=25 PAIRS=12000 bash scripts/train_all.sh   # stages 1 and 3
+#   Ablation: the paper's ablation table at one shared budget: each arm a fresh network
+#            around the shipped tokenizer (so every token arm predicts the same token ids),
+#            trained ABL_MIN minutes (100) from scratch on the campaign's pairs within ROT_MAX,
+#            one cosine each, into RUNS/ablation/<arm>: tokens (masked AR, the shipped
+#            design), parallel (every token masked in training: one-shot prediction),
+#            regression (w/o tokenization), rgb-only (the paper's RGB-only query).
+#            ABL_ARMS picks some (two processes at one thread each train two at once);
+#            benchmarks/bench_ablation.py benches them side by side.
 # To fine-tune the shipped model when the scratch state is gone (fresh machine), run a stage
 # alone from it: INIT=coordar/checkpoints/coordar_small STAGES=2 bash scripts/train_all.sh
 set -euo pipefail
@@ -112,5 +120,23 @@ if [[ " $STAGES " == *" campaign "* ]]; then
      --checkpoint-minutes 10 --snapshot-minutes 15 \
      $(resume_flag "$RUNS/campaign")
   echo "trained: $RUNS/campaign/model (learning curve: python scripts/learning_curve.py $RUNS/campaign)"
+fi
+if [[ " $STAGES " == *" ablation "* ]]; then
+  generate "$DATA2" 2 --rot-max 180 --noise on
+  OBJECTS=procedural:train generate "$DATAP" 4 --rot-max 180 --noise on
+  generate "$DATA3" 6 --rot-max 90 --noise on
+  for arm in ${ABL_ARMS:-tokens parallel regression rgb-only}; do
+    case $arm in
+      tokens) flags="--head tokens" ;;
+      parallel) flags="--head tokens --mask-ratio-min 1" ;;
+      regression) flags="--head regression" ;;
+      rgb-only) flags="--head tokens --no-query-geometry" ;;
+      *) echo "unknown ablation arm: $arm" >&2; exit 2 ;;
+    esac
+    $C train estimator --data "$DATA2" "$DATAP" "$DATA3" --tokenizer "${ABL_TOKENIZER:-coordar/checkpoints/coordar_small}" \
+       $flags --out "$RUNS/ablation/$arm" --minutes "${ABL_MIN:-100}" --rot-max-deg "$ROT_MAX" \
+       --threads "${THREADS:-1}" --checkpoint-minutes 10 $(resume_flag "$RUNS/ablation/$arm")
+    echo "trained: $RUNS/ablation/$arm/model"
+  done
 fi
 echo "copy the last trained model to coordar/checkpoints/coordar_small.* once the benchmark says it is better"

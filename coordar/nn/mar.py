@@ -120,10 +120,14 @@ class MaskedARDecoder(nn.Module):
         """(B, T) bool, True = masked: one ratio for the batch, a random order per sample.
 
         The ratio is ``1 - |N(0, ratio_std)|`` resampled until it is >= ``ratio_min``; the number
-        masked is ``ceil(ratio * T)``, at least 1.
+        masked is ``ceil(ratio * T)``, at least 1. ``ratio_min = 1`` masks every position (the
+        "parallel" ablation: every token predicted at once, as one-step generation does).
         """
+        if not 0.0 <= ratio_min <= 1.0:
+            raise ValueError(f"ratio_min: expected a value in [0, 1], got {ratio_min}")
         T = self.num_tokens
-        while True:
+        r = 1.0
+        while ratio_min < 1.0:
             r = 1.0 - abs(float(torch.randn((), generator=generator))) * ratio_std
             if r >= ratio_min:
                 break

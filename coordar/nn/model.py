@@ -337,17 +337,25 @@ class CoordARNet(nn.Module):
         """``(tensors, config)`` of this model (tokenizer included)."""
         return dict(self.state_dict()), {"model": self.config.to_dict()}
 
-    def with_head(self, head: str) -> "CoordARNet":
-        """A copy with the decoder head ``head`` (``HEADS``): encoders, fusion and tokenizer
-        keep their weights, the new decoder starts from its initialisation. Warm-starts the
-        "w/o tokenization" ablation from a trained token model (and back)."""
-        if head == self.config.head:
+    def with_head(self, head: str, query_geometry: bool | None = None) -> "CoordARNet":
+        """A copy with the decoder head ``head`` (``HEADS``) and, when given, with or without the
+        query-geometry encoder: the modules both have keep their weights, new ones start from
+        their initialisation (a new head: a fresh decoder). Warm-starts the ablations from a
+        trained token model: "w/o tokenization" (``head="regression"``) and the paper's RGB-only
+        query (``query_geometry=False``, whose fusion then reads the query's RGB features
+        alone)."""
+        qg = self.config.query_geometry if query_geometry is None else bool(query_geometry)
+        if head == self.config.head and qg == self.config.query_geometry:
             return self
-        net = CoordARNet(replace(self.config, head=head))
-        kept = {k: v for k, v in self.state_dict().items() if not k.startswith("decoder.")}
+        net = CoordARNet(replace(self.config, head=head, query_geometry=qg))
+        fresh = ("decoder.",) if head != self.config.head else ()
+        geo = ("geo_encoder.", "query_merge.")
+        kept = {k: v for k, v in self.state_dict().items() if not k.startswith(fresh)}
         missing, unexpected = net.load_state_dict(kept, strict=False)
-        assert not unexpected and all(k.startswith("decoder.") for k in missing), (
-            missing, unexpected)
+        added = fresh + (geo if qg and not self.config.query_geometry else ())
+        dropped = geo if self.config.query_geometry and not qg else ()
+        assert all(k.startswith(added) for k in missing) and all(
+            k.startswith(dropped) for k in unexpected), (missing, unexpected)
         return net.to(self.device)
 
     def save(self, path: str | os.PathLike, half: bool = True, meta: dict | None = None) -> None:

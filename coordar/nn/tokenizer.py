@@ -312,7 +312,9 @@ def save_tokenizer(tok: VQTokenizer, path, half: bool = True, meta: dict | None 
 
 def load_tokenizer(path, device: torch.device | str = "cpu") -> VQTokenizer:
     """Read a tokenizer checkpoint (a run's ``model`` checkpoint or one saved by
-    :func:`save_tokenizer`); returns it in eval mode.
+    :func:`save_tokenizer`), or the frozen tokenizer inside a CoordAR estimator checkpoint (the
+    shipped one, say: an estimator trained on its token ids can start from scratch around it);
+    returns it in eval mode.
 
     Raises:
         CheckpointError: missing, truncated or mismatched files.
@@ -321,13 +323,23 @@ def load_tokenizer(path, device: torch.device | str = "cpu") -> VQTokenizer:
         checkpoint_paths, load_checkpoint_config, load_checkpoint_tensors, load_state_into,
     )
     from coordar.errors import CheckpointError
+    from coordar.nn.model import MODEL_KIND  # the model module imports this one
 
-    header = load_checkpoint_config(path, kind=TOKENIZER_KIND)
+    header = load_checkpoint_config(path)
+    if header["kind"] not in (TOKENIZER_KIND, MODEL_KIND):
+        raise CheckpointError(f"{checkpoint_paths(path)[1]}: holds a {header['kind']!r} "
+                              f"checkpoint, expected {TOKENIZER_KIND!r} or {MODEL_KIND!r}")
+    inside = header["kind"] == MODEL_KIND
     try:
-        cfg = TokenizerConfig.from_dict(header["config"]["tokenizer"])
+        config = header["config"]["model"] if inside else header["config"]
+        cfg = TokenizerConfig.from_dict(config["tokenizer"])
     except (KeyError, TypeError) as exc:
         raise CheckpointError(
             f"{checkpoint_paths(path)[1]}: bad tokenizer config ({exc})") from None
     tok = VQTokenizer(cfg)
-    load_state_into(tok, load_checkpoint_tensors(path), checkpoint_paths(path)[0])
+    tensors = load_checkpoint_tensors(path)
+    if inside:
+        tensors = {k[len("tokenizer."):]: v for k, v in tensors.items()
+                   if k.startswith("tokenizer.")}
+    load_state_into(tok, tensors, checkpoint_paths(path)[0])
     return tok.to(device).eval()

@@ -90,7 +90,9 @@ class EstimatorTrainConfig:
     loop: LoopConfig = field(default_factory=lambda: LoopConfig(lr=4e-4))
     augment: AugmentConfig = field(default_factory=AugmentConfig)
     model: str = "small"  # CoordARConfig preset
-    query_geometry: bool = True  # the query's own normalised XYZ as a second query modality
+    # the query's own normalised XYZ as a second query modality; None: the init checkpoint's
+    # choice when fine-tuning, else on
+    query_geometry: bool | None = None
     # "tokens" (masked AR) or "regression" (w/o tokenization ablation); None: the init
     # checkpoint's head when fine-tuning, else "tokens"
     head: str | None = None

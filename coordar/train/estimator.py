@@ -113,13 +113,15 @@ def build_estimator(cfg: EstimatorTrainConfig, tokenizer_path: str | None, init:
                     resolution: int) -> CoordARNet:
     """The network to train: from ``init`` (a shipped checkpoint; fine-tuning; a given
     ``tokenizer_path`` then replaces its tokenizer, e.g. one fine-tuned on new data; a
-    ``cfg.head`` given and other than the checkpoint's gets a fresh decoder on the trained encoders), or a
+    ``cfg.head`` given and other than the checkpoint's gets a fresh decoder on the trained encoders,
+    a ``cfg.query_geometry`` given and other than the checkpoint's adds or drops the query-geometry
+    encoder), or a
     fresh preset around the trained tokenizer at ``tokenizer_path``."""
     if init:
         net = CoordARNet.from_checkpoint(init)
         if tokenizer_path:
             net.set_tokenizer(load_tokenizer(tokenizer_path))
-        return net.with_head(cfg.head or net.config.head)
+        return net.with_head(cfg.head or net.config.head, cfg.query_geometry)
     if not tokenizer_path:
         raise CheckpointError("tokenizer: a trained tokenizer checkpoint is required "
                               "(or --init a CoordAR checkpoint)")
@@ -127,7 +129,7 @@ def build_estimator(cfg: EstimatorTrainConfig, tokenizer_path: str | None, init:
     if tok.config.resolution != resolution:
         raise CheckpointError(f"{tokenizer_path}: tokenizer resolution {tok.config.resolution} "
                               f"differs from the data's {resolution}")
-    mcfg = PRESETS[cfg.model](tokenizer=tok.config, query_geometry=cfg.query_geometry,
+    mcfg = PRESETS[cfg.model](tokenizer=tok.config, query_geometry=cfg.query_geometry is not False,
                               head=cfg.head or HEADS[0])
     net = CoordARNet(mcfg)
     net.set_tokenizer(tok)

@@ -96,7 +96,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                      help="start from this estimator checkpoint's weights (fine-tuning)")
     est.add_argument("--query-geometry", action=argparse.BooleanOptionalAction,
                      default=d.query_geometry,
-                     help="feed the query's own normalised XYZ (off: the paper's RGB-only query)")
+                     help="feed the query's own normalised XYZ (off: the paper's RGB-only query); "
+                          "default: on, or as the --init checkpoint has it (with --init, "
+                          "--no-query-geometry drops its geometry encoder)")
     est.add_argument("--head", default=None, choices=["tokens", "regression"],
                      help="masked-AR tokens, or continuous regression (ablation); default: the "
                           "--init checkpoint's head, else tokens. With --init of the other "

@@ -105,6 +105,13 @@ def test_sample_mask_one_ratio_near_one_random_order_at_least_one():
     assert torch.equal(a, b)
 
 
+def test_sample_mask_all_positions_at_ratio_one():
+    dec = _decoder()
+    assert dec.sample_mask(3, torch.Generator().manual_seed(0), ratio_min=1.0).all()
+    with pytest.raises(ValueError, match="ratio_min"):
+        dec.sample_mask(3, torch.Generator().manual_seed(0), ratio_min=1.5)
+
+
 def test_loss_on_masked_positions_only():
     logits = torch.zeros(1, T, K)
     target = torch.zeros(1, T, dtype=torch.long)

@@ -74,6 +74,23 @@ def test_with_head_keeps_encoders_and_fusion_and_renews_the_decoder(net):
     assert reg.eval().forward_inputs(inp).shape == (2, 4, 128, 128)
 
 
+def test_with_head_drops_or_adds_the_query_geometry_encoder(net):
+    rgb_only = net.with_head("tokens", query_geometry=False)
+    assert not hasattr(rgb_only, "geo_encoder") and net.config.query_geometry
+    old, new = net.state_dict(), rgb_only.state_dict()
+    assert all(torch.equal(new[k], old[k]) for k in new)  # every kept module keeps its weights
+    assert net.with_head("tokens", query_geometry=True) is net
+    inp = _inputs()
+    # without the geometry the fusion reads the query's RGB features alone
+    got = rgb_only.encode(inp.ref_rgb, inp.ref_roc, inp.qry_rgb, inp.qry_geo)
+    f = net.rgb_encoder(torch.cat([inp.ref_rgb, inp.qry_rgb]))
+    ref_roc = net.roc_encoder(inp.ref_roc)
+    torch.testing.assert_close(got, net.fusion(f[2:], f[:2], ref_roc))
+    back = rgb_only.with_head("tokens", query_geometry=True)
+    assert hasattr(back, "geo_encoder")
+    assert all(torch.equal(back.state_dict()[k], new[k]) for k in new)
+
+
 def test_tokenizer_frozen_and_stays_in_eval(net):
     assert not any(p.requires_grad for p in net.tokenizer.parameters())
     net.train()

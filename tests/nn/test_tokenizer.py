@@ -87,3 +87,18 @@ def test_checkpoint_round_trip_and_kind_check(tmp_path):
         '"kind": "tokenizer"', '"kind": "coordar"'))
     with pytest.raises(CheckpointError, match="tok.json"):
         load_tokenizer(tmp_path / "tok")
+
+
+def test_the_tokenizer_inside_an_estimator_checkpoint_loads(tmp_path):
+    from coordar.nn.model import CoordARConfig, CoordARNet
+
+    net = CoordARNet(CoordARConfig.tiny())
+    net.save(tmp_path / "est", half=False)
+    tok = load_tokenizer(tmp_path / "est")
+    x = _roc4(seed=2)
+    assert tok.config == net.config.tokenizer
+    assert torch.equal(tok.tokenize(x), net.tokenizer.tokenize(x))
+    (tmp_path / "est.json").write_text((tmp_path / "est.json").read_text().replace(
+        '"kind": "coordar"', '"kind": "other"'))
+    with pytest.raises(CheckpointError, match="'other'"):
+        load_tokenizer(tmp_path / "est")
