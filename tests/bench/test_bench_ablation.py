@@ -1,0 +1,40 @@
+"""benchmarks/bench_ablation.py: each arm's bench becomes one row of the ablation table."""
+
+import importlib.util
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+spec = importlib.util.spec_from_file_location("bench_ablation",
+                                              ROOT / "benchmarks/bench_ablation.py")
+ab = importlib.util.module_from_spec(spec)
+spec.loader.exec_module(ab)
+
+
+def _row(steps, value, method="coordar", refs=1):
+    bins = {b: {"add_01d": value - i} for i, b in enumerate(("0-30", "30-60", "60-90", "90-180"))}
+    return {"method": method, "steps": steps, "refs": refs, "selector": "single",
+            "add_s_01d": value, "ar": value / 2, "by_rotation_bin": bins}
+
+
+def test_a_row_reads_one_and_four_steps_of_the_network_alone():
+    results = {"rows": [_row(1, 90.0, refs=8), _row(4, 33.0), _row(1, 40.0), _row(1, 70.0, "o3d")]}
+    row = ab.arm_row("tokens", "-", results, {"step": 4800, "elapsed_s": 6000.0})
+    assert row == ["tokens", "-", "4800", "100", "40.0", "20.0", "40", "39", "38", "37", "33.0"]
+    assert len(row) == len(ab.COLUMNS)
+    reg = ab.arm_row("regression", "head", {"rows": [_row(1, 55.0)]}, {"step": 1, "elapsed_s": 60})
+    assert reg[-1] == "-"  # no 4-step row: a regression head has no generation steps
+
+
+def test_bench_args_are_the_network_alone_on_shared_settings(tmp_path):
+    args = ab.bench_args("test", 100, 0, "ckpt", "1,4", tmp_path)
+    assert args[args.index("--methods") + 1] == "coordar"
+    assert args[args.index("--refs") + 1] == "1" and args[args.index("--steps") + 1] == "1,4"
+    assert "--dev" not in args and "--resume" in args
+    assert "--dev" in ab.bench_args("train", 100, 0, "ckpt", "1", tmp_path, dev=True)
+
+
+def test_no_trained_arm_is_an_error(tmp_path, capsys):
+    assert ab.main(["--runs", str(tmp_path), "--out", str(tmp_path / "o"),
+                    "--json", str(tmp_path / "t.json")]) == 2
+    assert "no trained model" in capsys.readouterr().out
+    assert not (tmp_path / "t.json").exists()
