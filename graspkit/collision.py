@@ -17,12 +17,11 @@ which is what PyBullet collides):
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Iterable, Sequence
+from typing import Iterable
 
 import numpy as np
 import pybullet as p
 
-from coordar.geometry.transforms import invert, transform_points
 from coordar.validation import check_points, check_transform
 from graspkit.robot import FINGER_JOINTS, MAX_OPENING_M, PandaRobot
 
@@ -76,17 +75,6 @@ def points_in_gripper(points_grip: np.ndarray, opening_m: float, swept_back_m: f
     return inside
 
 
-def gripper_hits_points(T_world_grip: np.ndarray, points_world: np.ndarray, opening_m: float,
-                        swept_back_m: float = 0.0, padding_m: float = 0.0,
-                        max_hits: int = 0) -> bool:
-    """Whether more than ``max_hits`` of the world points (N, 3) fall inside the gripper posed at
-    ``T_world_grip`` (4x4) with the fingers ``opening_m`` apart."""
-    T_grip_world = invert(check_transform(T_world_grip, "T_world_grip"))
-    inside = points_in_gripper(transform_points(T_grip_world, points_world), opening_m,
-                               swept_back_m, padding_m)
-    return int(inside.sum()) > max_hits
-
-
 def gripper_corners(opening_m: float) -> np.ndarray:
     """(8 * boxes, 3) corners of the gripper boxes in the gripper frame (metres)."""
     return np.array([[x, y, z] for lo, hi in gripper_boxes(opening_m) for x in (lo[0], hi[0])
@@ -123,10 +111,6 @@ class PlaneCheck:
     def gripper_clear(self, T_world_grip: np.ndarray, opening_m: float) -> bool:
         """Whether the gripper at ``T_world_grip`` stays above the plane."""
         return gripper_min_height(T_world_grip, opening_m) >= self.height_m + self.clearance_m
-
-    def grippers_clear(self, T_world_grips: np.ndarray, opening_m) -> np.ndarray:
-        """(M,) bool: :meth:`gripper_clear` for (M, 4, 4) poses (one or (M,) openings)."""
-        return gripper_min_heights(T_world_grips, opening_m) >= self.height_m + self.clearance_m
 
 
 class PyBulletCollisionChecker:
@@ -172,7 +156,3 @@ class PyBulletCollisionChecker:
         finally:
             for j, state in enumerate(saved):
                 p.resetJointState(body, j, state[0], state[1], physicsClientId=client)
-
-    def path_free(self, q_path: Sequence[np.ndarray], opening_m: float = MAX_OPENING_M) -> bool:
-        """Whether every configuration of a path is collision-free."""
-        return all(not self.collides(q, opening_m) for q in q_path)

@@ -124,11 +124,6 @@ class PandaRobot:
         states = p.getJointStates(self.body, ARM_JOINTS, physicsClientId=self.client)
         return np.array([s[0] for s in states])
 
-    def arm_qd(self) -> np.ndarray:
-        """Current arm joint velocities (7,) in rad/s."""
-        states = p.getJointStates(self.body, ARM_JOINTS, physicsClientId=self.client)
-        return np.array([s[1] for s in states])
-
     def opening(self) -> float:
         """Current finger opening (metres, sum of both finger joints)."""
         states = p.getJointStates(self.body, FINGER_JOINTS, physicsClientId=self.client)

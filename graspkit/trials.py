@@ -46,7 +46,7 @@ unexpected exception, whose message is kept in the trial record); a trial never 
 from __future__ import annotations
 
 import time
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import dataclass, field, replace
 from typing import Callable, Sequence
 
 import numpy as np
@@ -612,8 +612,3 @@ def run_trials(objects: Sequence, n_trials: int, pose_sources: Sequence[str], se
                 progress(rec)
     rows = [summarize(records, s) for s in pose_sources]
     return rows, records
-
-
-def config_to_json(config: TrialConfig) -> dict:
-    """The trial settings as plain JSON values."""
-    return asdict(config)

@@ -149,12 +149,6 @@ def orbit_pose(target: np.ndarray, distance: float, azimuth: float, elevation: f
     return T
 
 
-def camera_elevation(T_world_cam: np.ndarray, target: np.ndarray) -> float:
-    """Elevation (radians) of the camera centre above the horizontal plane through ``target``."""
-    d = np.asarray(T_world_cam)[:3, 3] - np.asarray(target, dtype=np.float64).reshape(3)
-    return float(np.arcsin(np.clip(d[2] / max(np.linalg.norm(d), 1e-12), -1, 1)))
-
-
 def window_intrinsics(points_cam: np.ndarray, size_px: int, margin: float) -> np.ndarray:
     """Intrinsics of a ``size_px`` square image framing the projection of ``points_cam``.
 

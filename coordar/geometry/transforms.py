@@ -97,12 +97,6 @@ def random_rotation(rng: np.random.Generator) -> np.ndarray:
     return quaternion_xyzw_to_matrix(q)
 
 
-def random_rotation_within(rng: np.random.Generator, max_angle: float) -> np.ndarray:
-    """A rotation about a uniformly random axis by an angle uniform in [0, max_angle] radians."""
-    axis = rng.normal(size=3)
-    return axis_angle_to_matrix(axis, rng.uniform(0.0, max_angle))
-
-
 def quaternion_xyzw_to_matrix(q_xyzw: np.ndarray) -> np.ndarray:
     """Unit quaternion in xyzw order (PyBullet, Pinocchio) to a 3x3 rotation matrix."""
     x, y, z, w = np.asarray(q_xyzw, dtype=np.float64).reshape(4) / np.linalg.norm(q_xyzw)
