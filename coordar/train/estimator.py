@@ -111,12 +111,13 @@ def evaluate_estimator(net: CoordARNet, pairs: PairTensors, indices: torch.Tenso
 
 def build_estimator(cfg: EstimatorTrainConfig, tokenizer_path: str | None, init: str | None,
                     resolution: int) -> CoordARNet:
-    """The network to train: from ``init`` (a shipped checkpoint; fine-tuning; a given
-    ``tokenizer_path`` then replaces its tokenizer, e.g. one fine-tuned on new data; a
-    ``cfg.head`` given and other than the checkpoint's gets a fresh decoder on the trained encoders,
-    a ``cfg.query_geometry`` given and other than the checkpoint's adds or drops the query-geometry
-    encoder), or a
-    fresh preset around the trained tokenizer at ``tokenizer_path``."""
+    """The network to train: from ``init`` (a shipped checkpoint; fine-tuning), or a fresh
+    preset around the trained tokenizer at ``tokenizer_path``.
+
+    From ``init``: a given ``tokenizer_path`` replaces its tokenizer (one fine-tuned on new
+    data, say); a ``cfg.head`` other than the checkpoint's gets a fresh decoder on the trained
+    encoders; a ``cfg.query_geometry`` other than the checkpoint's adds or drops the
+    query-geometry encoder."""
     if init:
         net = CoordARNet.from_checkpoint(init)
         if tokenizer_path:
@@ -129,7 +130,8 @@ def build_estimator(cfg: EstimatorTrainConfig, tokenizer_path: str | None, init:
     if tok.config.resolution != resolution:
         raise CheckpointError(f"{tokenizer_path}: tokenizer resolution {tok.config.resolution} "
                               f"differs from the data's {resolution}")
-    mcfg = PRESETS[cfg.model](tokenizer=tok.config, query_geometry=cfg.query_geometry is not False,
+    mcfg = PRESETS[cfg.model](tokenizer=tok.config,
+                              query_geometry=cfg.query_geometry is not False,
                               head=cfg.head or HEADS[0])
     net = CoordARNet(mcfg)
     net.set_tokenizer(tok)
