@@ -73,30 +73,6 @@ def generation_order(batch: int, num_tokens: int, order: str, device: torch.devi
     raise ValueError(f"order: expected 'random' or 'raster' here, got {order!r}")
 
 
-def code_soft_targets(codebook: torch.Tensor, scale: float) -> torch.Tensor:
-    """Target distributions from the codebook's geometry, one row per true code.
-
-    Codes that lie close together decode to nearly the same ROC patch, so telling them apart
-    is both hard and worth little. Row ``y`` gives code ``k`` the weight
-    ``exp(-|c_k - c_y|^2 / (scale * m))``, normalised, where ``m`` is the codebook's median
-    squared distance from a code to its nearest other code: at ``scale = 1`` a neighbour at
-    that median distance weighs ``1/e`` of the true code; isolated codes keep a near one-hot.
-
-    Args:
-        codebook: (K, D) code vectors. scale: > 0.
-
-    Returns:
-        (K, K) float32, rows summing to 1.
-    """
-    if not scale > 0:
-        raise ValueError(f"scale: must be > 0, got {scale}")
-    c = codebook.detach().float()
-    d2 = torch.cdist(c, c).square()  # (K, K)
-    off = d2 + torch.diag(torch.full((len(c),), float("inf"), device=c.device))
-    m = off.min(1).values.median().clamp(min=1e-12)
-    return torch.softmax(-d2 / (scale * m), dim=1)
-
-
 class MaskedARDecoder(nn.Module):
     """Transformer over ``num_tokens`` token positions; logits over ``codebook_size`` codes."""
 
@@ -154,22 +130,16 @@ class MaskedARDecoder(nn.Module):
         return self.head(self.ln(x))  # (B, T, K)
 
     @staticmethod
-    def loss(logits: torch.Tensor, target: torch.Tensor, masked: torch.Tensor,
-             soft_targets: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+    def loss(logits: torch.Tensor, target: torch.Tensor, masked: torch.Tensor
+             ) -> tuple[torch.Tensor, torch.Tensor]:
         """Cross-entropy on the masked positions; returns (loss, token accuracy).
 
         Args:
             logits: (B, T, K). target: (B, T) int64 true ids. masked: (B, T) bool.
-            soft_targets: optional (K, K) rows of target distributions
-                (:func:`code_soft_targets`): the true id ``y`` is scored against row ``y``
-                instead of a one-hot. The accuracy is always against the true id.
         """
         lg = logits[masked].float()  # (M, K)
         tg = target[masked]  # (M,)
-        if soft_targets is None:
-            loss = F.cross_entropy(lg, tg)
-        else:
-            loss = -(soft_targets[tg] * F.log_softmax(lg, -1)).sum(-1).mean()
+        loss = F.cross_entropy(lg, tg)
         acc = (lg.argmax(-1) == tg).float().mean()
         return loss, acc
 

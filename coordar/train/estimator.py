@@ -24,7 +24,7 @@ import torch.nn.functional as F
 
 from coordar.errors import CheckpointError
 from coordar.nn.inputs import xyz_map
-from coordar.nn.mar import MaskedARDecoder, code_soft_targets
+from coordar.nn.mar import MaskedARDecoder
 from coordar.nn.model import HEADS, MODEL_KIND, PRESETS, CoordARConfig, CoordARNet
 from coordar.nn.tokenizer import load_tokenizer
 from coordar.train.augment import prepare_batch
@@ -196,8 +196,6 @@ def train_estimator(arrays: dict, run_dir: str | Path, tokenizer_path: str | Non
                                          device)  # (B, T)
         return inputs, target, ids, masked
 
-    soft_targets = (code_soft_targets(net.tokenizer.codebook.to(device), cfg.code_smoothing)
-                    if head != "regression" and cfg.code_smoothing > 0 else None)  # (K, K)
     batches: list[Prefetcher] = []  # started at the first step, after a resume set the generator
 
     def step_fn(module: nn.Module, step: int):
@@ -209,7 +207,7 @@ def train_estimator(arrays: dict, run_dir: str | Path, tokenizer_path: str | Non
             out = module(*args)
             return regression_loss(out, target), {}
         logits = module(*args, ids, masked)  # (B, T, K)
-        loss, acc = MaskedARDecoder.loss(logits, ids, masked, soft_targets)
+        loss, acc = MaskedARDecoder.loss(logits, ids, masked)
         return loss, {"token_acc": acc.item(), "mask_ratio": masked.float().mean().item()}
 
     run_config = {"train": config_to_dict(cfg), "model": net.config.to_dict(),

@@ -105,9 +105,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                           "head: its encoders and fusion, a fresh decoder")
     est.add_argument("--mask-ratio-min", type=float, default=d.mask_ratio_min,
                      help=f"lowest per-batch mask ratio (default {d.mask_ratio_min})")
-    est.add_argument("--code-smoothing", type=float, default=d.code_smoothing,
-                     help="soft token targets from the codebook's geometry at this scale "
-                          "(0, the default: one-hot targets)")
     est.add_argument("--rot-max-deg", type=float, default=d.rot_max_deg,
                      help="train on the pairs whose reference-to-query rotation is at most this "
                           f"many degrees (default {d.rot_max_deg:g}: all); widen it gradually")
@@ -135,7 +132,7 @@ def run(args: argparse.Namespace) -> int:
         cfg = replace(base, loop=_loop_from(args, base.loop), augment=augment, model=args.model,
                       query_geometry=args.query_geometry, head=args.head,
                       mask_ratio_min=args.mask_ratio_min, rgb_pretrained=args.rgb_pretrained,
-                      rot_max_deg=args.rot_max_deg, code_smoothing=args.code_smoothing)
+                      rot_max_deg=args.rot_max_deg)
         metrics = train_estimator(arrays, args.out, args.tokenizer or None, cfg, resume=args.resume,
                                   init=args.init or None, val_count=args.val_count)
     if int(os.environ.get("RANK", "0")) == 0:

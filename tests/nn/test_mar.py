@@ -3,8 +3,7 @@
 import pytest
 import torch
 
-from coordar.nn.mar import (MaskedARDecoder, code_soft_targets, generation_order, masked_fraction,
-                            reveal_counts)
+from coordar.nn.mar import MaskedARDecoder, generation_order, masked_fraction, reveal_counts
 
 T, K, C = 64, 16, 32
 
@@ -120,32 +119,6 @@ def test_loss_on_masked_positions_only():
     logits[0, 4:, 3] = 100.0  # wrong but unmasked: ignored
     loss, acc = MaskedARDecoder.loss(logits, target, masked)
     assert loss.item() == pytest.approx(torch.log(torch.tensor(float(K))).item(), rel=1e-5)
-
-
-def test_code_soft_targets_follow_the_codebook_geometry():
-    # two codes 0.1 apart, a third far away: nearest-neighbour squared distances 0.01, 0.01, 99.2
-    cb = torch.tensor([[0.0, 0.0], [0.1, 0.0], [10.0, 0.0]])
-    q = code_soft_targets(cb, scale=1.0)
-    assert torch.allclose(q.sum(1), torch.ones(3))
-    # the median nearest-neighbour squared distance is 0.01: the neighbour weighs 1/e of the code
-    assert q[0, 1] / q[0, 0] == pytest.approx(float(torch.exp(torch.tensor(-1.0))), rel=1e-4)
-    assert q[2, 2] == pytest.approx(1.0, abs=1e-6)  # an isolated code keeps a one-hot
-    assert q[0, 1] / q[0, 0] < code_soft_targets(cb, scale=2.0)[0, 1] / q[0, 0]  # softer
-    with pytest.raises(ValueError, match="scale"):
-        code_soft_targets(cb, scale=0.0)
-
-
-def test_loss_with_soft_targets():
-    logits = torch.randn(2, T, K, generator=torch.Generator().manual_seed(0))
-    target = torch.randint(0, K, (2, T), generator=torch.Generator().manual_seed(1))
-    masked = torch.rand(2, T, generator=torch.Generator().manual_seed(2)) < 0.5
-    hard, acc = MaskedARDecoder.loss(logits, target, masked)
-    same, acc2 = MaskedARDecoder.loss(logits, target, masked, torch.eye(K))  # one-hot rows
-    assert same.item() == pytest.approx(hard.item(), rel=1e-6) and acc2 == acc
-    # uniform rows: the mean negative log-probability over all codes, whatever the target
-    uni, _ = MaskedARDecoder.loss(logits, target, masked, torch.full((K, K), 1.0 / K))
-    want = -torch.log_softmax(logits[masked], -1).mean()
-    assert uni.item() == pytest.approx(want.item(), rel=1e-5)
 
 
 def test_generation_order():

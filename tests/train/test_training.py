@@ -148,16 +148,15 @@ def test_cli_tokenizer_then_estimator_then_init_and_regression(tmp_path):
     log = [json.loads(l) for l in (tmp_path / "e" / "log.jsonl").read_text().splitlines()]
     assert any("val_add_proxy" in h for h in log)
     # the ablation arms: from scratch around the tokenizer inside an estimator checkpoint, every
-    # token masked, soft targets; then the RGB-only query warm-started from a geometry model
+    # token masked; then the RGB-only query warm-started from a geometry model
     assert cli_main(["train", "estimator", "--data", str(data), "--tokenizer",
                      str(tmp_path / "e" / "model"), "--mask-ratio-min", "1",
-                     "--code-smoothing", "1", "--out", str(tmp_path / "k"), *common]) == 0
+                     "--out", str(tmp_path / "k"), *common]) == 0
     k = CoordARNet.from_checkpoint(tmp_path / "k" / "model")
     assert k.config.query_geometry  # on by default from scratch
     assert torch.equal(k.tokenizer.codebook, src.tokenizer.codebook)
     hist = [json.loads(l) for l in (tmp_path / "k" / "log.jsonl").read_text().splitlines()]
     assert all(h["mask_ratio"] == 1.0 for h in hist if "mask_ratio" in h)
-    assert json.loads((tmp_path / "k" / "config.json").read_text())["train"]["code_smoothing"] == 1
     assert cli_main(["train", "estimator", "--data", str(data), "--init",
                      str(tmp_path / "k" / "model"), "--no-query-geometry", "--out",
                      str(tmp_path / "k2"), *common, "--lr", "0"]) == 0
