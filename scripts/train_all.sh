@@ -30,6 +30,7 @@
 #            design), parallel (every token masked in training: one-shot prediction),
 #            regression (w/o tokenization), rgb-only (the paper's RGB-only query).
 #            ABL_ARMS picks some (two processes at one thread each train two at once);
+#            ABL_RUN_MIN caps one run (resumed later, the cosine spanning ABL_MIN);
 #            benchmarks/bench_ablation.py benches them side by side.
 # To fine-tune the shipped model when the scratch state is gone (fresh machine), run a stage
 # alone from it: INIT=coordar/checkpoints/coordar_small STAGES=2 bash scripts/train_all.sh
@@ -54,6 +55,12 @@ DATA2=${DATA2:-data/train180}
 RUNS=${RUNS:-runs}
 C=.venv/bin/coordar
 resume_flag() { [ -f "$1/state.json" ] && echo --resume || true; }
+minutes_left() {  # run-folder planned-minutes: what the plan leaves after the run's past runs
+  .venv/bin/python -c 'import json, sys, pathlib
+f = pathlib.Path(sys.argv[1]) / "state.json"
+done = json.loads(f.read_text())["meta"]["elapsed_s"] / 60 if f.exists() else 0.0
+print(f"{max(0.0, float(sys.argv[2]) - done):.2f}")' "$1" "$2"
+}
 generate() {  # out seed extra-flags... (OBJECTS=... picks another source)
   local out=$1 seed=$2; shift 2
   local objects=${OBJECTS:-train}
@@ -133,10 +140,17 @@ if [[ " $STAGES " == *" ablation "* ]]; then
       rgb-only) flags="--head tokens --no-query-geometry" ;;
       *) echo "unknown ablation arm: $arm" >&2; exit 2 ;;
     esac
-    $C train estimator --data "$DATA2" "$DATAP" "$DATA3" --tokenizer "${ABL_TOKENIZER:-coordar/checkpoints/coordar_small}" \
-       $flags --out "$RUNS/ablation/$arm" --minutes "${ABL_MIN:-100}" --rot-max-deg "$ROT_MAX" \
-       --threads "${THREADS:-1}" --checkpoint-minutes 10 $(resume_flag "$RUNS/ablation/$arm")
-    echo "trained: $RUNS/ablation/$arm/model"
+    # one cosine over ABL_MIN minutes however many runs it takes (ABL_RUN_MIN each)
+    left=$(minutes_left "$RUNS/ablation/$arm" "${ABL_MIN:-100}")
+    run_min=$(.venv/bin/python -c "print(min($left, ${ABL_RUN_MIN:-${ABL_MIN:-100}}))")
+    if [ "$(.venv/bin/python -c "print($run_min > 0.5)")" = True ]; then
+      $C train estimator --data "$DATA2" "$DATAP" "$DATA3" \
+         --tokenizer "${ABL_TOKENIZER:-coordar/checkpoints/coordar_small}" $flags \
+         --out "$RUNS/ablation/$arm" --minutes "$run_min" --plan-minutes "${ABL_MIN:-100}" \
+         --rot-max-deg "$ROT_MAX" --threads "${THREADS:-1}" --checkpoint-minutes 10 \
+         $(resume_flag "$RUNS/ablation/$arm")
+    fi
+    echo "trained: $RUNS/ablation/$arm/model ($(minutes_left "$RUNS/ablation/$arm" "${ABL_MIN:-100}") of ${ABL_MIN:-100} minutes left)"
   done
 fi
 echo "copy the last trained model to coordar/checkpoints/coordar_small.* once the benchmark says it is better"
