@@ -55,11 +55,13 @@ DATA2=${DATA2:-data/train180}
 RUNS=${RUNS:-runs}
 C=.venv/bin/coordar
 resume_flag() { [ -f "$1/state.json" ] && echo --resume || true; }
-minutes_left() {  # run-folder planned-minutes: what the plan leaves after the run's past runs
+minutes_left() {  # run-folder planned-minutes [cap]: what the plan leaves after the run's past
+  # runs, at most cap; 0 once under half a minute is left
   .venv/bin/python -c 'import json, sys, pathlib
 f = pathlib.Path(sys.argv[1]) / "state.json"
 done = json.loads(f.read_text())["meta"]["elapsed_s"] / 60 if f.exists() else 0.0
-print(f"{max(0.0, float(sys.argv[2]) - done):.2f}")' "$1" "$2"
+left = min(float(sys.argv[2]) - done, float(sys.argv[3]))
+print(f"{left:.2f}" if left > 0.5 else "0")' "$1" "$2" "${3:-$2}"
 }
 generate() {  # out seed extra-flags... (OBJECTS=... picks another source)
   local out=$1 seed=$2; shift 2
@@ -73,6 +75,11 @@ generate() {  # out seed extra-flags... (OBJECTS=... picks another source)
 generate_both() {  # the 0-90 degree set and the 0-180 degree set with depth noise
   generate "$DATA" 1
   generate "$DATA2" 2 --rot-max 180 --noise on
+}
+generate_campaign() {  # the campaign's three noisy sources (the ablation arms train on them too)
+  generate "$DATA2" 2 --rot-max 180 --noise on
+  OBJECTS=procedural:train generate "$DATAP" 4 --rot-max 180 --noise on
+  generate "$DATA3" 6 --rot-max 90 --noise on
 }
 INIT_GIVEN=${INIT:-}
 
@@ -118,9 +125,7 @@ if [[ " $STAGES " == *" 4 "* ]]; then
 fi
 if [[ " $STAGES " == *" campaign "* ]]; then
   INIT=${INIT:-coordar/checkpoints/coordar_small}
-  generate "$DATA2" 2 --rot-max 180 --noise on
-  OBJECTS=procedural:train generate "$DATAP" 4 --rot-max 180 --noise on
-  generate "$DATA3" 6 --rot-max 90 --noise on
+  generate_campaign
   $C train estimator --data "$DATA2" "$DATAP" "$DATA3" --init "$INIT" --out "$RUNS/campaign" \
      --minutes "$CAMPAIGN_MIN" --plan-minutes "$PLAN_MIN" --lr "$CAMPAIGN_LR" --warmup-steps 200 \
      --rot-max-deg "$ROT_MAX" --threads "${THREADS:-1}" \
@@ -129,9 +134,7 @@ if [[ " $STAGES " == *" campaign "* ]]; then
   echo "trained: $RUNS/campaign/model (learning curve: python scripts/learning_curve.py $RUNS/campaign)"
 fi
 if [[ " $STAGES " == *" ablation "* ]]; then
-  generate "$DATA2" 2 --rot-max 180 --noise on
-  OBJECTS=procedural:train generate "$DATAP" 4 --rot-max 180 --noise on
-  generate "$DATA3" 6 --rot-max 90 --noise on
+  generate_campaign
   for arm in ${ABL_ARMS:-tokens parallel regression rgb-only}; do
     case $arm in
       tokens) flags="--head tokens" ;;
@@ -141,9 +144,8 @@ if [[ " $STAGES " == *" ablation "* ]]; then
       *) echo "unknown ablation arm: $arm" >&2; exit 2 ;;
     esac
     # one cosine over ABL_MIN minutes however many runs it takes (ABL_RUN_MIN each)
-    left=$(minutes_left "$RUNS/ablation/$arm" "${ABL_MIN:-100}")
-    run_min=$(.venv/bin/python -c "print(min($left, ${ABL_RUN_MIN:-${ABL_MIN:-100}}))")
-    if [ "$(.venv/bin/python -c "print($run_min > 0.5)")" = True ]; then
+    run_min=$(minutes_left "$RUNS/ablation/$arm" "${ABL_MIN:-100}" "${ABL_RUN_MIN:-${ABL_MIN:-100}}")
+    if [ "$run_min" != 0 ]; then
       $C train estimator --data "$DATA2" "$DATAP" "$DATA3" \
          --tokenizer "${ABL_TOKENIZER:-coordar/checkpoints/coordar_small}" $flags \
          --out "$RUNS/ablation/$arm" --minutes "$run_min" --plan-minutes "${ABL_MIN:-100}" \
