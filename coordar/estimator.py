@@ -29,7 +29,7 @@ from coordar.pose.icp import (
 from coordar.pose.ransac import RansacConfig
 from coordar.pose.roc_solver import RocSolution, solve_pose_from_roc
 from coordar.views.crops import CroppedView, zoom_in
-from coordar.selection import check_selector, select
+from coordar.selection import check_selector, scorer
 from coordar.selection.config import SelectionConfig
 from coordar.selection.consistency import fused_scores
 from coordar.selection.margin import selection_margin
@@ -364,10 +364,11 @@ class PoseEstimator:
         if not hypotheses:
             raise EstimationError(f"no reference gave a pose hypothesis: {skipped}")
         flip = c.symmetry_flips and selector in FLIP_SELECTORS
+        score = scorer(query, posed, selector, surface, c.selection, diameter)
         scored = 0  # hypotheses[:scored] have their selection score
         if flip and c.flip_top and len(hypotheses) > 1:
             # staged: score the network's hypotheses, turn only the best few
-            select(hypotheses, query, posed, selector, surface, c.selection, diameter)
+            score(hypotheses)
             scored = len(hypotheses)
             ranked = sorted(hypotheses, key=lambda h: -h.score)
             hypotheses += self._flips(ranked, fit, c.flip_top)
@@ -380,8 +381,7 @@ class PoseEstimator:
             hypotheses[0].score = hypotheses[0].token_confidence * hypotheses[0].inlier_ratio
         else:
             if scored < len(hypotheses):
-                select(hypotheses[scored:], query, posed, selector, surface, c.selection,
-                       diameter)
+                score(hypotheses[scored:])
             best = int(np.argmax([h.score for h in hypotheses]))
         timing["select"] = (time.perf_counter() - t2) * 1e3
         timing["total"] = (time.perf_counter() - t0) * 1e3

@@ -47,7 +47,10 @@ def check_depth(depth: np.ndarray, name: str = "depth", require_valid: bool = Tr
     if require_valid and not valid.any():
         raise InputError(f"{name}: has no valid (non-zero) pixel")
     if valid.any():
-        median = float(np.median(depth[valid]))
+        # every k-th valid depth: a median of thousands tells metres from millimetres as well
+        # as one of the whole image, at a fraction of the cost of checking every view
+        values = depth[valid]
+        median = float(np.median(values[::max(1, len(values) // 4096)]))
         if median > MILLIMETRE_DEPTH_MEDIAN_M:
             raise InputError(
                 f"{name}: valid median depth is {median:.1f}; depth must be in metres, and this "

@@ -57,9 +57,13 @@ def backproject(
         pixels: (N, 2) int64 ``(u, v)`` pixel coordinates of those points (row-major order).
     """
     depth, valid = _valid_pixels(depth, mask)
+    K = check_intrinsics(K)
     v, u = np.nonzero(valid)
-    xyz = depth_to_xyz_map(depth, K)
-    return xyz[v, u], np.stack([u, v], axis=1).astype(np.int64)
+    # only the valid pixels: the same arithmetic as depth_to_xyz_map, at a fraction of the cost
+    z = depth[v, u].astype(np.float64)
+    x = (u - K[0, 2]) * z / K[0, 0]
+    y = (v - K[1, 2]) * z / K[1, 1]
+    return np.stack([x, y, z], axis=1), np.stack([u, v], axis=1).astype(np.int64)
 
 
 def project(points: np.ndarray, K: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

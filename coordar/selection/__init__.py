@@ -24,14 +24,16 @@ static object). Choosing with the ground truth (the oracle) is the benchmark's:
 
 from __future__ import annotations
 
+import functools
 import math
+from collections.abc import Callable
 
 import numpy as np
 
 from coordar.errors import InputError
 from coordar.selection.config import SelectionConfig
 from coordar.selection.consistency import fused_scores
-from coordar.selection.fused_color import fused_color_scores
+from coordar.selection.fused_color import FusedColorScorer
 from coordar.selection.miou import miou_scores
 from coordar.types import Hypothesis, RGBDView
 
@@ -54,13 +56,16 @@ def confidence_scores(hypotheses: list[Hypothesis]) -> np.ndarray:
                      * h.inlier_ratio for h in hypotheses])
 
 
-def select(hypotheses: list[Hypothesis], query: RGBDView, references: list[RGBDView],
-           selector: str = "miou", surface: tuple[np.ndarray, np.ndarray] | None = None,
-           config: SelectionConfig = SelectionConfig(), diameter: float | None = None) -> int:
-    """Score every hypothesis in place (``Hypothesis.score``) and return the index of the best.
+def scorer(query: RGBDView, references: list[RGBDView], selector: str = "miou",
+           surface: tuple[np.ndarray, np.ndarray] | None = None,
+           config: SelectionConfig = SelectionConfig(), diameter: float | None = None
+           ) -> Callable[[list[Hypothesis]], int]:
+    """What :func:`select` does, as a function of the hypotheses alone: the work that depends on
+    the views only is done once, here, so a staged search scores several batches for the price
+    of one set-up. Calling it scores a batch in place (``Hypothesis.score``) and returns the
+    index of its best.
 
     Args:
-        hypotheses: one per usable reference (and virtual view, and flip).
         query: the query view (full frame, its mask and depth).
         references: all reference views (posed).
         selector: one of :data:`SELECTORS`.
@@ -71,24 +76,51 @@ def select(hypotheses: list[Hypothesis], query: RGBDView, references: list[RGBDV
             and ``fused+color``).
 
     Raises:
+        InputError: an unknown selector; calling it with no hypotheses.
+    """
+    check_selector(selector)
+    # built on the first batch: a caller left with one hypothesis scores none
+    fused_color = functools.cache(
+        lambda: FusedColorScorer(query, references, surface, config, diameter))
+
+    def scores(hypotheses: list[Hypothesis]) -> np.ndarray:
+        if selector == "fused+color":
+            return fused_color()(hypotheses)
+        if selector == "fused":
+            return fused_scores(hypotheses, query, references,
+                                None if surface is None else surface[0], config, diameter)
+        if selector == "confidence":
+            return confidence_scores(hypotheses)
+        miou = miou_scores(hypotheses, query, references, config)
+        if selector == "miou":
+            return miou
+        floor = config.miou_confidence_floor  # miou+confidence
+        return miou * (floor + (1.0 - floor) * confidence_scores(hypotheses))
+
+    def score(hypotheses: list[Hypothesis]) -> int:
+        if not hypotheses:
+            raise InputError("hypotheses: empty")
+        values = scores(hypotheses)
+        for h, s in zip(hypotheses, values):
+            h.score = float(s)
+        return int(np.argmax(values))
+
+    return score
+
+
+def select(hypotheses: list[Hypothesis], query: RGBDView, references: list[RGBDView],
+           selector: str = "miou", surface: tuple[np.ndarray, np.ndarray] | None = None,
+           config: SelectionConfig = SelectionConfig(), diameter: float | None = None) -> int:
+    """Score every hypothesis in place (``Hypothesis.score``) and return the index of the best.
+
+    Args:
+        hypotheses: one per usable reference (and virtual view, and flip).
+        query, references, selector, surface, config, diameter: as in :func:`scorer`.
+
+    Raises:
         InputError: an unknown selector or no hypotheses.
     """
     check_selector(selector)
     if not hypotheses:
         raise InputError("hypotheses: empty")
-    if selector == "miou":
-        scores = miou_scores(hypotheses, query, references, config)
-    elif selector == "fused":
-        scores = fused_scores(hypotheses, query, references,
-                              None if surface is None else surface[0], config, diameter)
-    elif selector == "fused+color":
-        scores = fused_color_scores(hypotheses, query, references, surface, config, diameter)
-    elif selector == "confidence":
-        scores = confidence_scores(hypotheses)
-    else:
-        floor = config.miou_confidence_floor
-        scores = miou_scores(hypotheses, query, references, config) * (
-            floor + (1.0 - floor) * confidence_scores(hypotheses))
-    for h, s in zip(hypotheses, scores):
-        h.score = float(s)
-    return int(np.argmax(scores))
+    return scorer(query, references, selector, surface, config, diameter)(hypotheses)

@@ -59,9 +59,81 @@ def surface_fit(surface_tree: cKDTree, T_cam_obj: np.ndarray, query_points_cam: 
     """
     if len(query_points_cam) == 0:
         return 0.0
+    # bounded at the tolerance (farther points read inf, the search stops early) and one
+    # worker: a few thousand points a call, where starting threads costs more than it saves
     distance, _ = surface_tree.query(transform_points(invert(T_cam_obj), query_points_cam),
-                                     workers=-1)
+                                     distance_upper_bound=tol_m)
     return float(np.mean(distance < tol_m))
+
+
+class FusedColorScorer:
+    """The ``fused+color`` score of any pose against one query and its references, with the
+    work that depends on the views alone done once: the query's shading-free colours, every
+    view's nearest-depth map, the query's points and a KD-tree of the fused surface. A staged
+    search scores its hypotheses in several batches with one scorer.
+
+    Args:
+        query: the query view. references: the posed views.
+        surface: the :func:`~coordar.selection.surface.fused_reference_surface` of
+            ``references`` when the caller has it (its colours with the shading divided out,
+            as the query's are here).
+        config: the tolerances (``free_space_tol_d``, ``surface_tol_d``, ``fit_tol_d`` or
+            ``fit_tol_single_d``, the windows, counts and the query's ``query_points``).
+        diameter: the query's estimated diameter (metres) when the caller has it.
+    """
+
+    def __init__(self, query: RGBDView, references: list[RGBDView],
+                 surface: tuple[np.ndarray, np.ndarray] | None = None,
+                 config: SelectionConfig = SelectionConfig(), diameter: float | None = None):
+        self.query, self.references, self.config = query, references, config
+        self.cloud, self.colors = (fused_reference_surface(references, config=config)
+                                   if surface is None else surface)
+        self.query_colors = shading_free_rgb(query, config)
+        if diameter is None:
+            diameter = estimate_diameter(query.depth, query.mask, query.K)
+        self.free_tol = config.free_space_tol_d * diameter
+        self.surface_tol = config.surface_tol_d * diameter
+        self.fit_tol = (config.fit_tol_d if len(references) >= 2
+                        else config.fit_tol_single_d) * diameter
+        self.weight = texture_weight(self.colors, config.chroma_floor)
+        self.query_near = nearest_depth(query, config.query_window_px)
+        self.reference_near = [nearest_depth(r, config.reference_window_px) for r in references]
+        self.points = query_points(query, config.query_points)
+        self.tree = cKDTree(self.cloud)
+
+    def terms(self, hypotheses: list[Hypothesis]) -> dict[str, np.ndarray]:
+        """``{name: (H,) array in [0, 1]}`` for each of :data:`FUSED_COLOR_TERMS`, the colour
+        term already raised to the references' texture weight; their product is the score."""
+        query, config = self.query, self.config
+        terms = {name: np.zeros(len(hypotheses)) for name in FUSED_COLOR_TERMS}
+        for i, h in enumerate(hypotheses):
+            cloud_cam = transform_points(h.T_cam_obj, self.cloud)
+            u, v, z, inside = pixels_of(cloud_cam, query.K, query.shape)
+            terms["free_query"][i] = 1.0 - (  # one projection serves this test and the colours
+                np.count_nonzero(seen_through_pixels(u, v, z, inside, self.query_near,
+                                                     self.free_tol))
+                / max(np.count_nonzero(inside), 1))
+            observed = np.where(inside, query.depth[v, u], 0.0)
+            on_surface = (inside & query.mask[v, u] & (observed > 0)
+                          & (np.abs(z - observed) < self.surface_tol))
+            terms["color"][i] = color_agreement(
+                self.colors[on_surface], self.query_colors[v[on_surface], u[on_surface]],
+                config.min_color_pairs) ** self.weight
+            points_obj = transform_points(invert(h.T_cam_obj), self.points)
+            carved = np.zeros(len(points_obj), bool)
+            for r, near in zip(self.references, self.reference_near):
+                carved |= seen_through(transform_points(r.T_cam_obj, points_obj), r.K, near,
+                                       self.free_tol)
+            terms["free_references"][i] = 1.0 - carved.mean() if len(carved) else 0.0
+            terms["support"][i] = min(1.0, np.count_nonzero(on_surface)
+                                      / config.min_support_points)
+            terms["fit"][i] = surface_fit(self.tree, h.T_cam_obj, self.points, self.fit_tol)
+        return terms
+
+    def __call__(self, hypotheses: list[Hypothesis]) -> np.ndarray:
+        """(H,) the score of each hypothesis: the product of its :meth:`terms`."""
+        terms = self.terms(hypotheses)
+        return np.prod([terms[name] for name in FUSED_COLOR_TERMS], axis=0)
 
 
 def fused_color_terms(hypotheses: list[Hypothesis], query: RGBDView,
@@ -69,64 +141,5 @@ def fused_color_terms(hypotheses: list[Hypothesis], query: RGBDView,
                       surface: tuple[np.ndarray, np.ndarray] | None = None,
                       config: SelectionConfig = SelectionConfig(),
                       diameter: float | None = None) -> dict[str, np.ndarray]:
-    """The factors of the ``fused+color`` score of each hypothesis (the module docstring).
-
-    Args:
-        hypotheses: the poses to score. query: the query view. references: the posed views.
-        surface: the :func:`~coordar.selection.surface.fused_reference_surface` of
-            ``references`` when the caller has it (its colours with the shading divided out,
-            as the query's are here).
-        config: the tolerances (``free_space_tol_d``, ``surface_tol_d``, ``fit_tol_d`` or
-            ``fit_tol_single_d``, the windows, counts and the query's ``query_points``).
-        diameter: the query's estimated diameter (metres) when the caller has it.
-
-    Returns:
-        ``{name: (H,) array in [0, 1]}`` for each of :data:`FUSED_COLOR_TERMS`, the colour term
-        already raised to the references' texture weight; their product is the score.
-    """
-    cloud, colors = (fused_reference_surface(references, config=config) if surface is None
-                     else surface)
-    query_colors = shading_free_rgb(query, config)
-    if diameter is None:
-        diameter = estimate_diameter(query.depth, query.mask, query.K)
-    free_tol = config.free_space_tol_d * diameter
-    surface_tol = config.surface_tol_d * diameter
-    weight = texture_weight(colors, config.chroma_floor)
-    query_near = nearest_depth(query, config.query_window_px)
-    reference_near = [nearest_depth(r, config.reference_window_px) for r in references]
-    points = query_points(query, config.query_points)
-    tree = cKDTree(cloud)
-    fit_tol = (config.fit_tol_d if len(references) >= 2 else config.fit_tol_single_d) * diameter
-    terms = {name: np.zeros(len(hypotheses)) for name in FUSED_COLOR_TERMS}
-    for i, h in enumerate(hypotheses):
-        cloud_cam = transform_points(h.T_cam_obj, cloud)
-        u, v, z, inside = pixels_of(cloud_cam, query.K, query.shape)
-        terms["free_query"][i] = 1.0 - (  # one projection serves this test and the colours
-            np.count_nonzero(seen_through_pixels(u, v, z, inside, query_near, free_tol))
-            / max(np.count_nonzero(inside), 1))
-        observed = np.where(inside, query.depth[v, u], 0.0)
-        on_surface = (inside & query.mask[v, u] & (observed > 0)
-                      & (np.abs(z - observed) < surface_tol))
-        terms["color"][i] = color_agreement(
-            colors[on_surface], query_colors[v[on_surface], u[on_surface]],
-            config.min_color_pairs) ** weight
-        points_obj = transform_points(invert(h.T_cam_obj), points)
-        carved = np.zeros(len(points_obj), bool)
-        for r, near in zip(references, reference_near):
-            carved |= seen_through(transform_points(r.T_cam_obj, points_obj), r.K, near,
-                                   free_tol)
-        terms["free_references"][i] = 1.0 - carved.mean() if len(carved) else 0.0
-        terms["support"][i] = min(1.0, np.count_nonzero(on_surface) / config.min_support_points)
-        terms["fit"][i] = surface_fit(tree, h.T_cam_obj, points, fit_tol)
-    return terms
-
-
-def fused_color_scores(hypotheses: list[Hypothesis], query: RGBDView,
-                       references: list[RGBDView],
-                       surface: tuple[np.ndarray, np.ndarray] | None = None,
-                       config: SelectionConfig = SelectionConfig(),
-                       diameter: float | None = None) -> np.ndarray:
-    """(H,) the ``fused+color`` score of each hypothesis: the product of its
-    :func:`fused_color_terms` (same arguments)."""
-    terms = fused_color_terms(hypotheses, query, references, surface, config, diameter)
-    return np.prod([terms[name] for name in FUSED_COLOR_TERMS], axis=0)
+    """:meth:`FusedColorScorer.terms` of ``hypotheses`` (the other arguments the scorer's)."""
+    return FusedColorScorer(query, references, surface, config, diameter).terms(hypotheses)

@@ -14,7 +14,7 @@ from coordar.errors import InputError
 from coordar.geometry.camera import backproject
 from coordar.geometry.transforms import invert, transform_points
 from coordar.selection.config import SelectionConfig
-from coordar.selection.shading import shading_free_rgb
+from coordar.selection.shading import lambertian_shading
 from coordar.types import RGBDView
 
 
@@ -39,11 +39,12 @@ def reference_surface(reference: RGBDView, max_points: int | None, seed: int = 0
     if reference.T_cam_obj is None:
         raise InputError("reference.T_cam_obj: a reference view needs its known object pose")
     points, pixels = backproject(reference.depth, reference.K, reference.mask)
-    if shading_free:
-        colors = shading_free_rgb(reference, config)[pixels[:, 1], pixels[:, 0]].astype(
-            np.float32)
+    u, v = pixels[:, 0], pixels[:, 1]
+    if shading_free:  # shading_free_rgb at these pixels, without the whole image
+        colors = ((reference.rgb[v, u] / 255.0)
+                  / lambertian_shading(reference, config)[v, u][:, None]).astype(np.float32)
     else:
-        colors = reference.rgb[pixels[:, 1], pixels[:, 0]].astype(np.float32) / 255.0
+        colors = reference.rgb[v, u].astype(np.float32) / 255.0
     if max_points is not None and len(points) > max_points:
         keep = np.random.default_rng(seed).choice(len(points), max_points, False)
         points, colors = points[keep], colors[keep]

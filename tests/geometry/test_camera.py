@@ -18,6 +18,10 @@ def test_backproject_project_round_trip_exact():
     uv, z = project(points, K)
     np.testing.assert_allclose(uv, pixels, atol=1e-9)
     np.testing.assert_allclose(z, depth[pixels[:, 1], pixels[:, 0]], atol=1e-6)
+    # the valid pixels' points of the whole-image map, exactly, in row-major order
+    valid = mask & (depth > 0)
+    np.testing.assert_array_equal(points, depth_to_xyz_map(depth, K)[valid])
+    np.testing.assert_array_equal(pixels[:, ::-1], np.argwhere(valid))
 
 
 def test_project_backproject_round_trip_from_points():

@@ -6,7 +6,7 @@ from coordar.geometry.transforms import axis_angle_to_matrix, make_transform
 from scipy.spatial import cKDTree
 
 from coordar.geometry.transforms import transform_points
-from coordar.selection import SELECTORS, select
+from coordar.selection import SELECTORS, scorer, select
 from coordar.selection.color import color_agreement, texture_weight
 from coordar.selection.free_space import nearest_depth, seen_through
 from coordar.selection.fused_color import FUSED_COLOR_TERMS, fused_color_terms, surface_fit
@@ -53,6 +53,22 @@ def test_unknown_selectors_are_refused_and_the_oracle_is_not_a_runtime_selector(
     assert "oracle" not in SELECTORS
     with pytest.raises(InputError, match="coordar.bench.oracles"):
         select(hyps, query, refs, "oracle")
+
+
+@pytest.mark.parametrize("selector", SELECTORS)
+def test_a_scorer_scores_batches_as_select_scores_them_together(scene, selector):
+    _, refs, query, T_gt = scene
+    turned = [T_gt @ make_transform(axis_angle_to_matrix([0, 0, 1], np.deg2rad(a)), [0, 0, 0])
+              for a in (0, 20, 90, 180)]
+    together = [Hypothesis(T, i, 0.2 + 0.2 * i, 0.9 - 0.1 * i) for i, T in enumerate(turned)]
+    staged = [Hypothesis(T, i, 0.2 + 0.2 * i, 0.9 - 0.1 * i) for i, T in enumerate(turned)]
+    assert select(together, query, refs, selector) == int(np.argmax([h.score for h in together]))
+    score = scorer(query, refs, selector)
+    assert score(staged[:1]) == 0 and score(staged[1:]) == int(
+        np.argmax([h.score for h in together[1:]]))
+    np.testing.assert_allclose([h.score for h in staged], [h.score for h in together])
+    with pytest.raises(InputError, match="empty"):
+        score([])
 
 
 def test_confidence_selector_prefers_confident(scene):
