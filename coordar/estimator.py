@@ -157,12 +157,13 @@ class PairPrediction:
 
 class _QueryFit:
     """What the ICP steps of one estimate share: the query's points (at most ``max_points``,
-    seeded: enough for the fit, and the selectors score the full query anyway), the
+    seeded: as accurate as 2,000 on the development sets at half the ICP's cost, and the
+    selectors score the full query anyway), the
     references' fused surface ``cloud`` (object frame), its normals and nearest-point grid at
     the query's ``diameter``, each made once, when first needed."""
 
     def __init__(self, query: RGBDView, posed: list[RGBDView], cloud: np.ndarray,
-                 diameter: float, seed: int, max_points: int = 2000):
+                 diameter: float, seed: int, max_points: int = 1000):
         self.query, self.posed, self.cloud, self.diameter = query, posed, cloud, diameter
         self.points = query_points(query, max_points, seed)
         # fewer than 3 points leave nothing to fit or no axes to turn about

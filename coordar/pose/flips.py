@@ -47,12 +47,6 @@ FLIP_AXES = {
 }
 
 
-#: Gauss-Newton steps of the flips' ICP. From a half-turned start the pose still moves after 30
-#: (the 30 of the single-pose ICP); 50 kept every development-set figure and raised the pool's
-#: oracle.
-FLIP_ICP_ITERATIONS = 50
-
-
 def check_flip_axes(axes: str, name: str = "axes") -> str:
     """``axes`` if it names a set of :data:`FLIP_AXES`, else InputError naming ``name``."""
     if axes not in FLIP_AXES:
@@ -105,7 +99,7 @@ def flipped_poses(T_cam_obj: np.ndarray, points_obj: np.ndarray, query_points_ca
     Returns:
         K 4x4 poses ``T_cam_obj @ flip`` for each flip (P * K, pose-major, for P poses), each
         refined by point-to-plane ICP of the query points onto ``points_obj``, all starts in one
-        :func:`~coordar.pose.icp.icp_refine_batch` of :data:`FLIP_ICP_ITERATIONS` steps.
+        :func:`~coordar.pose.icp.icp_refine_batch`.
     """
     poses = np.asarray(T_cam_obj, np.float64)
     poses = [check_transform(T, "T_cam_obj") for T in (poses[None] if poses.ndim == 2 else poses)]
@@ -114,7 +108,7 @@ def flipped_poses(T_cam_obj: np.ndarray, points_obj: np.ndarray, query_points_ca
     flips = principal_flips(points_obj) if flips is None else flips
     starts = np.array([invert(T @ flip) for T in poses for flip in flips])  # T_obj_cam
     refined = icp_refine_batch(query_points_cam, points_obj, normals_obj, starts, diameter,
-                               iterations=FLIP_ICP_ITERATIONS, grid=grid)
+                               grid=grid)
     return [invert(T_obj_cam) for T_obj_cam in refined]
 
 
