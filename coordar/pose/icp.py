@@ -47,8 +47,8 @@ class NearestPointGrid:
     the one nearest the cell's centre, at most one cell diagonal farther from the query point
     than its true nearest; points outside the grid find none, and neither do cells with no
     cloud point within ``margin_m`` plus one cell diagonal of their centre (no query point in
-    them is within ``margin_m`` of the cloud; skipping them makes building the table several
-    times faster).
+    them is within ``margin_m`` of the cloud). A cell is filled when a lookup first lands in
+    it: an ICP visits a small part of the grid, so the table costs what the search uses.
 
     Args:
         points: (M, 3) the cloud, metres. cell_m: cell side, metres. margin_m: how far beyond
@@ -58,6 +58,9 @@ class NearestPointGrid:
             need more cells than this gets coarser cells instead (``cell_m`` then reads the
             side used), so memory stays bounded.
     """
+
+    #: a cell not looked up yet (-1: no cloud point within reach)
+    _UNKNOWN = -2
 
     def __init__(self, points: np.ndarray, cell_m: float, margin_m: float,
                  max_cells: int = 2_000_000):
@@ -71,11 +74,16 @@ class NearestPointGrid:
         while np.prod(self.shape) > max_cells:
             self.cell_m *= 1.05 * float(np.cbrt(np.prod(self.shape) / max_cells))
             self.shape = np.ceil(extent / self.cell_m).astype(np.int64) + 1
-        axes = [self.origin[i] + self.cell_m * (np.arange(self.shape[i]) + 0.5) for i in range(3)]
-        centres = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
-        reach = margin_m + np.sqrt(3.0) * self.cell_m
-        nearest = cKDTree(self.points).query(centres, distance_upper_bound=reach, workers=-1)[1]
-        self.nearest = np.where(nearest < len(self.points), nearest, -1).astype(np.int32)
+        self.reach = margin_m + np.sqrt(3.0) * self.cell_m
+        self.tree = cKDTree(self.points)
+        self.nearest = np.full(int(np.prod(self.shape)), self._UNKNOWN, np.int32)
+
+    def _fill(self, flat: np.ndarray) -> None:
+        """Look up the cloud point nearest to the centre of each cell ``flat`` (flat indices)."""
+        centres = self.origin + self.cell_m * (
+            np.stack(np.unravel_index(flat, self.shape), axis=-1) + 0.5)
+        nearest = self.tree.query(centres, distance_upper_bound=self.reach)[1]
+        self.nearest[flat] = np.where(nearest < len(self.points), nearest, -1)
 
     def lookup(self, query: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Nearest cloud point of each query point (..., 3) metres.
@@ -87,6 +95,9 @@ class NearestPointGrid:
         cell = np.floor((query - self.origin) / self.cell_m).astype(np.int64)
         inside = np.all((cell >= 0) & (cell < self.shape), axis=-1)
         flat = np.ravel_multi_index(np.moveaxis(cell, -1, 0), self.shape, mode="clip")
+        new = flat[inside & (self.nearest[flat] == self._UNKNOWN)]
+        if len(new):
+            self._fill(np.unique(new))
         index = np.where(inside, self.nearest[flat], -1)
         return np.maximum(index, 0), index >= 0
 

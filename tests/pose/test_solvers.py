@@ -165,6 +165,16 @@ def test_nearest_point_grid_finds_a_point_within_half_a_cell_diagonal():
     # the point nearest the cell centre is at most a cell diagonal further than the nearest
     assert np.all(found <= true_distance[inside] + np.sqrt(3) * 0.004 + 1e-12)
     assert np.mean(found - true_distance[inside]) < 0.1 * 0.004  # and on average far closer
+    # each point finds the cloud point nearest its cell's centre, as a search from there does
+    centre = grid.origin + grid.cell_m * (np.floor((query - grid.origin) / grid.cell_m) + 0.5)
+    distance, nearest = cKDTree(cloud).query(centre)
+    np.testing.assert_array_equal(inside, distance <= grid.reach)
+    np.testing.assert_array_equal(index[inside], nearest[inside])
+    # cells are filled as lookups reach them, and a second lookup reads the same table
+    assert 0 < np.count_nonzero(grid.nearest != grid._UNKNOWN) < grid.nearest.size
+    again, inside_again = grid.lookup(query)
+    np.testing.assert_array_equal(again, index)
+    np.testing.assert_array_equal(inside_again, inside)
     _, inside = grid.lookup(np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 0.0]]))
     assert inside.tolist() == [False, True]
     # a stray point a metre away coarsens the cells instead of filling the memory
