@@ -43,7 +43,7 @@ from coordar.selection.shading import shading_free_rgb
 from coordar.selection.surface import fused_reference_surface, query_points
 from coordar.types import Hypothesis, RGBDView
 
-#: The factors of the ``fused+color`` score, in the order :func:`fused_color_terms` gives them.
+#: The factors of the ``fused+color`` score, in the order :meth:`FusedColorScorer.terms` gives them.
 FUSED_COLOR_TERMS = ("free_query", "free_references", "color", "support", "fit")
 
 
@@ -135,11 +135,3 @@ class FusedColorScorer:
         terms = self.terms(hypotheses)
         return np.prod([terms[name] for name in FUSED_COLOR_TERMS], axis=0)
 
-
-def fused_color_terms(hypotheses: list[Hypothesis], query: RGBDView,
-                      references: list[RGBDView],
-                      surface: tuple[np.ndarray, np.ndarray] | None = None,
-                      config: SelectionConfig = SelectionConfig(),
-                      diameter: float | None = None) -> dict[str, np.ndarray]:
-    """:meth:`FusedColorScorer.terms` of ``hypotheses`` (the other arguments the scorer's)."""
-    return FusedColorScorer(query, references, surface, config, diameter).terms(hypotheses)

@@ -9,7 +9,7 @@ from coordar.geometry.transforms import transform_points
 from coordar.selection import SELECTORS, scorer, select
 from coordar.selection.color import color_agreement, texture_weight
 from coordar.selection.free_space import nearest_depth, seen_through
-from coordar.selection.fused_color import FUSED_COLOR_TERMS, fused_color_terms, surface_fit
+from coordar.selection.fused_color import FUSED_COLOR_TERMS, FusedColorScorer, surface_fit
 from coordar.selection.render import pixels_of, render_point_depth, render_points
 from coordar.types import Hypothesis, RGBDView
 from tests.synthetic import asymmetric_object, camera_pose_on_sphere, render_view
@@ -161,7 +161,7 @@ def test_fused_color_tells_apart_poses_that_only_the_texture_distinguishes():
     assert abs(geometric[0] - geometric[1]) < 0.05  # the shape alone cannot tell them apart
     assert select(hyps, query, refs, "fused+color") == 1
     assert hyps[1].score > 0.9 and hyps[0].score < 0.2
-    terms = fused_color_terms(hyps, query, refs)
+    terms = FusedColorScorer(query, refs).terms(hyps)
     assert tuple(terms) == FUSED_COLOR_TERMS
     np.testing.assert_allclose(np.prod(list(terms.values()), axis=0), [h.score for h in hyps])
     # the free-space terms see the same shape either way round: the colour term decides

@@ -4,7 +4,7 @@ import pytest
 from coordar.geometry.transforms import axis_angle_to_matrix, make_transform, transform_points
 from coordar.selection import select
 from coordar.selection.color import color_agreement
-from coordar.selection.fused_color import fused_color_terms
+from coordar.selection.fused_color import FusedColorScorer
 from coordar.selection.render import pixels_of
 from coordar.selection.surface import fused_reference_surface
 from coordar.selection.shading import lambertian_shading, shading_free_rgb
@@ -98,7 +98,7 @@ def test_shading_free_colours_let_the_texture_decide_under_different_lights():
     assert colour_correlation(T_gt, True) > colour_correlation(flipped, True) + 0.2
     hyps = [Hypothesis(flipped, 0, 1.0, 1.0), Hypothesis(T_gt, 1, 1.0, 1.0)]
     assert select(hyps, query, refs, "fused+color") == 1
-    terms = fused_color_terms(hyps, query, refs)
+    terms = FusedColorScorer(query, refs).terms(hyps)
     assert terms["color"][1] > terms["color"][0] + 0.2
     assert terms["color"][1] == pytest.approx(colour_correlation(T_gt, True), abs=0.05)
 
