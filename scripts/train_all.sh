@@ -14,8 +14,10 @@
 #   Campaign: the long fine-tune of the shipped estimator on broad data: pairs with depth
 #            noise of the train split (0-180 degrees, and DATA3 within 90) and of the procedural
 #            train families (0-180), of which it trains on those within ROT_MAX degrees
-#            (default 90: 0-180 at once undoes the network's small-rotation skill; widen
-#            ROT_MAX over the runs), one cosine schedule over
+#            (default 90: 0-180 at once undoes the network's small-rotation skill, and 135
+#            at peak lr 4e-5 cost as much; docs/experiments.md),
+#            half the batches with every token masked (FULL_MASK, the one-step sampler's
+#            condition), one cosine schedule over
 #            PLAN_MIN minutes from a peak lr of CAMPAIGN_LR (1e-4),
 #            spread across as many resumed runs as it takes (CAMPAIGN_MIN each;
 #            SIGTERM stops a run cleanly), snapshots every 15 minutes for
@@ -47,6 +49,7 @@ CAMPAIGN_MIN=${CAMPAIGN_MIN:-120}
 PLAN_MIN=${PLAN_MIN:-600}
 CAMPAIGN_LR=${CAMPAIGN_LR:-1e-4}
 ROT_MAX=${ROT_MAX:-90}
+FULL_MASK=${FULL_MASK:-0.5}
 DATAP=${DATAP:-data/proc180}
 DATA3=${DATA3:-data/train90n}
 STAGES=${STAGES:-1 3}
@@ -128,7 +131,7 @@ if [[ " $STAGES " == *" campaign "* ]]; then
   generate_campaign
   $C train estimator --data "$DATA2" "$DATAP" "$DATA3" --init "$INIT" --out "$RUNS/campaign" \
      --minutes "$CAMPAIGN_MIN" --plan-minutes "$PLAN_MIN" --lr "$CAMPAIGN_LR" --warmup-steps 200 \
-     --rot-max-deg "$ROT_MAX" --threads "${THREADS:-1}" \
+     --rot-max-deg "$ROT_MAX" --full-mask-prob "$FULL_MASK" --threads "${THREADS:-1}" \
      --checkpoint-minutes 10 --snapshot-minutes 15 \
      $(resume_flag "$RUNS/campaign")
   echo "trained: $RUNS/campaign/model (learning curve: python scripts/learning_curve.py $RUNS/campaign)"

@@ -92,18 +92,24 @@ class MaskedARDecoder(nn.Module):
 
     # --- training ----------------------------------------------------------------------
     def sample_mask(self, batch: int, generator: torch.Generator, ratio_min: float = 0.7,
-                    ratio_std: float = 0.25, device: torch.device | str = "cpu") -> torch.Tensor:
+                    ratio_std: float = 0.25, device: torch.device | str = "cpu",
+                    full_prob: float = 0.0) -> torch.Tensor:
         """(B, T) bool, True = masked: one ratio for the batch, a random order per sample.
 
         The ratio is ``1 - |N(0, ratio_std)|`` resampled until it is >= ``ratio_min``; the number
         masked is ``ceil(ratio * T)``, at least 1. ``ratio_min = 1`` masks every position (the
-        "parallel" ablation: every token predicted at once, as one-step generation does).
+        "parallel" ablation: every token predicted at once, as one-step generation does), and
+        so does a batch drawn with probability ``full_prob`` (both conditions in one training).
         """
         if not 0.0 <= ratio_min <= 1.0:
             raise ValueError(f"ratio_min: expected a value in [0, 1], got {ratio_min}")
+        if not 0.0 <= full_prob <= 1.0:
+            raise ValueError(f"full_prob: expected a probability in [0, 1], got {full_prob}")
         T = self.num_tokens
         r = 1.0
-        while ratio_min < 1.0:
+        # drawn only when asked for, so runs without it keep their random streams
+        full = full_prob > 0.0 and float(torch.rand((), generator=generator)) < full_prob
+        while ratio_min < 1.0 and not full:
             r = 1.0 - abs(float(torch.randn((), generator=generator))) * ratio_std
             if r >= ratio_min:
                 break

@@ -98,6 +98,9 @@ class EstimatorTrainConfig:
     head: str | None = None
     mask_ratio_min: float = 0.7  # per-batch mask ratio ~ truncated normal on [min, 1], mean 1
     mask_ratio_std: float = 0.25
+    # the share of batches with every token masked, the one-step sampler's condition, which
+    # the ratios above rarely reach (0: none; docs/experiments.md)
+    full_mask_prob: float = 0.0
     # Train on the pairs whose reference-to-query rotation is at most this (degrees; 180: all).
     # Fine-tuning the 0-90 degree network on pairs up to 180 degrees undoes its small-rotation
     # skill within a hundred steps (docs/experiments.md): widen the range gradually.

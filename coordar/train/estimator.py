@@ -193,7 +193,7 @@ def train_estimator(arrays: dict, run_dir: str | Path, tokenizer_path: str | Non
         with torch.no_grad():
             ids = net.tokenizer.tokenize(target)  # (B, T) frozen tokenizer
         masked = net.decoder.sample_mask(len(pick), gen, cfg.mask_ratio_min, cfg.mask_ratio_std,
-                                         device)  # (B, T)
+                                         device, cfg.full_mask_prob)  # (B, T)
         return inputs, target, ids, masked
 
     batches: list[Prefetcher] = []  # started at the first step, after a resume set the generator

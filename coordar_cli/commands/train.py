@@ -105,6 +105,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                           "head: its encoders and fusion, a fresh decoder")
     est.add_argument("--mask-ratio-min", type=float, default=d.mask_ratio_min,
                      help=f"lowest per-batch mask ratio (default {d.mask_ratio_min})")
+    est.add_argument("--full-mask-prob", type=float, default=d.full_mask_prob,
+                     help="share of batches with every token masked, as one-step generation "
+                          f"sees them (default {d.full_mask_prob:g})")
     est.add_argument("--rot-max-deg", type=float, default=d.rot_max_deg,
                      help="train on the pairs whose reference-to-query rotation is at most this "
                           f"many degrees (default {d.rot_max_deg:g}: all); widen it gradually")
@@ -131,7 +134,8 @@ def run(args: argparse.Namespace) -> int:
         base = EstimatorTrainConfig()
         cfg = replace(base, loop=_loop_from(args, base.loop), augment=augment, model=args.model,
                       query_geometry=args.query_geometry, head=args.head,
-                      mask_ratio_min=args.mask_ratio_min, rgb_pretrained=args.rgb_pretrained,
+                      mask_ratio_min=args.mask_ratio_min, full_mask_prob=args.full_mask_prob,
+                      rgb_pretrained=args.rgb_pretrained,
                       rot_max_deg=args.rot_max_deg)
         metrics = train_estimator(arrays, args.out, args.tokenizer or None, cfg, resume=args.resume,
                                   init=args.init or None, val_count=args.val_count)

@@ -111,6 +111,21 @@ def test_sample_mask_all_positions_at_ratio_one():
         dec.sample_mask(3, torch.Generator().manual_seed(0), ratio_min=1.5)
 
 
+def test_sample_mask_masks_a_share_of_batches_fully():
+    dec = _decoder()
+    gen = torch.Generator().manual_seed(0)
+    full = [bool(dec.sample_mask(2, gen, ratio_min=0.0, ratio_std=0.3, full_prob=0.4).all())
+            for _ in range(400)]
+    assert 0.3 < sum(full) / len(full) < 0.5  # the others (ratio ~ 1 - |N(0, 0.3)|) rarely are
+    assert all(dec.sample_mask(2, gen, ratio_min=0.0, full_prob=1.0).all() for _ in range(20))
+    # without it the random stream is the one runs before it drew
+    a = dec.sample_mask(4, torch.Generator().manual_seed(3), full_prob=0.0)
+    b = dec.sample_mask(4, torch.Generator().manual_seed(3))
+    assert torch.equal(a, b)
+    with pytest.raises(ValueError, match="full_prob"):
+        dec.sample_mask(3, gen, full_prob=1.5)
+
+
 def test_loss_on_masked_positions_only():
     logits = torch.zeros(1, T, K)
     target = torch.zeros(1, T, dtype=torch.long)
