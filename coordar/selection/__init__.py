@@ -120,7 +120,4 @@ def select(hypotheses: list[Hypothesis], query: RGBDView, references: list[RGBDV
     Raises:
         InputError: an unknown selector or no hypotheses.
     """
-    check_selector(selector)
-    if not hypotheses:
-        raise InputError("hypotheses: empty")
     return scorer(query, references, selector, surface, config, diameter)(hypotheses)

@@ -59,13 +59,18 @@ def lambertian_shading(view: RGBDView, config: SelectionConfig = SelectionConfig
     return shading
 
 
-def shading_free_rgb(view: RGBDView, config: SelectionConfig = SelectionConfig()) -> np.ndarray:
-    """HxWx3 float64 colours with the view's :func:`lambertian_shading` divided out.
+def shading_free_colors(view: RGBDView, u: np.ndarray, v: np.ndarray,
+                        config: SelectionConfig = SelectionConfig()) -> np.ndarray:
+    """(N, 3) float64 colours of the pixels ``(u, v)`` (N,) with the view's
+    :func:`lambertian_shading` divided out: RGB in [0, 1] over the shading, about 1 where the
+    albedo is the object's mean and not bounded by 1 (plain RGB off the object's pixels)."""
+    return (view.rgb[v, u] / 255.0) / lambertian_shading(view, config)[v, u][:, None]
 
-    On the object's pixels, RGB in [0, 1] divided by the shading: about 1 where the albedo is
-    the object's mean, and not bounded by 1. Elsewhere plain RGB in [0, 1].
-    """
+
+def shading_free_rgb(view: RGBDView, config: SelectionConfig = SelectionConfig()) -> np.ndarray:
+    """HxWx3 float64: :func:`shading_free_colors` on the object's pixels, plain RGB in [0, 1]
+    elsewhere."""
     rgb = view.rgb / 255.0
-    valid = view.mask & (view.depth > 0)
-    rgb[valid] /= lambertian_shading(view, config)[valid][:, None]
+    v, u = np.nonzero(view.mask & (view.depth > 0))
+    rgb[v, u] = shading_free_colors(view, u, v, config)
     return rgb

@@ -14,7 +14,7 @@ from coordar.errors import InputError
 from coordar.geometry.camera import backproject
 from coordar.geometry.transforms import invert, transform_points
 from coordar.selection.config import SelectionConfig
-from coordar.selection.shading import lambertian_shading
+from coordar.selection.shading import shading_free_colors
 from coordar.types import RGBDView
 
 
@@ -28,7 +28,7 @@ def reference_surface(reference: RGBDView, max_points: int | None, seed: int = 0
     Args:
         reference: a posed view (``T_cam_obj`` set).
         shading_free: the colours with the view's shading divided out
-            (:func:`coordar.selection.shading.shading_free_rgb`, fitted with ``config``)
+            (:func:`coordar.selection.shading.shading_free_colors`, fitted with ``config``)
             instead of its RGB; the points are the same either way.
 
     Returns:
@@ -40,11 +40,8 @@ def reference_surface(reference: RGBDView, max_points: int | None, seed: int = 0
         raise InputError("reference.T_cam_obj: a reference view needs its known object pose")
     points, pixels = backproject(reference.depth, reference.K, reference.mask)
     u, v = pixels[:, 0], pixels[:, 1]
-    if shading_free:  # shading_free_rgb at these pixels, without the whole image
-        colors = ((reference.rgb[v, u] / 255.0)
-                  / lambertian_shading(reference, config)[v, u][:, None]).astype(np.float32)
-    else:
-        colors = reference.rgb[v, u].astype(np.float32) / 255.0
+    colors = (shading_free_colors(reference, u, v, config).astype(np.float32) if shading_free
+              else reference.rgb[v, u].astype(np.float32) / 255.0)
     if max_points is not None and len(points) > max_points:
         keep = np.random.default_rng(seed).choice(len(points), max_points, False)
         points, colors = points[keep], colors[keep]
