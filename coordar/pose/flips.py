@@ -47,6 +47,12 @@ FLIP_AXES = {
 }
 
 
+#: Gauss-Newton steps of the flips' ICP. A half-turned start is still moving after the 30 steps
+#: of the hypotheses' ICP; 50 got 8 development cases right that 30 missed and lost 1 (300
+#: training-object cases with one reference, 100 with eight), for about 5 % more time.
+FLIP_ICP_ITERATIONS = 50
+
+
 def check_flip_axes(axes: str, name: str = "axes") -> str:
     """``axes`` if it names a set of :data:`FLIP_AXES`, else InputError naming ``name``."""
     if axes not in FLIP_AXES:
@@ -99,7 +105,7 @@ def flipped_poses(T_cam_obj: np.ndarray, points_obj: np.ndarray, query_points_ca
     Returns:
         K 4x4 poses ``T_cam_obj @ flip`` for each flip (P * K, pose-major, for P poses), each
         refined by point-to-plane ICP of the query points onto ``points_obj``, all starts in one
-        :func:`~coordar.pose.icp.icp_refine_batch`.
+        :func:`~coordar.pose.icp.icp_refine_batch` of :data:`FLIP_ICP_ITERATIONS` steps.
     """
     poses = np.asarray(T_cam_obj, np.float64)
     poses = [check_transform(T, "T_cam_obj") for T in (poses[None] if poses.ndim == 2 else poses)]
@@ -108,7 +114,7 @@ def flipped_poses(T_cam_obj: np.ndarray, points_obj: np.ndarray, query_points_ca
     flips = principal_flips(points_obj) if flips is None else flips
     starts = np.array([invert(T @ flip) for T in poses for flip in flips])  # T_obj_cam
     refined = icp_refine_batch(query_points_cam, points_obj, normals_obj, starts, diameter,
-                               grid=grid)
+                               iterations=FLIP_ICP_ITERATIONS, grid=grid)
     return [invert(T_obj_cam) for T_obj_cam in refined]
 
 
