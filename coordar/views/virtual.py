@@ -46,20 +46,43 @@ def surface_view(points_obj: np.ndarray, colors: np.ndarray, T_cam_obj: np.ndarr
     """
     points_cam = transform_points(T_cam_obj, points_obj)
     tol = 0.05 * float(np.linalg.norm(points_obj.max(axis=0) - points_obj.min(axis=0)))
-    depth = np.zeros(shape, np.float32)
-    image = np.zeros(tuple(shape) + (3,), np.float32)
+    # everything happens on the box the splats can reach (the object covers a small part of
+    # the image), then goes into the full frame
+    H, W = shape
+    reach = max(fill_px, splat_px) + 1
+    z = points_cam[:, 2]
+    front = z > 1e-6
+    if not front.any():
+        raise InputError("T_cam_obj: the surface falls outside the image")
+    u = K[0, 0] * points_cam[front, 0] / z[front] + K[0, 2]
+    v = K[1, 1] * points_cam[front, 1] / z[front] + K[1, 2]
+    x0, x1 = (int(np.clip(np.floor(u.min()) - reach, 0, W)),
+              int(np.clip(np.ceil(u.max()) + reach + 1, 0, W)))
+    y0, y1 = (int(np.clip(np.floor(v.min()) - reach, 0, H)),
+              int(np.clip(np.ceil(v.max()) + reach + 1, 0, H)))
+    if x0 >= x1 or y0 >= y1:
+        raise InputError("T_cam_obj: the surface falls outside the image")
+    K_box = K.astype(np.float64).copy()
+    K_box[0, 2] -= x0
+    K_box[1, 2] -= y0
+    box = (y1 - y0, x1 - x0)
+    depth_box = np.zeros(box, np.float32)
+    image_box = np.zeros(box + (3,), np.float32)
     for radius in sorted({0, splat_px, max(fill_px, splat_px)}):
-        d, im = render_points(points_cam, K, shape, radius, colors)
+        d, im = render_points(points_cam, K_box, box, radius, colors)
         region = d > 0
         if radius > splat_px:
             region = binary_erosion(region, np.ones((3, 3), bool), iterations=radius - splat_px)
-        fill = region & ((depth == 0) | (depth > d + tol))
-        depth = np.where(fill, d, depth)
-        image = np.where(fill[..., None], im, image)
+        fill = region & ((depth_box == 0) | (depth_box > d + tol))
+        depth_box = np.where(fill, d, depth_box)
+        image_box = np.where(fill[..., None], im, image_box)
+    depth = np.zeros(shape, np.float32)
+    depth[y0:y1, x0:x1] = depth_box
     mask = depth > 0
     if not mask.any():
         raise InputError("T_cam_obj: the surface falls outside the image")
-    rgb = np.clip(np.rint(image * 255.0), 0, 255).astype(np.uint8)
+    rgb = np.zeros(tuple(shape) + (3,), np.uint8)
+    rgb[y0:y1, x0:x1] = np.clip(np.rint(image_box * 255.0), 0, 255).astype(np.uint8)
     return RGBDView(rgb=rgb, depth=depth, mask=mask, K=K, T_cam_obj=T_cam_obj)
 
 
