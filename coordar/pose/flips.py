@@ -48,8 +48,8 @@ FLIP_AXES = {
 
 
 #: Gauss-Newton steps of the flips' ICP. A half-turned start is still moving after the 30 steps
-#: of the hypotheses' ICP; 50 got 8 development cases right that 30 missed and lost 1 (300
-#: training-object cases with one reference, 100 with eight), for about 5 % more time.
+#: of the hypotheses' ICP; on 700 development cases (one and eight references, training and
+#: procedural objects) 50 got 9 right that 30 missed and lost 3, for about 5 % more time.
 FLIP_ICP_ITERATIONS = 50
 
 
