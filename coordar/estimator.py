@@ -223,11 +223,12 @@ class PoseEstimator:
         return zoom_in(view, self.net.config.resolution, self.config.padding)
 
     def predict(self, query: RGBDView, references: list[RGBDView]) -> list[PairPrediction]:
-        """Network pass for every (reference, query) pair, batched; one PairPrediction each."""
+        """Network pass for every (reference, query) pair, batched (the query encoded once); one
+        PairPrediction each."""
         q = self.crop(query)
         refs = [self.crop(r) for r in references]
         c = self.config
-        pred = self.net.predict_views(refs, [q] * len(refs), steps=c.steps, schedule=c.schedule,
+        pred = self.net.predict_views(refs, [q], steps=c.steps, schedule=c.schedule,
                                       order=c.order, temperature=c.temperature, seed=c.seed)
         out = []
         for i, r in enumerate(refs):

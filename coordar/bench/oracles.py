@@ -48,8 +48,11 @@ class GroundTruthRocNet:
         self._T_refs_obj = [np.asarray(T, dtype=np.float64) for T in T_refs_obj]
 
     def predict_views(self, references: list, queries: list, **_) -> RocPrediction:
+        """As :meth:`coordar.nn.model.CoordARNet.predict_views` (one query per reference, or
+        one for all)."""
         if self._T_query_obj is None or len(self._T_refs_obj) != len(references):
             raise RuntimeError("GroundTruthRocNet: call set_ground_truth with one pose per reference")
+        queries = list(queries) * len(references) if len(queries) == 1 else queries
         rocs, masks, centers, diameters = [], [], [], []
         for ref, qry, T_ref_obj in zip(references, queries, self._T_refs_obj):
             frame = estimate_roc_frame(ref.depth, ref.mask, ref.K)

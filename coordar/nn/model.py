@@ -212,19 +212,23 @@ class CoordARNet(nn.Module):
         """Fused query features (B, T, C), position-aligned with the query token grid.
 
         Args:
-            ref_rgb, qry_rgb: (B, 3, R, R) normalised images. ref_roc: (B, 4, R, R) reference ROC
-            + mask. qry_geo: (B, 4, R, R) query's own normalised points + mask (unused when
-            ``query_geometry`` is off).
+            ref_rgb: (B, 3, R, R) normalised images. ref_roc: (B, 4, R, R) reference ROC + mask.
+            qry_rgb: (Bq, 3, R, R) normalised images. qry_geo: (Bq, 4, R, R) query's own
+            normalised points + mask (unused when ``query_geometry`` is off). ``Bq`` is ``B``
+            (pair ``i`` is reference ``i`` with query ``i``) or 1: one query for every
+            reference, encoded once.
         """
-        B = ref_rgb.shape[0]
-        rgb = self.rgb_encoder(torch.cat([ref_rgb, qry_rgb], dim=0))  # (2B, T, C) shared encoder
-        f_ref_rgb, f_qry_rgb = rgb[:B], rgb[B:]  # (B, T, C) each
+        B, Bq = ref_rgb.shape[0], qry_rgb.shape[0]
+        if Bq not in (1, B):
+            raise InputError(f"qry_rgb: expected a batch of 1 or {B} queries, got {Bq}")
+        rgb = self.rgb_encoder(torch.cat([ref_rgb, qry_rgb], dim=0))  # (B + Bq, T, C) shared
+        f_ref_rgb, f_qry_rgb = rgb[:B], rgb[B:]  # (B, T, C), (Bq, T, C)
         f_ref_roc = self.roc_encoder(ref_roc)  # (B, T, C)
         query = f_qry_rgb
         if self.config.query_geometry:
-            f_geo = self.geo_encoder(qry_geo)  # (B, T, C)
-            query = self.query_merge(torch.cat([f_qry_rgb, f_geo], dim=-1))  # (B, T, C)
-        return self.fusion(query, f_ref_rgb, f_ref_roc)  # (B, T, C)
+            f_geo = self.geo_encoder(qry_geo)  # (Bq, T, C)
+            query = self.query_merge(torch.cat([f_qry_rgb, f_geo], dim=-1))  # (Bq, T, C)
+        return self.fusion(query.expand(B, -1, -1), f_ref_rgb, f_ref_roc)  # (B, T, C)
 
     # --- 2. training forward -----------------------------------------------------------
     def forward(self, ref_rgb: torch.Tensor, ref_roc: torch.Tensor, qry_rgb: torch.Tensor,
@@ -295,6 +299,7 @@ class CoordARNet(nn.Module):
             ref_depth, qry_depth: (B, R, R) float32 metres, 0 = invalid.
             ref_mask, qry_mask: (B, R, R) bool.
             ref_K, qry_K: (B, 3, 3) crop intrinsics.
+            The query's arrays may have a batch of 1 instead: one query for every reference.
             steps: generation passes, 1..64. schedule: ``cosine`` | ``linear``.
             order: ``random`` | ``raster`` | ``confidence``. temperature: 0 = argmax.
             seed: seeds the random order and sampling (same seed, same result).
@@ -323,10 +328,11 @@ class CoordARNet(nn.Module):
 
     def predict_views(self, references: list, queries: list, **kwargs) -> RocPrediction:
         """:meth:`predict_roc` on lists of cropped views (e.g. ``coordar.views.crops.CroppedView``,
-        anything with ``rgb, depth, mask, K``), pair ``i`` = ``(references[i], queries[i])``;
-        numpy outputs."""
-        if len(references) != len(queries):
-            raise InputError(f"references, queries: {len(references)} vs {len(queries)} views")
+        anything with ``rgb, depth, mask, K``), pair ``i`` = ``(references[i], queries[i])``, or
+        one query for every reference (``queries`` of length 1, encoded once); numpy outputs."""
+        if len(queries) not in (1, len(references)):
+            raise InputError(f"references, queries: {len(references)} vs {len(queries)} views "
+                             "(one query per reference, or one for all)")
         r, q = stack_views(references), stack_views(queries)
         return self.predict_roc(r["rgb"].numpy(), r["depth"].numpy(), r["mask"].numpy(),
                                 r["K"].numpy(), q["rgb"].numpy(), q["depth"].numpy(),

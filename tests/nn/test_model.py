@@ -135,6 +135,42 @@ def test_predict_views_and_bad_shapes(net):
         net.predict_roc(*[a[:, :64] if a.ndim >= 3 and a.shape[1] == 128 else a for a in ARGS])
 
 
+
+@pytest.mark.parametrize("query_geometry", [True, False])
+def test_one_query_for_every_reference_is_encoded_once_with_the_same_features(query_geometry):
+    torch.manual_seed(0)
+    net = CoordARNet(CoordARConfig.tiny(query_geometry=query_geometry)).eval()
+    x = _inputs()
+    # two references with the first query, as one query shared or repeated per reference
+    one = [x.qry_rgb[:1], x.qry_geo[:1]]
+    repeated = [t.expand(2, -1, -1, -1) for t in one]
+    with torch.no_grad():
+        shared = net.encode(x.ref_rgb, x.ref_roc, *one)
+        paired = net.encode(x.ref_rgb, x.ref_roc, *repeated)
+        assert shared.shape == paired.shape == (2, 64, net.config.width)
+        # the same up to float rounding (the kernels block a batch by its size)
+        torch.testing.assert_close(shared, paired, rtol=1e-4, atol=3e-5)
+        # the two references give different features for the same query
+        assert (shared[0] - shared[1]).abs().max() > 1e-3
+        with pytest.raises(InputError, match="batch of 1 or 3"):
+            net.encode(torch.cat([x.ref_rgb, x.ref_rgb[:1]]), torch.cat([x.ref_roc, x.ref_roc[:1]]),
+                       x.qry_rgb, x.qry_geo)
+
+
+def test_predict_views_takes_one_query_for_all_references(net):
+    class V:
+        def __init__(self, side, i):
+            self.rgb, self.depth = PAIRS[f"{side}_rgb"][i], PAIRS[f"{side}_depth"][i]
+            self.mask, self.K = PAIRS[f"{side}_mask"][i], PAIRS[f"{side}_K"][i]
+    refs = [V("ref", 0), V("ref", 1)]
+    shared = net.predict_views(refs, [V("qry", 0)])
+    paired = net.predict_views(refs, [V("qry", 0), V("qry", 0)])
+    assert shared.roc.shape == (2, 128, 128, 3)
+    np.testing.assert_array_equal(shared.token_ids, paired.token_ids)
+    np.testing.assert_allclose(shared.roc, paired.roc, atol=1e-5)
+    with pytest.raises(InputError, match="one query per reference"):
+        net.predict_views(refs + [V("ref", 0)], [V("qry", 0), V("qry", 1)])
+
 def test_checkpoint_round_trip(tmp_path, net):
     net.save(tmp_path / "m", half=False)
     back = CoordARNet.from_checkpoint(tmp_path / "m")
