@@ -33,7 +33,7 @@ from coordar.selection import check_selector, scorer
 from coordar.selection.config import SelectionConfig
 from coordar.selection.consistency import fused_scores
 from coordar.selection.margin import selection_margin
-from coordar.selection.surface import fused_reference_surface, query_points
+from coordar.selection.surface import fused_reference_cloud, query_points
 from coordar.types import Hypothesis, PoseEstimate, RGBDView
 
 #: The checkpoint shipped in the repository (``.safetensors`` weights + ``.json`` config).
@@ -342,13 +342,12 @@ class PoseEstimator:
         c = self.config
         hypotheses, failures = [], {}
         posed = [refs[i] for i in usable]
-        # what every later step shares: the query's diameter, the references' fused points
-        # (object frame) and their colours, each view's shading divided out for the one
-        # selector that compares colours (the fit is ~20 ms a view)
+        # what every later step shares: the query's diameter and the references' fused points
+        # (object frame); their colours, each view's shading divided out (a fit of ~20 ms a
+        # view), are the colour-aware selector's, made when it first scores (an estimate left
+        # with one hypothesis scores none)
         diameter = estimate_diameter(query.depth, query.mask, query.K)
-        surface = fused_reference_surface(posed, shading_free=selector == "fused+color",
-                                          config=c.selection)
-        cloud_obj = surface[0]
+        cloud_obj = fused_reference_cloud(posed, config=c.selection)
         for (i, k, view), pred in zip(sources, preds):
             try:
                 sol = self.solve(pred, view)
@@ -366,7 +365,7 @@ class PoseEstimator:
         if not hypotheses:
             raise EstimationError(f"no reference gave a pose hypothesis: {skipped}")
         flip = c.symmetry_flips and selector in FLIP_SELECTORS
-        score = scorer(query, posed, selector, surface, c.selection, diameter)
+        score = scorer(query, posed, selector, None, c.selection, diameter)
         scored = 0  # hypotheses[:scored] have their selection score
         if flip and c.flip_top and len(hypotheses) > 1:
             # staged: score the network's hypotheses, turn only the best few
