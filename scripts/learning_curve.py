@@ -96,19 +96,29 @@ def plot(curves: dict, path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from matplotlib.lines import Line2D
+
     fig, ax = plt.subplots(figsize=(6.4, 4.0), dpi=110)
     sets = sorted({s for run in curves["runs"] for s in run["curves"]})
-    styles = ["o-", "s--", "^:", "d-."]
+    styles = [("o", "-"), ("s", "--"), ("^", ":"), ("d", "-."), ("v", "-"), ("x", "--")]
     for i, run in enumerate(curves["runs"]):
+        marker, line = styles[i % len(styles)]
         for objects, pts in run["curves"].items():
-            ax.plot([p["hours"] for p in pts], [p["add_s_01d"] for p in pts],
-                    styles[i % len(styles)], color=f"C{sets.index(objects)}", markersize=4,
-                    label=f"{run['label']}: {objects}")
+            ax.plot([p["hours"] for p in pts], [p["add_s_01d"] for p in pts], marker=marker,
+                    linestyle=line, color=f"C{sets.index(objects)}", markersize=4)
     ax.set_xlabel("fine-tuning hours on a 2-core CPU since the shipped checkpoint")
     ax.set_ylabel("network alone: ADD(-S) @ 0.1 d (%)")
     ax.set_ylim(0, 100)
     ax.grid(True, alpha=0.3)
-    ax.legend(title="run: development set (train-split objects)", fontsize=8)
+    # two legends in the empty lower part: the line style names the run, the colour the set
+    runs = ax.legend([Line2D([], [], color="0.35", marker=m, linestyle=ls, markersize=4)
+                      for m, ls in (styles[i % len(styles)] for i in range(len(curves["runs"])))],
+                     [run["label"] for run in curves["runs"]], title="run", fontsize=7,
+                     title_fontsize=7, loc="lower left")
+    ax.add_artist(runs)
+    ax.legend([Line2D([], [], color=f"C{j}", linewidth=2) for j in range(len(sets))], sets,
+              title="development set (train-split objects)", fontsize=7, title_fontsize=7,
+              loc="lower right")
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path)
