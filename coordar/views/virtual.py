@@ -24,6 +24,29 @@ from coordar.selection.surface import reference_surface
 from coordar.types import RGBDView
 
 
+def splat_and_fill(points_cam: np.ndarray, colors: np.ndarray, K: np.ndarray,
+                   shape: tuple[int, int], tol_m: float, splat_px: int = 1, fill_px: int = 3
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`surface_view`'s picture of camera-frame points (N, 3) on an (H, W) canvas: a
+    coarser splat fills a pixel left empty, or one whose depth lies more than ``tol_m`` metres
+    behind it (the far side showing through); ``splat_px``, ``fill_px`` as there.
+
+    Returns:
+        depth: HxW float32 metres, 0 where empty. image: HxWx3 float32 RGB in [0, 1].
+    """
+    depth = np.zeros(shape, np.float32)
+    image = np.zeros(tuple(shape) + (3,), np.float32)
+    for radius in sorted({0, splat_px, max(fill_px, splat_px)}):
+        d, im = render_points(points_cam, K, shape, radius, colors)
+        region = d > 0
+        if radius > splat_px:
+            region = binary_erosion(region, np.ones((3, 3), bool), iterations=radius - splat_px)
+        fill = region & ((depth == 0) | (depth > d + tol_m))
+        depth = np.where(fill, d, depth)
+        image = np.where(fill[..., None], im, image)
+    return depth, image
+
+
 def surface_view(points_obj: np.ndarray, colors: np.ndarray, T_cam_obj: np.ndarray,
                  K: np.ndarray, shape: tuple[int, int], splat_px: int = 1, fill_px: int = 3
                  ) -> RGBDView:
@@ -65,17 +88,8 @@ def surface_view(points_obj: np.ndarray, colors: np.ndarray, T_cam_obj: np.ndarr
     K_box = K.astype(np.float64).copy()
     K_box[0, 2] -= x0
     K_box[1, 2] -= y0
-    box = (y1 - y0, x1 - x0)
-    depth_box = np.zeros(box, np.float32)
-    image_box = np.zeros(box + (3,), np.float32)
-    for radius in sorted({0, splat_px, max(fill_px, splat_px)}):
-        d, im = render_points(points_cam, K_box, box, radius, colors)
-        region = d > 0
-        if radius > splat_px:
-            region = binary_erosion(region, np.ones((3, 3), bool), iterations=radius - splat_px)
-        fill = region & ((depth_box == 0) | (depth_box > d + tol))
-        depth_box = np.where(fill, d, depth_box)
-        image_box = np.where(fill[..., None], im, image_box)
+    depth_box, image_box = splat_and_fill(points_cam, colors, K_box, (y1 - y0, x1 - x0), tol,
+                                          splat_px, fill_px)
     depth = np.zeros(shape, np.float32)
     depth[y0:y1, x0:x1] = depth_box
     mask = depth > 0

@@ -80,33 +80,11 @@ def test_rolled_views_turn_the_image_about_the_viewing_direction(reference):
         assert np.ptp(vy) == pytest.approx(np.ptp(xs), abs=4)
 
 
-
-def _surface_view_full_frame(points_obj, colors, T_cam_obj, K, shape, splat_px=1, fill_px=3):
-    """surface_view's splat-and-fill on the whole image, pixel by pixel of the frame."""
-    from scipy.ndimage import binary_erosion
-
-    from coordar.geometry.transforms import transform_points
-    from coordar.selection.render import render_points
-
-    points_cam = transform_points(T_cam_obj, points_obj)
-    tol = 0.05 * float(np.linalg.norm(points_obj.max(axis=0) - points_obj.min(axis=0)))
-    depth = np.zeros(shape, np.float32)
-    image = np.zeros(tuple(shape) + (3,), np.float32)
-    for radius in sorted({0, splat_px, max(fill_px, splat_px)}):
-        d, im = render_points(points_cam, K, shape, radius, colors)
-        region = d > 0
-        if radius > splat_px:
-            region = binary_erosion(region, np.ones((3, 3), bool), iterations=radius - splat_px)
-        fill = region & ((depth == 0) | (depth > d + tol))
-        depth = np.where(fill, d, depth)
-        image = np.where(fill[..., None], im, image)
-    return depth, np.clip(np.rint(image * 255.0), 0, 255).astype(np.uint8)
-
-
 @pytest.mark.parametrize("shift_px", [0.0, 150.0])  # in the image; over its right edge
 def test_surface_view_renders_only_its_box_and_gives_the_full_frame_picture(reference, shift_px):
+    from coordar.geometry.transforms import transform_points
     from coordar.selection.surface import reference_surface
-    from coordar.views.virtual import surface_view
+    from coordar.views.virtual import splat_and_fill, surface_view
 
     points_obj, colors = reference_surface(reference, max_points=None)
     K = reference.K.copy()
@@ -114,7 +92,10 @@ def test_surface_view_renders_only_its_box_and_gives_the_full_frame_picture(refe
     T = reference.T_cam_obj @ np.block([[axis_angle_to_matrix([0.0, 1.0, 0.0], 0.6),
                                          np.zeros((3, 1))], [np.zeros((1, 3)), np.ones((1, 1))]])
     view = surface_view(points_obj, colors, T, K, reference.shape)
-    depth, rgb = _surface_view_full_frame(points_obj, colors, T, K, reference.shape)
+    # the same splats and fills over the whole frame
+    tol = 0.05 * float(np.linalg.norm(points_obj.max(axis=0) - points_obj.min(axis=0)))
+    depth, image = splat_and_fill(transform_points(T, points_obj), colors, K, reference.shape, tol)
+    rgb = np.clip(np.rint(image * 255.0), 0, 255).astype(np.uint8)
     assert 0 < view.mask.sum() < view.mask.size // 4
     if shift_px:
         assert view.mask[:, -1].any()  # cut by the image's edge
