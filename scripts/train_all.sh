@@ -17,7 +17,10 @@
 #            (default 90: 0-180 at once undoes the network's small-rotation skill, and 135
 #            at peak lr 4e-5 cost as much; docs/experiments.md),
 #            half the batches with every token masked (FULL_MASK, the one-step sampler's
-#            condition), one cosine schedule over
+#            condition), with VIRTUAL=1 (the default) also 6,000 pairs of each of the first two
+#            sources rebuilt with the estimator's virtual references (DATAV, DATAVP: what the
+#            one-reference estimator feeds the network, which rendered pairs never show it;
+#            `coordar generate --virtual-from`), one cosine schedule over
 #            PLAN_MIN minutes from a peak lr of CAMPAIGN_LR (1e-4),
 #            spread across as many resumed runs as it takes (CAMPAIGN_MIN each;
 #            SIGTERM stops a run cleanly), snapshots every 15 minutes for
@@ -52,6 +55,9 @@ ROT_MAX=${ROT_MAX:-90}
 FULL_MASK=${FULL_MASK:-0.5}
 DATAP=${DATAP:-data/proc180}
 DATA3=${DATA3:-data/train90n}
+DATAV=${DATAV:-data/virt180}
+DATAVP=${DATAVP:-data/virtp180}
+VIRTUAL=${VIRTUAL:-1}
 STAGES=${STAGES:-1 3}
 DATA=${DATA:-data/train}
 DATA2=${DATA2:-data/train180}
@@ -83,6 +89,15 @@ generate_campaign() {  # the campaign's three noisy sources (the ablation arms t
   generate "$DATA2" 2 --rot-max 180 --noise on
   OBJECTS=procedural:train generate "$DATAP" 4 --rot-max 180 --noise on
   generate "$DATA3" 6 --rot-max 90 --noise on
+}
+virtual_sources() {  # the campaign's virtual-reference sources (made from its first two)
+  [ "$VIRTUAL" = 1 ] || return 0
+  for pair in "$DATAV:$DATA2:8" "$DATAVP:$DATAP:9"; do
+    IFS=: read -r out src seed <<< "$pair"
+    $C generate --virtual-from "$src" --pairs 6000 --seed "$seed" --out "$out" \
+       $([ -f "$out/manifest.json" ] && echo --resume) >&2
+    echo "$out"
+  done
 }
 INIT_GIVEN=${INIT:-}
 
@@ -129,7 +144,8 @@ fi
 if [[ " $STAGES " == *" campaign "* ]]; then
   INIT=${INIT:-coordar/checkpoints/coordar_small}
   generate_campaign
-  $C train estimator --data "$DATA2" "$DATAP" "$DATA3" --init "$INIT" --out "$RUNS/campaign" \
+  virtual=$(virtual_sources)
+  $C train estimator --data "$DATA2" "$DATAP" "$DATA3" $virtual --init "$INIT" --out "$RUNS/campaign" \
      --minutes "$CAMPAIGN_MIN" --plan-minutes "$PLAN_MIN" --lr "$CAMPAIGN_LR" --warmup-steps 200 \
      --rot-max-deg "$ROT_MAX" --full-mask-prob "$FULL_MASK" --threads "${THREADS:-1}" \
      --checkpoint-minutes 10 --snapshot-minutes 15 \

@@ -135,13 +135,11 @@ def _turned(reference: RGBDView, surface: tuple[np.ndarray, np.ndarray], R_vcam_
                         reference.shape, splat_px, fill_px)
 
 
-def virtual_references(reference: RGBDView, count: int, angle_deg: float = 50.0,
-                       roll_deg: float = 0.0) -> list[RGBDView]:
-    """``count`` turned views of ``reference`` by ``angle_deg``, their axes evenly spaced in
-    the image plane (``count = 4``: turned up, down, left and right), then, with ``roll_deg``
-    > 0, two views rolled by +``roll_deg`` and -``roll_deg`` about the reference's viewing
-    direction (the same surface seen with the image turned in its plane: the network is not
-    rotation-invariant, and a query rolled far from its reference is one it reads badly)."""
+def virtual_turns(count: int, angle_deg: float = 50.0, roll_deg: float = 0.0) -> list[np.ndarray]:
+    """The 3x3 rotations ``R_vcam_cam`` of :func:`virtual_references`: ``count`` turns by
+    ``angle_deg`` about axes evenly spaced in the reference camera's image plane (``count = 4``:
+    turned up, down, left and right), then, with ``roll_deg`` > 0, two rolls by +``roll_deg``
+    and -``roll_deg`` about its viewing direction."""
     if count < 0:
         raise InputError(f"count: expected >= 0 virtual views, got {count}")
     if not 0.0 < angle_deg < 180.0:
@@ -154,6 +152,16 @@ def virtual_references(reference: RGBDView, count: int, angle_deg: float = 50.0,
     if roll_deg > 0.0:
         turns += [axis_angle_to_matrix(np.array([0.0, 0.0, 1.0]), np.deg2rad(sign * roll_deg))
                   for sign in (1.0, -1.0)]
+    return turns
+
+
+def virtual_references(reference: RGBDView, count: int, angle_deg: float = 50.0,
+                       roll_deg: float = 0.0) -> list[RGBDView]:
+    """The reference turned by each of :func:`virtual_turns` (``count``, ``angle_deg``,
+    ``roll_deg``): the rolled views show the same surface with the image turned in its plane,
+    for the network is not rotation-invariant, and a query rolled far from its reference is one
+    it reads badly."""
+    turns = virtual_turns(count, angle_deg, roll_deg)
     if not turns:
         return []
     surface = reference_surface(reference, max_points=None)  # back-projected once for all views

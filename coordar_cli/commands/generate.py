@@ -6,6 +6,10 @@ Example::
     coordar generate --objects test --pairs 2000 --seed 1 --out data/test --rot-max 180
     coordar generate --objects train+procedural:train --pairs 100000 --seed 3 --out data/mix
     coordar generate --objects ~/meshes --mm --pairs 500 --seed 2 --out data/mine
+    coordar generate --virtual-from data/train180 --pairs 6000 --seed 8 --out data/virt180
+
+``--virtual-from`` makes a dataset of an existing one's pairs with each reference replaced by
+the estimator's virtual view of it nearest the query (:mod:`coordar.data.virtual_pairs`).
 """
 
 from __future__ import annotations
@@ -15,11 +19,18 @@ import sys
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--objects", required=True,
+    parser.add_argument("--objects",
                         help="'train', 'test' (fixed split of pybullet_data objects), "
                              "'procedural:train', 'procedural:test' (seeded procedural objects), "
                              "several joined by '+' (e.g. train+procedural:train) or a folder of "
                              "OBJ/STL/URDF meshes")
+    parser.add_argument("--virtual-from", metavar="DIR",
+                        help="instead of rendering, rebuild the first --pairs pairs of the pair "
+                             "dataset DIR with virtual references")
+    parser.add_argument("--virtual-angle", type=float, nargs=2, default=(60.0, 90.0),
+                        metavar=("LOW", "HIGH"),
+                        help="with --virtual-from: the turn of each virtual reference, drawn "
+                             "uniformly between these degrees (the estimator turns by 75)")
     parser.add_argument("--pairs", type=int, required=True, help="number of pairs to write")
     parser.add_argument("--seed", type=int, default=0, help="dataset seed (output depends on it "
                         "alone)")
@@ -56,6 +67,11 @@ def run(args: argparse.Namespace) -> int:
     if args.pairs <= 0:
         print("error: --pairs must be positive", file=sys.stderr)
         return 2
+    if args.virtual_from:
+        return _run_virtual(args)
+    if not args.objects:
+        print("error: --objects (or --virtual-from) is required", file=sys.stderr)
+        return 2
     from coordar_cli.commands._shared import load_library
 
     lib = load_library(args.objects, millimetres=args.mm, scale=args.scale)
@@ -89,6 +105,42 @@ def run(args: argparse.Namespace) -> int:
                                args.workers):
         writer.add(pair)
         bar.update(1)
+    writer.close()
+    bar.close()
+    print(f"wrote {writer.num_pairs} pairs to {args.out}")
+    return 0
+
+
+def _run_virtual(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from coordar.data.pairs import PairDataset, ShardWriter
+    from coordar.data.virtual_pairs import virtual_pairs
+    from coordar.errors import InputError
+
+    try:
+        source = PairDataset(args.virtual_from)
+        count = min(args.pairs, len(source))
+        config = {"virtual_from": source.config, "pairs": count, "seed": args.seed,
+                  "virtual_angle_deg": list(args.virtual_angle), "shard_size": args.shard_size}
+        writer = ShardWriter(args.out, config, list(source.objects.values()), args.shard_size,
+                             resume=args.resume)
+    except InputError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    start = writer.num_pairs
+    if start >= count:
+        print(f"{args.out}: already complete ({start} pairs)")
+        return 0
+    bar = tqdm(total=count, initial=start, unit="pair", desc="virtual references",
+               smoothing=0.05)
+    try:
+        for _, pair in virtual_pairs(source, args.seed, tuple(args.virtual_angle), start, count):
+            writer.add(pair)
+            bar.update(1)
+    except InputError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     writer.close()
     bar.close()
     print(f"wrote {writer.num_pairs} pairs to {args.out}")
