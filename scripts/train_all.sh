@@ -26,7 +26,8 @@
 #            SIGTERM stops a run cleanly), snapshots every 15 minutes for
 #            scripts/learning_curve.py. Keep RUNS and the data outside the work tree:
 #   RUNS=~/coordar-runs DATA2=~/coordar-runs/data/train180 DATAP=~/coordar-runs/data/proc180 \
-#     DATA3=~/coordar-runs/data/train90n CAMPAIGN_MIN=120 STAGES=campaign bash scripts/train_all.sh
+#     DATA3=~/coordar-runs/data/train90n DATAV=~/coordar-runs/data/virt180 \
+#     DATAVP=~/coordar-runs/data/virtp180 CAMPAIGN_MIN=120 STAGES=campaign bash scripts/train_all.sh
 #   TOK_MIN=20 EST_MIN=100 DEC_MIN=25 PAIRS=12000 bash scripts/train_all.sh   # stages 1 and 3
 #   Ablation: the paper's ablation table at one shared budget: each arm a fresh network
 #            around the shipped tokenizer (so every token arm predicts the same token ids),
