@@ -18,13 +18,14 @@ import numpy as np
 
 from coordar.data.pairs import PairRecord
 from coordar.errors import InputError
+from coordar.estimator import EstimatorConfig
 from coordar.geometry.transforms import rotation_angle
 from coordar.types import RGBDView
 from coordar.views.crops import zoom_in
 from coordar.views.virtual import turned_view, virtual_turns
 
 #: The estimator's virtual views: this many turns about axes in the reference's image plane.
-TURNS = 4
+TURNS = EstimatorConfig().virtual_views
 
 
 def padded_view(view: RGBDView, pad: int) -> RGBDView:

@@ -57,8 +57,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from tqdm import tqdm
-
     from coordar.data.pairs import ShardWriter
     from coordar.errors import InputError
     from sim_scenes.objects import library, source_parts
@@ -100,20 +98,25 @@ def run(args: argparse.Namespace) -> int:
     if start >= args.pairs:
         print(f"{args.out}: already complete ({start} pairs)")
         return 0
-    bar = tqdm(total=args.pairs, initial=start, unit="pair", desc="generate", smoothing=0.05)
-    for pair in generate_pairs(objects, distractors, cfg, args.seed, args.pairs, start,
-                               args.workers):
-        writer.add(pair)
-        bar.update(1)
-    writer.close()
-    bar.close()
-    print(f"wrote {writer.num_pairs} pairs to {args.out}")
+    _write(writer, generate_pairs(objects, distractors, cfg, args.seed, args.pairs, start,
+                                  args.workers), args.pairs, "generate", args.out)
     return 0
 
 
-def _run_virtual(args: argparse.Namespace) -> int:
+def _write(writer, pairs, total: int, desc: str, out: str) -> None:
+    """Every pair of ``pairs`` into ``writer`` under a progress bar, then the last shard."""
     from tqdm import tqdm
 
+    with tqdm(total=total, initial=writer.num_pairs, unit="pair", desc=desc,
+              smoothing=0.05) as bar:
+        for pair in pairs:
+            writer.add(pair)
+            bar.update(1)
+    writer.close()
+    print(f"wrote {writer.num_pairs} pairs to {out}")
+
+
+def _run_virtual(args: argparse.Namespace) -> int:
     from coordar.data.pairs import PairDataset, ShardWriter
     from coordar.data.virtual_pairs import virtual_pairs
     from coordar.errors import InputError
@@ -132,16 +135,11 @@ def _run_virtual(args: argparse.Namespace) -> int:
     if start >= count:
         print(f"{args.out}: already complete ({start} pairs)")
         return 0
-    bar = tqdm(total=count, initial=start, unit="pair", desc="virtual references",
-               smoothing=0.05)
+    pairs = (p for _, p in virtual_pairs(source, args.seed, tuple(args.virtual_angle), start,
+                                         count))
     try:
-        for _, pair in virtual_pairs(source, args.seed, tuple(args.virtual_angle), start, count):
-            writer.add(pair)
-            bar.update(1)
+        _write(writer, pairs, count, "virtual references", args.out)
     except InputError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    writer.close()
-    bar.close()
-    print(f"wrote {writer.num_pairs} pairs to {args.out}")
     return 0
