@@ -153,20 +153,18 @@ class LookAgainPolicy:
     references). ``LookAgainPolicy()`` accepts everything; :meth:`calibrated` gives the
     measured rule for the number of references used:
 
-    - one reference (:data:`LOOK_AGAIN_ONE_REFERENCE`): ``margin >= 0.48``. With one view the
-      confidence hardly tells right from wrong (AUROC 0.73) and the margin does (0.77);
-    - several references (:data:`LOOK_AGAIN_SEVERAL_REFERENCES`): ``confidence >= 0.52``
-      (AUROC 0.91; the margin's is 0.65).
+    - one reference (:data:`LOOK_AGAIN_ONE_REFERENCE`): ``margin >= 0.41``. With one view the
+      confidence hardly tells right from wrong (AUROC 0.73) and the margin does (0.76);
+    - several references (:data:`LOOK_AGAIN_SEVERAL_REFERENCES`): ``confidence >= 0.49``
+      (AUROC 0.95; the margin's is 0.64).
 
     Measured with the ``default`` preset on development sets (200 estimates per row: 100
     training objects and 100 procedural training shapes, never the test split; right =
     ADD(-S) < 0.1 d), each threshold the lowest whose accepted estimates are right at least
-    95 % of the time by the one-sided 95 % Wilson lower bound: one reference, 98.3 % right
-    among the 29.5 % accepted (84 % right in all); eight references, 98.1 % right among the
-    79 % accepted (92 % in all). The same rules hold at 320 x 240 (eight references in one
-    resting pose or over four: 95.3 % / 97.8 % right among the 85 % / 89.5 % accepted; one
-    reference: 100 % among 19-21 %). Held-out objects score lower, so the rule refuses more of
-    their right estimates.
+    95 % of the time by the one-sided 95 % Wilson lower bound, in steps of 0.01: one reference,
+    100 % right among the 38 % accepted (85.5 % right in all); eight references, 98.8 %
+    right among the 85 % accepted (93.5 % in all). Held-out objects score lower, so the rule
+    refuses more of their right estimates.
 
     Re-derive them after a change to the estimator: run ``coordar bench --dev`` on the
     development sets and ``scripts/calibrate_confidence.py ... --bound`` on its output folders
@@ -245,6 +243,6 @@ class LookAgainPolicy:
 
 
 #: The calibrated policy for one reference view (see :class:`LookAgainPolicy`).
-LOOK_AGAIN_ONE_REFERENCE = LookAgainPolicy(min_margin=0.48)
+LOOK_AGAIN_ONE_REFERENCE = LookAgainPolicy(min_margin=0.41)
 #: The calibrated policy for several reference views (see :class:`LookAgainPolicy`).
-LOOK_AGAIN_SEVERAL_REFERENCES = LookAgainPolicy(min_confidence=0.52)
+LOOK_AGAIN_SEVERAL_REFERENCES = LookAgainPolicy(min_confidence=0.49)
