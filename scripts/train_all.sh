@@ -1,17 +1,18 @@
 #!/usr/bin/env bash
-# Reproduces the shipped checkpoint from scratch (stages 1 and 3, the default), or tries stage 2
-# (measured and not shipped: see docs/model_card.md). Every stage resumes (re-run the script after
-# a crash or with a bigger budget). Budgets in minutes via env vars.
+# Reproduces the shipped checkpoint from scratch (stages 1, 3 and campaign, the default), or tries
+# stage 2 (measured and not shipped: see docs/experiments.md). Every stage resumes (re-run the
+# script after a crash, or to continue the campaign's plan). Budgets in minutes via env vars.
 #   Stage 1: render 0-90 degree training pairs, train the ROC tokenizer, train the estimator.
 #   Stage 2: render 0-180 degree pairs with the depth-sensor noise model and fine-tune the
 #            estimator from stage 1 on both sets (TOK2=1 fine-tunes the tokenizer first).
 #   Stage 3: fine-tune the tokenizer's decoder alone on both sets (encoder and codebook frozen,
-#            so the estimator's token ids stay valid); writes RUNS/tokenizer3/estimator, the
-#            shipped checkpoint.
+#            so the estimator's token ids stay valid); writes RUNS/tokenizer3/estimator, where
+#            the campaign starts.
 #   Stage 4: the paper's "w/o tokenization" ablation (measured, not shipped): a continuous
 #            regression head on the stage-2 encoders (fresh decoder), both sets, 100 minutes;
 #            writes RUNS/reg/model. Bench it with `coordar bench --checkpoint RUNS/reg/model`.
-#   Campaign: the long fine-tune of the shipped estimator on broad data: pairs with depth
+#   Campaign: the long fine-tune of stage 3's estimator (or, when stage 3 is not in STAGES, of
+#            INIT, by default the shipped checkpoint) on broad data: pairs with depth
 #            noise of the train split (0-180 degrees, and DATA3 within 90) and of the procedural
 #            train families (0-180), of which it trains on those within ROT_MAX degrees
 #            (default 90: 0-180 at once undoes the network's small-rotation skill, and 135
@@ -21,14 +22,14 @@
 #            sources rebuilt with the estimator's virtual references (DATAV, DATAVP: what the
 #            one-reference estimator feeds the network, which rendered pairs never show it;
 #            `coordar generate --virtual-from`), one cosine schedule over
-#            PLAN_MIN minutes from a peak lr of CAMPAIGN_LR (1e-4),
+#            PLAN_MIN minutes (480) from a peak lr of CAMPAIGN_LR (4e-5),
 #            spread across as many resumed runs as it takes (CAMPAIGN_MIN each;
 #            SIGTERM stops a run cleanly), snapshots every 15 minutes for
 #            scripts/learning_curve.py. Keep RUNS and the data outside the work tree:
 #   RUNS=~/coordar-runs DATA2=~/coordar-runs/data/train180 DATAP=~/coordar-runs/data/proc180 \
 #     DATA3=~/coordar-runs/data/train90n DATAV=~/coordar-runs/data/virt180 \
 #     DATAVP=~/coordar-runs/data/virtp180 CAMPAIGN_MIN=120 STAGES=campaign bash scripts/train_all.sh
-#   TOK_MIN=20 EST_MIN=100 DEC_MIN=25 PAIRS=12000 bash scripts/train_all.sh   # stages 1 and 3
+#   TOK_MIN=20 EST_MIN=100 DEC_MIN=25 PAIRS=12000 STAGES="1 3" bash scripts/train_all.sh   # stages 1 and 3
 #   Ablation: the paper's ablation table at one shared budget: each arm a fresh network
 #            around the shipped tokenizer (so every token arm predicts the same token ids),
 #            trained ABL_MIN minutes (100) from scratch on the campaign's pairs within ROT_MAX,
@@ -50,8 +51,8 @@ EST2_MIN=${EST2_MIN:-85}
 DEC_MIN=${DEC_MIN:-25}
 REG_MIN=${REG_MIN:-100}
 CAMPAIGN_MIN=${CAMPAIGN_MIN:-120}
-PLAN_MIN=${PLAN_MIN:-600}
-CAMPAIGN_LR=${CAMPAIGN_LR:-1e-4}
+PLAN_MIN=${PLAN_MIN:-480}
+CAMPAIGN_LR=${CAMPAIGN_LR:-4e-5}
 ROT_MAX=${ROT_MAX:-90}
 FULL_MASK=${FULL_MASK:-0.5}
 DATAP=${DATAP:-data/proc180}
@@ -59,7 +60,7 @@ DATA3=${DATA3:-data/train90n}
 DATAV=${DATAV:-data/virt180}
 DATAVP=${DATAVP:-data/virtp180}
 VIRTUAL=${VIRTUAL:-1}
-STAGES=${STAGES:-1 3}
+STAGES=${STAGES:-1 3 campaign}
 DATA=${DATA:-data/train}
 DATA2=${DATA2:-data/train180}
 RUNS=${RUNS:-runs}
@@ -143,7 +144,11 @@ if [[ " $STAGES " == *" 4 "* ]]; then
   echo "trained: $RUNS/reg/model"
 fi
 if [[ " $STAGES " == *" campaign "* ]]; then
-  INIT=${INIT:-coordar/checkpoints/coordar_small}
+  if [[ " $STAGES " == *" 3 "* ]]; then
+    INIT=$RUNS/tokenizer3/estimator
+  else
+    INIT=${INIT_GIVEN:-coordar/checkpoints/coordar_small}
+  fi
   generate_campaign
   virtual=$(virtual_sources)
   $C train estimator --data "$DATA2" "$DATAP" "$DATA3" $virtual --init "$INIT" --out "$RUNS/campaign" \
