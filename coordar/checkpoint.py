@@ -13,6 +13,7 @@ tensors whose names or shapes differ from the model's.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 from pathlib import Path
@@ -32,6 +33,20 @@ def checkpoint_paths(path: str | os.PathLike) -> tuple[Path, Path]:
     if path.suffix in (WEIGHTS_SUFFIX, CONFIG_SUFFIX):
         path = path.with_suffix("")
     return path.with_name(path.name + WEIGHTS_SUFFIX), path.with_name(path.name + CONFIG_SUFFIX)
+
+
+def weights_sha256(path: str | os.PathLike) -> str | None:
+    """SHA-256 (64 hex digits) of the weights file of the checkpoint ``path``, or None when that
+    file does not exist: what tells two checkpoints of one name apart (a bench run records it,
+    and refuses to resume on other weights)."""
+    weights, _ = checkpoint_paths(path)
+    if not weights.is_file():
+        return None
+    digest = hashlib.sha256()
+    with open(weights, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
 
 
 def _atomic_write_bytes(path: Path, data: bytes) -> None:

@@ -45,8 +45,8 @@ from coordar.bench.tables import (  # noqa: E402
 PREAMBLE = """\
 Every figure of this page was measured with the shipped checkpoint
 (`coordar/checkpoints/coordar_small`) on a 2-core CPU; each section names the command that
-produced it and each row the commit of the code it ran. `scripts/measure_all.sh` (`make bench`)
-re-runs them all.
+produced it, each benchmark section the SHA-256 of the weights it measured, and each row or
+note the commit of the code it ran. `scripts/measure_all.sh` (`make bench`) re-runs them all.
 
 The benchmark's cases: held-out objects (the test split, never seen in training), cluttered
 tabletop scenes, occluders in 30 % of the queries, the depth-sensor noise model on, 640x480

@@ -6,7 +6,8 @@ or a subset of it: a key may be missing or null, and renders as ``-``. Optional 
 does not write:
 
 - ``config["title"]``, ``config["command"]`` (the command that produced the figures),
-  ``config["note"]``;
+  ``config["note"]``; ``config["weights_sha256"]`` (bench writes it: the weights measured)
+  renders under the command;
 - per row: ``label`` (its name in the tables; default ``method (N step)``), ``commit`` (the code
   it was measured with) and ``role`` (a name of :data:`ROLES`: its line in the
   summary table; when absent, :func:`row_role` infers it from method and selector);
@@ -219,6 +220,9 @@ def results_section(results: dict) -> str:
     if config.get("note"):
         lines += [config["note"], ""]
     lines += _command(config)
+    if config.get("weights_sha256"):
+        name = os.path.basename(config.get("checkpoint") or "coordar_small (shipped)")
+        lines += [f"Weights: {name}, SHA-256 `{config['weights_sha256'][:12]}`.", ""]
     if results.get("kind") == "table":
         return "\n".join(lines + [plain_table(results)])
     single = [r for r in results["rows"] if r["refs"] == 1]

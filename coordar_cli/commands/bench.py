@@ -318,6 +318,11 @@ class CaseStore:
 
 
 # -- methods ------------------------------------------------------------------------------------
+def uses_network(methods) -> bool:
+    """Whether any of ``methods`` (names of :data:`METHODS`) runs the CoordAR network."""
+    return any(m in methods for m in ("coordar", *PRESET_METHODS, "tokenizer-oracle"))
+
+
 def build_methods(args: argparse.Namespace):
     """The runners, in row order; raises CheckpointError / InputError on a bad request."""
     from dataclasses import replace
@@ -338,7 +343,7 @@ def build_methods(args: argparse.Namespace):
     # ceilings and ablations are solved by RANSAC alone, like the plain ``coordar`` rows
     base_cfg = EstimatorConfig(seed=args.seed, refine_icp=False, virtual_views=0,
                                symmetry_flips=False)
-    needs_net = any(m in args.methods for m in ("coordar", *PRESET_METHODS, "tokenizer-oracle"))
+    needs_net = uses_network(args.methods)
     main = (PoseEstimator.from_pretrained(args.checkpoint, device=args.device, seed=args.seed)
             if needs_net else None)
     runners = []
@@ -445,8 +450,14 @@ def run(args: argparse.Namespace) -> int:
                 "is missing? o3d and gt-roc need none)")
         print(f"error: {exc}{hint}", file=sys.stderr)
         return 2
+    from coordar.checkpoint import weights_sha256
+    from coordar.estimator import SHIPPED_CHECKPOINT
+
     common = {"methods": args.methods, "steps": args.steps,
               "checkpoint": None if args.checkpoint is None else os.path.abspath(args.checkpoint),
+              # the weights themselves: a resumed run on a replaced checkpoint would mix two
+              "weights_sha256": (weights_sha256(args.checkpoint or SHIPPED_CHECKPOINT)
+                                 if uses_network(args.methods) else None),
               "ablations": {n: os.path.abspath(p) for n, p in args.ablation},
               # the presets' settings, so that runs of different estimator defaults can be
               # told apart and are not resumed

@@ -4,6 +4,7 @@ import json
 
 import numpy as np
 import pytest
+import torch
 
 from coordar.bench.cases import BenchCase
 from coordar_cli.main import main
@@ -163,6 +164,28 @@ def test_coordar_methods_with_a_tiny_untrained_checkpoint(tmp_path):
     assert set(results["config"]["estimator"]) == {"fast", "default", "thorough"}
     for r in rows:
         assert ROW_KEYS <= set(r) and r["n"] == 1  # an untrained net may miss: never a crash
+
+
+@pytest.mark.slow
+def test_the_run_records_its_weights_and_refuses_to_resume_on_others(tmp_path, capsys):
+    from coordar.checkpoint import weights_sha256
+    from coordar.nn.model import CoordARConfig, CoordARNet
+
+    ckpt = tmp_path / "tiny"
+    torch.manual_seed(0)
+    CoordARNet(CoordARConfig.tiny()).save(ckpt)
+    out = tmp_path / "b"
+    argv = ["bench", "--objects", "test", "--pairs", "1", "--refs", "1", "--seed", "5",
+            "--methods", "coordar", "--checkpoint", str(ckpt), "--out", str(out),
+            "--gallery", "0"]
+    assert main(argv) == 0
+    config = json.loads((out / "results.json").read_text())["config"]
+    assert config["weights_sha256"] == weights_sha256(ckpt) is not None
+    torch.manual_seed(1)
+    CoordARNet(CoordARConfig.tiny()).save(ckpt)  # new weights under the same name
+    capsys.readouterr()
+    assert main(argv + ["--resume"]) == 2
+    assert "written with other options" in capsys.readouterr().err
 
 
 def test_bad_requests_fail_cleanly(tmp_path, capsys):

@@ -80,6 +80,12 @@ def test_results_page_has_every_row_and_the_commit_column_only_when_given(tiny):
     assert "| coordar (1 step) | `oracle` | 100.0 | 99.0 | 160 |" in page
     tiny["rows"][0]["commit"] = "abc1234"
     assert "| 80 | abc1234 |" in results_markdown([tiny])
+    assert "Weights:" not in page
+    tiny["config"]["weights_sha256"] = "0123456789abcdef" * 4
+    assert ("Weights: coordar_small (shipped), SHA-256 `0123456789ab`."
+            in results_markdown([tiny]))
+    tiny["config"]["checkpoint"] = "/runs/ft/model"
+    assert "Weights: model, SHA-256 `0123456789ab`." in results_markdown([tiny])
 
 
 def test_a_plain_table_file():

@@ -184,6 +184,19 @@ def test_checkpoint_round_trip(tmp_path, net):
     assert np.abs(a.roc - b.roc).mean() < 0.05
 
 
+def test_weights_sha256_names_the_weights_file(tmp_path, net):
+    import hashlib
+
+    from coordar.checkpoint import weights_sha256
+
+    assert weights_sha256(tmp_path / "absent") is None
+    net.save(tmp_path / "m")
+    digest = hashlib.sha256((tmp_path / "m.safetensors").read_bytes()).hexdigest()
+    assert weights_sha256(tmp_path / "m") == digest == weights_sha256(tmp_path / "m.json")
+    net.save(tmp_path / "m", half=False)  # other bytes under the same name
+    assert weights_sha256(tmp_path / "m") != digest
+
+
 def test_bad_checkpoints_refused(tmp_path, net):
     with pytest.raises(CheckpointError, match="missing"):
         CoordARNet.from_checkpoint(tmp_path / "nothing")
