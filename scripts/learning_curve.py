@@ -106,7 +106,7 @@ def plot(curves: dict, path: Path) -> None:
         for objects, pts in run["curves"].items():
             ax.plot([p["hours"] for p in pts], [p["add_s_01d"] for p in pts], marker=marker,
                     linestyle=line, color=f"C{sets.index(objects)}", markersize=4)
-    ax.set_xlabel("fine-tuning hours on a 2-core CPU since the shipped checkpoint")
+    ax.set_xlabel("fine-tuning hours on a 2-core CPU since the campaign's start")
     ax.set_ylabel("network alone: ADD(-S) @ 0.1 d (%)")
     ax.set_ylim(0, 100)
     ax.grid(True, alpha=0.3)
