@@ -9,8 +9,10 @@ rows go to a ``"kind": "table"`` file for ``scripts/results_tables.py``::
     python benchmarks/bench_ablation.py --runs ~/coordar-runs/ablation --objects test \\
         --pairs 100 --seed 0 --out bench_out/ablation --json docs/results/11_ablation.json
 
-An arm without a trained ``model`` is left out with a message. A bench already run is not run
-again (``--resume``), so adding an arm later benches that arm alone.
+A bench already run is not run again (``--resume``), so adding an arm later benches that arm
+alone. An arm without a trained ``model`` keeps its row from the table file when that file was
+made on the same cases (the arms can train on different machines, one after another); else it is
+left out with a message.
 """
 
 from __future__ import annotations
@@ -71,6 +73,15 @@ def table(rows: list[list[str]], command: str, objects: str, pairs: int, seed: i
             "columns": COLUMNS, "rows": rows}
 
 
+def kept_rows(path: Path, command: str) -> dict[str, list[str]]:
+    """The rows of an earlier table file at ``path`` by arm name, when it was made by the same
+    ``command`` (same objects, pairs, seed and development flag); else none."""
+    if not path.exists():
+        return {}
+    old = json.loads(path.read_text())
+    return {r[0]: r for r in old.get("rows", [])} if old.get("command") == command else {}
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--runs", type=Path, required=True, help="the RUNS/ablation folder")
@@ -85,13 +96,21 @@ def main(argv: list[str] | None = None) -> int:
     from coordar.checkpoint import load_checkpoint_config
     from coordar_cli.main import main as coordar_main
 
+    command = ("python benchmarks/bench_ablation.py --runs RUNS/ablation "
+               f"--objects {args.objects}{' --dev' if args.dev else ''} --pairs {args.pairs} "
+               f"--seed {args.seed}")
+    kept = kept_rows(args.json, command)
     rows = []
     cases = args.out / "cases"
     cases.mkdir(parents=True, exist_ok=True)
     for arm, name, differs in ARMS:
         model = args.runs / arm / "model"
         if not model.with_suffix(".json").exists():
-            print(f"{arm}: no trained model at {model}, left out")
+            if name in kept:
+                print(f"{arm}: no trained model at {model}, its row kept from {args.json}")
+                rows.append(kept[name])
+            else:
+                print(f"{arm}: no trained model at {model}, left out")
             continue
         header = load_checkpoint_config(model)
         steps = "1" if header["config"]["model"]["head"] == "regression" else "1,4"
@@ -109,9 +128,6 @@ def main(argv: list[str] | None = None) -> int:
     if not rows:
         print(f"error: no trained arm under {args.runs}", file=sys.stderr)
         return 2
-    command = ("python benchmarks/bench_ablation.py --runs RUNS/ablation "
-               f"--objects {args.objects}{' --dev' if args.dev else ''} --pairs {args.pairs} "
-               f"--seed {args.seed}")
     args.json.parent.mkdir(parents=True, exist_ok=True)
     tmp = args.json.with_name(f".{args.json.name}.tmp")
     tmp.write_text(json.dumps(table(rows, command, args.objects, args.pairs, args.seed),

@@ -24,7 +24,7 @@ STAGES = (
     ("robust fit (RANSAC)", "coordar/estimator.py", "solve"),
     ("gated ICP", "coordar/estimator.py", "_gated_icp"),
     ("symmetry flips (ICP)", "coordar/estimator.py", "_flips"),
-    ("selector", "coordar/selection/__init__.py", "select"),
+    ("selector", "coordar/selection/__init__.py", "score"),
     ("consistency (ICP gate, confidence)", "coordar/selection/consistency.py", "fused_scores"),
     ("margin", "coordar/selection/margin.py", "selection_margin"),
     ("total", "coordar/estimator.py", "estimate"),

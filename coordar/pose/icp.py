@@ -92,13 +92,22 @@ class NearestPointGrid:
             index: (...) int index into the cloud (0 where none). inside: (...) bool, a point
             was found.
         """
-        cell = np.floor((query - self.origin) / self.cell_m).astype(np.int64)
-        inside = np.all((cell >= 0) & (cell < self.shape), axis=-1)
-        flat = np.ravel_multi_index(np.moveaxis(cell, -1, 0), self.shape, mode="clip")
-        new = flat[inside & (self.nearest[flat] == self._UNKNOWN)]
+        query = np.asarray(query, np.float64)
+        # per axis: a negative cell wraps round to a huge unsigned one, so one comparison
+        # with the grid's side tells inside from outside
+        flat = np.zeros(query.shape[:-1], np.int64)
+        inside = np.ones(query.shape[:-1], bool)
+        for axis in range(3):
+            cell = np.floor((query[..., axis] - self.origin[axis]) / self.cell_m).astype(np.int64)
+            inside &= cell.view(np.uint64) < np.uint64(self.shape[axis])
+            flat = flat * self.shape[axis] + cell
+        flat = np.where(inside, flat, 0)
+        known = np.take(self.nearest, flat)
+        new = flat[inside & (known == self._UNKNOWN)]
         if len(new):
             self._fill(np.unique(new))
-        index = np.where(inside, self.nearest[flat], -1)
+            known = np.take(self.nearest, flat)
+        index = np.where(inside, known, -1)
         return np.maximum(index, 0), index >= 0
 
 
@@ -149,7 +158,8 @@ def icp_refine_batch(src: np.ndarray, dst: np.ndarray, dst_normals: np.ndarray,
     max_distance = max_distance_fraction * check_positive(diameter, "diameter")
     if grid is None:
         grid = NearestPointGrid(dst, cell_fraction * diameter, max_distance)
-    normals = np.asarray(dst_normals, np.float64)
+    # points and normals side by side: one gather per step finds both
+    target = np.concatenate([dst, np.asarray(dst_normals, np.float64)], axis=1)   # (M, 6)
     active = np.ones(len(T), bool)
     for _ in range(int(iterations)):
         idx = np.nonzero(active)[0]
@@ -158,10 +168,19 @@ def icp_refine_batch(src: np.ndarray, dst: np.ndarray, dst_normals: np.ndarray,
         R, t = T[idx, :3, :3], T[idx, None, :3, 3]
         moved = src @ R.transpose(0, 2, 1) + t                                    # (b, N, 3)
         nearest, inside = grid.lookup(moved)
-        offset, n = moved - dst[nearest], normals[nearest]
+        matched = np.take(target, nearest, axis=0)  # (b, N, 6); take: a third of indexing's time
+        offset, n = moved - matched[..., :3], matched[..., 3:]
         use = inside & (np.einsum("bni,bni->bn", offset, offset) < max_distance ** 2)  # (b, N)
         residual = np.einsum("bni,bni->bn", offset, n) * use
-        A = np.concatenate([np.cross(moved, n), n], axis=-1) * use[..., None]        # (b, N, 6)
+        # the Jacobian's rows [p x n, n], written in place (np.cross and a concatenation
+        # cost as much again)
+        A = np.empty(moved.shape[:2] + (6,))
+        m, k = moved.transpose(2, 0, 1), n.transpose(2, 0, 1)                     # (3, b, N)
+        A[..., 0] = m[1] * k[2] - m[2] * k[1]
+        A[..., 1] = m[2] * k[0] - m[0] * k[2]
+        A[..., 2] = m[0] * k[1] - m[1] * k[0]
+        A[..., 3:] = n
+        A *= use[..., None]                                                        # (b, N, 6)
         At = A.transpose(0, 2, 1)
         H = At @ A + 1e-9 * np.eye(6)  # solvable when the matches pin fewer than six axes
         x = -np.linalg.solve(H, At @ residual[..., None])[..., 0]

@@ -38,3 +38,20 @@ def test_no_trained_arm_is_an_error(tmp_path, capsys):
                     "--json", str(tmp_path / "t.json")]) == 2
     assert "no trained model" in capsys.readouterr().out
     assert not (tmp_path / "t.json").exists()
+
+
+def test_an_arm_benched_elsewhere_keeps_its_row_only_from_the_same_cases(tmp_path, capsys):
+    table = tmp_path / "t.json"
+    command = ("python benchmarks/bench_ablation.py --runs RUNS/ablation --objects test "
+               "--pairs 100 --seed 0")
+    row = ["RGB-only query", "no query-geometry encoder", "900", "60", "20.0", "10.0",
+           "50", "20", "5", "0", "21.0"]
+    table.write_text(ab.json.dumps(ab.table([row], command, "test", 100, 0)))
+    assert ab.main(["--runs", str(tmp_path / "none"), "--out", str(tmp_path / "o"),
+                    "--json", str(table)]) == 0
+    assert "row kept" in capsys.readouterr().out
+    assert ab.json.loads(table.read_text())["rows"] == [row]
+    # another draw of cases: the old row does not belong in its table
+    assert ab.main(["--runs", str(tmp_path / "none"), "--out", str(tmp_path / "o"),
+                    "--json", str(table), "--seed", "1"]) == 2
+    assert ab.json.loads(table.read_text())["rows"] == [row]  # the file is left as it was
