@@ -1,11 +1,12 @@
 """``PoseEstimator``: RGB-D views in, :class:`~coordar.types.PoseEstimate` out.
 
-The pipeline in order: zoom-in crops of the query and every reference (with one reference, its
-virtual views too), one batched network pass predicting the query's ROC map from each, a robust
-rigid fit per map, one batched ICP of every fit onto the fused surface of all references (each
-kept only where it improves the geometric consistency score), the symmetry flips of the best
-distinct hypotheses for the colour-aware selector (a staged search: the hypotheses are scored
-first, only the best are turned), then the selector among them all.
+The pipeline in order: zoom-in crops of the query and every reference, one batched network pass
+predicting the query's ROC map from each, a robust rigid fit per map, one batched ICP of every
+fit onto the fused surface of all references (each kept only where it improves the geometric
+consistency score); with one reference the same again for its virtual views; the symmetry flips
+of the best distinct hypotheses for the colour-aware selector; then the selector among them
+all. The search is staged: the hypotheses are scored after each stage, the next stage runs only
+when none is clearly right (``EstimatorConfig.early_stop_score``), and only the best are turned.
 """
 
 from __future__ import annotations
@@ -88,6 +89,11 @@ class EstimatorConfig:
         flip_top: a staged search: the hypotheses are scored by the selector first and only
             the ``flip_top`` best distinct ones are turned (then scored too); 0 = every
             distinct hypothesis.
+        early_stop_score: with the ``fused+color`` selector, the search stops at the first
+            stage whose best hypothesis scores at least this: the references alone (network,
+            robust fit, gated ICP), then with the virtual views, then the flips. Half the
+            development queries stop after the first stage, and those were all right; 0 =
+            every stage runs (the selector's scores are in [0, 1]).
     """
 
     padding: float = 1.4
@@ -107,9 +113,14 @@ class EstimatorConfig:
     symmetry_flips: bool = True
     flip_axes: str = "cube"
     flip_top: int = 2
+    early_stop_score: float = 0.55
 
     def __post_init__(self) -> None:
         check_flip_axes(self.flip_axes, "flip_axes")
+        if not (isinstance(self.early_stop_score, (int, float))
+                and 0.0 <= self.early_stop_score <= 1.0):
+            raise InputError(
+                f"early_stop_score: expected a value in [0, 1], got {self.early_stop_score!r}")
         if isinstance(self.flip_top, bool) or not isinstance(self.flip_top, int) \
                 or self.flip_top < 0:
             raise InputError(f"flip_top: expected an integer >= 0, got {self.flip_top!r}")
@@ -119,13 +130,16 @@ class EstimatorConfig:
 #: ``--preset`` and the benchmark's methods of the same names:
 #:
 #: - ``fast``: the network, the robust fit and the gated ICP (no virtual views, no flips);
-#: - ``default``: ``EstimatorConfig()``, what ``estimate()`` does with no arguments;
-#: - ``thorough``: the widest search (every distinct hypothesis turned about 13 axes).
+#: - ``default``: ``EstimatorConfig()``, what ``estimate()`` does with no arguments: the
+#:   virtual views and the flips of the best two hypotheses, each stage only when the one
+#:   before found no clearly right pose (``early_stop_score``);
+#: - ``thorough``: the widest search, every stage always (every distinct hypothesis turned
+#:   about 13 axes).
 PRESETS: dict[str, EstimatorConfig] = {
     "fast": EstimatorConfig(virtual_views=0, symmetry_flips=False),
     "default": EstimatorConfig(),
     "thorough": EstimatorConfig(virtual_views=4, virtual_roll_deg=90.0, symmetry_flips=True,
-                                flip_axes="cube", flip_top=0),
+                                flip_axes="cube", flip_top=0, early_stop_score=0.0),
 }
 
 
@@ -250,21 +264,23 @@ class PoseEstimator:
             reference.T_cam_obj, weights=pred.pixel_confidence,
             ransac=replace(self.config.ransac, seed=self.config.seed))
 
-    def _sources(self, refs: list[RGBDView], usable: list[int]
-                 ) -> list[tuple[int, int, RGBDView]]:
-        """What goes through the network: ``(reference index, view, posed view)`` with view 0
-        the reference itself and k >= 1 its virtual views (``config.virtual_views``, for a
-        single usable reference only)."""
+    def _stages(self, refs: list[RGBDView], usable: list[int], early_stop: bool
+                ) -> list[list[tuple[int, int, RGBDView]]]:
+        """What goes through the network, stage by stage: ``(reference index, view, posed
+        view)`` with view 0 the reference itself and k >= 1 its virtual views
+        (``config.virtual_views``, for a single usable reference only). With ``early_stop`` the
+        virtual views are a second stage, else all go in one batch."""
         from coordar.views.virtual import virtual_references
 
-        sources = [(i, 0, refs[i]) for i in usable]
+        stages = [[(i, 0, refs[i]) for i in usable]]
         if self.config.virtual_views and len(usable) == 1:
             i = usable[0]
             turned = virtual_references(refs[i], self.config.virtual_views,
                                         self.config.virtual_angle_deg,
                                         self.config.virtual_roll_deg)
-            sources += [(i, k + 1, v) for k, v in enumerate(turned)]
-        return sources
+            views = [(i, k + 1, v) for k, v in enumerate(turned)]
+            stages = stages + [views] if early_stop else [stages[0] + views]
+        return stages
 
     def _gated_icp(self, hypotheses: list[Hypothesis], fit: "_QueryFit") -> None:
         """Every hypothesis refined by one batched point-to-plane ICP of the query's points
@@ -333,13 +349,12 @@ class PoseEstimator:
         if not usable:
             raise EstimationError(f"no usable reference: {skipped}")
 
-        timing = {}
+        timing = {"network": 0.0}
         t0 = time.perf_counter()
-        sources = self._sources(refs, usable)  # (reference index, view, posed view)
-        preds = self.predict(query, [view for _, _, view in sources])
-        timing["network"] = (time.perf_counter() - t0) * 1e3
-        t1 = time.perf_counter()
         c = self.config
+        flip = c.symmetry_flips and selector in FLIP_SELECTORS
+        early_stop = selector == "fused+color" and c.early_stop_score > 0
+        stages = self._stages(refs, usable, early_stop)
         hypotheses, failures = [], {}
         posed = [refs[i] for i in usable]
         # what every later step shares: the query's diameter and the references' fused points
@@ -348,36 +363,52 @@ class PoseEstimator:
         # with one hypothesis scores none)
         diameter = estimate_diameter(query.depth, query.mask, query.K)
         cloud_obj = fused_reference_cloud(posed, config=c.selection)
-        for (i, k, view), pred in zip(sources, preds):
-            try:
-                sol = self.solve(pred, view)
-            except EstimationError as exc:
-                failures.setdefault(i, str(exc))
-                continue
-            hypotheses.append(Hypothesis(
-                T_cam_obj=sol.T_query_obj, reference_index=i, inlier_ratio=sol.inlier_ratio,
-                token_confidence=float(pred.token_confidence.mean()), roc_map=pred.roc, view=k))
         fit = _QueryFit(query, posed, cloud_obj, diameter, c.seed)
-        if c.refine_icp and hypotheses:
-            self._gated_icp(hypotheses, fit)
+        score = scorer(query, posed, selector, None, c.selection, diameter)
+        scored = 0  # hypotheses[:scored] have their selection score
+        stopped = False
+        for n, stage in enumerate(stages):
+            t1 = time.perf_counter()
+            preds = self.predict(query, [view for _, _, view in stage])
+            timing["network"] += (time.perf_counter() - t1) * 1e3
+            new = []
+            for (i, k, view), pred in zip(stage, preds):
+                try:
+                    sol = self.solve(pred, view)
+                except EstimationError as exc:
+                    failures.setdefault(i, str(exc))
+                    continue
+                new.append(Hypothesis(
+                    T_cam_obj=sol.T_query_obj, reference_index=i, inlier_ratio=sol.inlier_ratio,
+                    token_confidence=float(pred.token_confidence.mean()), roc_map=pred.roc,
+                    view=k))
+            if c.refine_icp and new:
+                self._gated_icp(new, fit)
+            hypotheses += new
+            if early_stop and hypotheses and (n + 1 < len(stages) or flip):
+                # staged: a stage whose best pose is clearly right ends the search
+                score(hypotheses[scored:])
+                scored = len(hypotheses)
+                if max(h.score for h in hypotheses) >= c.early_stop_score:
+                    stopped = True
+                    break
         made = {h.reference_index for h in hypotheses}
         skipped.update({i: why for i, why in failures.items() if i not in made})
         if not hypotheses:
             raise EstimationError(f"no reference gave a pose hypothesis: {skipped}")
-        flip = c.symmetry_flips and selector in FLIP_SELECTORS
-        score = scorer(query, posed, selector, None, c.selection, diameter)
-        scored = 0  # hypotheses[:scored] have their selection score
-        if flip and c.flip_top and len(hypotheses) > 1:
-            # staged: score the network's hypotheses, turn only the best few
-            score(hypotheses)
-            scored = len(hypotheses)
-            ranked = sorted(hypotheses, key=lambda h: -h.score)
-            hypotheses += self._flips(ranked, fit, c.flip_top)
-        elif flip:
-            hypotheses += self._flips(hypotheses, fit)
-        timing["pose"] = (time.perf_counter() - t1) * 1e3
+        if flip and not stopped:
+            if c.flip_top and len(hypotheses) > 1:
+                # staged: score the network's hypotheses, turn only the best few
+                if scored < len(hypotheses):
+                    score(hypotheses[scored:])
+                    scored = len(hypotheses)
+                ranked = sorted(hypotheses, key=lambda h: -h.score)
+                hypotheses += self._flips(ranked, fit, c.flip_top)
+            else:
+                hypotheses += self._flips(hypotheses, fit)
+        timing["pose"] = (time.perf_counter() - t0) * 1e3 - timing["network"]
         t2 = time.perf_counter()
-        if len(hypotheses) == 1:
+        if len(hypotheses) == 1 and not scored:
             best = 0
             hypotheses[0].score = hypotheses[0].token_confidence * hypotheses[0].inlier_ratio
         else:

@@ -5,7 +5,8 @@ method/steps/refs/selector). :func:`aggregate` groups records into rows with the
 ``results.json`` (scores in percent, 0 to 100, from :func:`coordar.metrics.summarize`):
 
     method, steps, refs, selector, n, failures, add_01d, adds_01d, add_s_01d (ADD(-S)),
-    add_auc, adds_auc (0..10 cm), ar, ar_vsd, ar_mssd, ar_mspd (BOP19), ms_per_query,
+    add_auc, adds_auc (0..10 cm), ar, ar_vsd, ar_mssd, ar_mspd (BOP19), ms_per_query (the
+    mean), ms_median,
     by_rotation_bin: {"0-30" | "30-60" | "60-90" | "90-180": {n, add_01d, adds_01d, add_s_01d}}
 
 The rotation of a record is that of the case's *single* reference (``rot_deg``), for the
@@ -34,7 +35,7 @@ ROTATION_BINS: tuple[tuple[str, float, float], ...] = (
 
 ROW_KEYS = ("method", "steps", "refs", "selector", "n", "failures", "add_01d", "adds_01d",
             "add_s_01d", "add_auc", "adds_auc", "ar", "ar_vsd", "ar_mssd", "ar_mspd",
-            "ms_per_query", "by_rotation_bin")
+            "ms_per_query", "ms_median", "by_rotation_bin")
 
 _SELECTOR_ORDER = ("single", "fitness", "miou", "confidence", "miou+confidence", "oracle")
 
@@ -116,6 +117,8 @@ def aggregate(records: Iterable[dict]) -> list[dict]:
                "n": len(recs), "failures": sum(not r["ok"] for r in recs)}
         row.update(_recalls(recs))
         row["ms_per_query"] = float(np.mean([r["ms"] for r in recs]))
+        # a staged search stops early on some queries: the median is what a query usually waits
+        row["ms_median"] = float(np.median([r["ms"] for r in recs]))
         bins = {}
         for name, _, _ in ROTATION_BINS:
             inside = [r for r in recs if rotation_bin(r["rot_deg"]) == name]

@@ -142,14 +142,16 @@ def summary_rows(results: dict) -> list[dict]:
 
 
 def summary_table(results: dict) -> str:
-    """References, pipeline, ADD(-S) and AR at 0.1 d, ms per query, and the command."""
+    """References, pipeline, ADD(-S) and AR at 0.1 d, ms per query (mean and median), and the
+    command."""
     names = dict(ROLES)
-    lines = ["| references | method | ADD(-S) | AR | ms/query |", "|---:|---|---:|---:|---:|"]
+    lines = ["| references | method | ADD(-S) | AR | ms/query | median ms |",
+             "|---:|---|---:|---:|---:|---:|"]
     for row in summary_rows(results):
         selector = "" if row["selector"] == "single" else f" (`{row['selector']}`)"
         lines.append(f"| {row['refs']} | {names[row_role(row)]}{selector} | "
                      f"{_cell(row.get('add_s_01d'))} | {_cell(row.get('ar'))} | "
-                     f"{_cell(row.get('ms_per_query'), 0)} |")
+                     f"{_cell(row.get('ms_per_query'), 0)} | {_cell(row.get('ms_median'), 0)} |")
     return "\n".join(lines + [""] + _command(results["config"])).rstrip() + "\n"
 
 

@@ -57,7 +57,7 @@ def test_known_recalls_bins_auc_and_failures():
     assert {b: bins[b]["n"] for b in bins} == {"0-30": 1, "30-60": 1, "60-90": 1, "90-180": 2}
     assert bins["0-30"]["add_01d"] == 100.0 and bins["30-60"]["add_01d"] == 0.0
     assert bins["60-90"]["add_01d"] == 0.0 and bins["90-180"]["add_01d"] == 50.0
-    assert row["ms_per_query"] == pytest.approx(10.0)
+    assert row["ms_per_query"] == pytest.approx(10.0) and row["ms_median"] == pytest.approx(10.0)
 
 
 def test_bop_average_recall_is_the_mean_of_its_three_parts():
@@ -179,3 +179,10 @@ def test_speed_accuracy_rows_are_the_runnable_answers(tmp_path):
     assert fast["add_s_01d"] == 50.0 and fast["ms_per_query"] == pytest.approx(100.0)
     plot_speed_accuracy(rows, tmp_path / "p.png")
     assert (tmp_path / "p.png").stat().st_size > 1000
+
+
+def test_the_median_time_is_what_most_queries_wait():
+    # a staged search: most queries stop early, one runs every stage
+    recs = [record(i, 0.001, ms=ms) for i, ms in enumerate((100.0, 120.0, 110.0, 90.0, 2000.0))]
+    (row,) = aggregate(recs)
+    assert row["ms_per_query"] == pytest.approx(484.0) and row["ms_median"] == pytest.approx(110.0)

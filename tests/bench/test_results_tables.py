@@ -33,7 +33,7 @@ def tiny():
     return {"config": {"objects": "test", "pairs": 4, "refs": 2, "seed": 0,
                        "command": "coordar bench --objects test --pairs 4 --refs 2"},
             "rows": [_row("coordar", 1, "single", 25.0, 30.25, 80.4),
-                     _row("default", 1, "single", 75.0, 71.5, 2100.0),
+                     _row("default", 1, "single", 75.0, 71.5, 2100.0, ms_median=1500.0),
                      _row("o3d", 1, "single", 50.0, 55.0, 90.0),
                      _row("coordar", 2, "miou", 50.0, 44.0, 160.0),
                      _row("coordar", 2, "oracle", 100.0, 99.0, 160.0),
@@ -44,15 +44,15 @@ def tiny():
 
 def test_summary_table_of_a_tiny_bench_file(tiny):
     lines = summary_table(tiny).splitlines()
-    assert lines[:2] == ["| references | method | ADD(-S) | AR | ms/query |",
-                         "|---:|---|---:|---:|---:|"]
+    assert lines[:2] == ["| references | method | ADD(-S) | AR | ms/query | median ms |",
+                         "|---:|---|---:|---:|---:|---:|"]
     assert lines[2:8] == [
-        "| 1 | CoordAR, default pipeline | 75.0 | 71.5 | 2100 |",
-        "| 1 | CoordAR network alone | 25.0 | 30.2 | 80 |",
-        "| 1 | Open3D FPFH + RANSAC + ICP | 50.0 | 55.0 | 90 |",
-        "| 2 | CoordAR, default pipeline (`fused+color`) | 100.0 | 97.5 | 3000 |",
-        "| 2 | CoordAR network alone (`miou`) | 50.0 | 44.0 | 160 |",
-        "| 2 | Open3D FPFH + RANSAC + ICP (`fitness`) | 75.0 | 80.0 | 180 |"]
+        "| 1 | CoordAR, default pipeline | 75.0 | 71.5 | 2100 | 1500 |",
+        "| 1 | CoordAR network alone | 25.0 | 30.2 | 80 | - |",
+        "| 1 | Open3D FPFH + RANSAC + ICP | 50.0 | 55.0 | 90 | - |",
+        "| 2 | CoordAR, default pipeline (`fused+color`) | 100.0 | 97.5 | 3000 | - |",
+        "| 2 | CoordAR network alone (`miou`) | 50.0 | 44.0 | 160 | - |",
+        "| 2 | Open3D FPFH + RANSAC + ICP (`fitness`) | 75.0 | 80.0 | 180 | - |"]
     assert lines[-1] == "`coordar bench --objects test --pairs 4 --refs 2`"
 
 

@@ -93,7 +93,8 @@ def test_virtual_views_add_hypotheses_for_a_single_reference_only(views):
     net = GroundTruthRocNet(resolution=64)
     net.set_ground_truth(T_gt, [refs[0].T_cam_obj] + [v.T_cam_obj for v in turned])
     est = PoseEstimator(net).with_config(refine_icp=False, virtual_views=2, virtual_angle_deg=40,
-                                         virtual_roll_deg=90, symmetry_flips=False)
+                                         virtual_roll_deg=90, symmetry_flips=False,
+                                         early_stop_score=0.0)
     out = est.estimate(query, refs[0], selector="fused+color")
     assert sorted(h.view for h in out.hypotheses) == [0, 1, 2, 3, 4]
     assert all(h.reference_index == 0 for h in out.hypotheses) and not out.skipped
@@ -110,7 +111,8 @@ def test_margin_over_the_flips_of_an_exact_pose(views):
     refs, query, T_gt = views
     net = GroundTruthRocNet(resolution=64)
     net.set_ground_truth(T_gt, [r.T_cam_obj for r in refs])
-    est = PoseEstimator(net).estimate(query, refs)  # the default: flips, fused+color
+    # the default's flips and selector, every stage run
+    est = PoseEstimator(net).with_config(early_stop_score=0.0).estimate(query, refs)
     assert np.rad2deg(rotation_angle(est.T_cam_obj, T_gt)) < 1.0
     assert any(h.flip for h in est.hypotheses)
     # the half-turned poses are different answers, and on this asymmetric object they explain

@@ -22,12 +22,15 @@ def test_the_default_preset_is_what_estimate_does_with_no_arguments():
     assert fast.virtual_views == 0 and not fast.symmetry_flips and fast.refine_icp
     thorough = PRESETS["thorough"]
     assert thorough.symmetry_flips and thorough.flip_top == 0 and thorough.flip_axes == "cube"
+    assert thorough.early_stop_score == 0.0 < PRESETS["default"].early_stop_score
     assert preset_config("fast", steps=4) == EstimatorConfig(virtual_views=0,
                                                               symmetry_flips=False, steps=4)
     with pytest.raises(InputError, match="preset"):
         preset_config("quick")
     with pytest.raises(InputError, match="flip_top"):
         EstimatorConfig(flip_top=-1)
+    with pytest.raises(InputError, match="early_stop_score"):
+        EstimatorConfig(early_stop_score=1.5)
 
 
 def test_from_pretrained_takes_a_preset():
@@ -47,7 +50,7 @@ def _net(refs, T_gt):
 def test_staged_search_turns_only_the_best_hypotheses(views):
     refs, query, T_gt = views
     net = _net(refs, T_gt)
-    cfg = dict(refine_icp=False, flip_axes="principal")
+    cfg = dict(refine_icp=False, flip_axes="principal", early_stop_score=0.0)
     every = PoseEstimator(net, EstimatorConfig(**cfg, flip_top=0)).estimate(query, refs)
     staged = PoseEstimator(net, EstimatorConfig(**cfg, flip_top=1)).estimate(query, refs)
     # three exact hypotheses, one distinct answer: both turn it about the 3 principal axes
@@ -63,7 +66,7 @@ def test_staged_search_turns_the_best_scored_hypothesis_first(views):
     refs, query, T_gt = views
     net = _net(refs, T_gt)
     est = PoseEstimator(net, EstimatorConfig(refine_icp=False, flip_axes="principal",
-                                             flip_top=1))
+                                             flip_top=1, early_stop_score=0.0))
     preds = est.predict(query, refs)
     # references 0 and 1 predict maps turned 40 and 70 degrees off: three distinct answers,
     # of which only the third (exact) one should be turned
@@ -76,3 +79,38 @@ def test_staged_search_turns_the_best_scored_hypothesis_first(views):
     assert len(out.hypotheses) == 3 + 3 and len(flipped) == 3
     assert {h.reference_index for h in flipped} == {2}
     assert out.reference_index == 2 and np.rad2deg(rotation_angle(out.T_cam_obj, T_gt)) < 0.5
+
+
+def test_a_clearly_right_first_stage_ends_the_search(views):
+    refs, query, T_gt = views
+    # one reference, exact ROC map: the reference alone gives the pose, scored far above the
+    # threshold, so neither its virtual views nor the flips are made
+    out = PoseEstimator(_net(refs[:1], T_gt)).estimate(query, refs[0])
+    assert [(h.view, h.flip) for h in out.hypotheses] == [(0, 0)]
+    assert out.hypotheses[0].score >= EstimatorConfig().early_stop_score
+    assert np.rad2deg(rotation_angle(out.T_cam_obj, T_gt)) < 1.0
+    assert out.margin == 1.0  # no other answer was on offer
+    # several references: the flips are skipped the same way
+    out = PoseEstimator(_net(refs, T_gt)).estimate(query, refs)
+    assert len(out.hypotheses) == 3 and not any(h.flip for h in out.hypotheses)
+    # the threshold at 0 runs every stage
+    full = PoseEstimator(_net(refs, T_gt), EstimatorConfig(early_stop_score=0.0))
+    assert any(h.flip for h in full.estimate(query, refs).hypotheses)
+
+
+def test_a_wrong_first_stage_goes_on_to_the_flips(views):
+    refs, query, T_gt = views
+    # every reference's map names the pose turned half-way round: the first stage is wrong and
+    # scores below the threshold, so the flips run and turn it back
+    est = PoseEstimator(_net(refs, T_gt), EstimatorConfig(flip_axes="principal"))
+    preds = est.predict(query, refs)
+    R = axis_angle_to_matrix(np.array([0.0, 1.0, 0.0]), np.pi)
+    for pred in preds:
+        pred.roc = np.where(pred.valid[..., None], (pred.roc - 0.5) @ R.T + 0.5, pred.roc)
+    est.predict = lambda query, refs: preds
+    out = est.estimate(query, refs)
+    first = [h for h in out.hypotheses if not h.flip]
+    assert max(h.score for h in first) < est.config.early_stop_score
+    assert any(h.flip for h in out.hypotheses)
+    assert out.T_cam_obj is not None and out.hypotheses[int(np.argmax(
+        [h.score for h in out.hypotheses]))].flip > 0
