@@ -67,7 +67,7 @@ def table(rows: list[list[str]], command: str, objects: str, pairs: int, seed: i
             "note": (f"The network alone (one reference, 1 or 4 generation steps, RANSAC, no ICP, "
                      f"no virtual views, no flips) on the same {pairs} cases "
                      f"(`--objects {objects} --seed {seed}`), each arm trained from scratch "
-                     "around the shipped tokenizer on the same pairs for the same minutes "
+                     "around the shipped tokenizer on the same pairs for the same number of steps "
                      "(`scripts/train_all.sh`, `STAGES=ablation`). ADD(-S) and AR in percent; "
                      "the rotation bins are ADD."),
             "columns": COLUMNS, "rows": rows}

@@ -32,13 +32,14 @@
 #   TOK_MIN=20 EST_MIN=100 DEC_MIN=25 PAIRS=12000 STAGES="1 3" bash scripts/train_all.sh   # stages 1 and 3
 #   Ablation: the paper's ablation table at one shared budget: each arm a fresh network
 #            around the shipped tokenizer (so every token arm predicts the same token ids),
-#            trained ABL_MIN minutes (100) from scratch on the campaign's pairs within ROT_MAX,
-#            one cosine each, into RUNS/ablation/<arm>: tokens (masked AR, the shipped
-#            design), parallel (every token masked in training: one-shot prediction),
-#            regression (w/o tokenization), rgb-only (the paper's RGB-only query).
-#            ABL_ARMS picks some (two processes at one thread each train two at once);
-#            ABL_RUN_MIN caps one run (resumed later, the cosine spanning ABL_MIN);
-#            benchmarks/bench_ablation.py benches them side by side.
+#            trained ABL_STEPS steps (1500) from scratch on the campaign's pairs within ROT_MAX,
+#            one cosine over those steps each, into RUNS/ablation/<arm>: tokens (masked AR,
+#            the shipped design), parallel (every token masked in training: one-shot
+#            prediction), regression (w/o tokenization), rgb-only (the paper's RGB-only query).
+#            A budget in steps, not minutes, so that arms trained on different machines or
+#            beside other work get the same training. ABL_ARMS picks some (two processes at
+#            one thread each train two at once); ABL_RUN_MIN caps one run's minutes (600;
+#            resumed later); benchmarks/bench_ablation.py benches them side by side.
 # To fine-tune the shipped model when the scratch state is gone (fresh machine), run a stage
 # alone from it: INIT=coordar/checkpoints/coordar_small STAGES=2 bash scripts/train_all.sh
 set -euo pipefail
@@ -66,13 +67,10 @@ DATA2=${DATA2:-data/train180}
 RUNS=${RUNS:-runs}
 C=.venv/bin/coordar
 resume_flag() { [ -f "$1/state.json" ] && echo --resume || true; }
-minutes_left() {  # run-folder planned-minutes [cap]: what the plan leaves after the run's past
-  # runs, at most cap; 0 once under half a minute is left
+steps_done() {  # run-folder: the training steps its state has (0 before the first run)
   .venv/bin/python -c 'import json, sys, pathlib
 f = pathlib.Path(sys.argv[1]) / "state.json"
-done = json.loads(f.read_text())["meta"]["elapsed_s"] / 60 if f.exists() else 0.0
-left = min(float(sys.argv[2]) - done, float(sys.argv[3]))
-print(f"{left:.2f}" if left > 0.5 else "0")' "$1" "$2" "${3:-$2}"
+print(json.loads(f.read_text())["meta"]["step"] if f.exists() else 0)' "$1"
 }
 generate() {  # out seed extra-flags... (OBJECTS=... picks another source)
   local out=$1 seed=$2; shift 2
@@ -168,16 +166,17 @@ if [[ " $STAGES " == *" ablation "* ]]; then
       rgb-only) flags="--head tokens --no-query-geometry" ;;
       *) echo "unknown ablation arm: $arm" >&2; exit 2 ;;
     esac
-    # one cosine over ABL_MIN minutes however many runs it takes (ABL_RUN_MIN each)
-    run_min=$(minutes_left "$RUNS/ablation/$arm" "${ABL_MIN:-100}" "${ABL_RUN_MIN:-${ABL_MIN:-100}}")
-    if [ "$run_min" != 0 ]; then
+    # one cosine over ABL_STEPS steps however many runs it takes (at most ABL_RUN_MIN each)
+    steps=${ABL_STEPS:-1500}
+    done_steps=$(steps_done "$RUNS/ablation/$arm")
+    if [ "$done_steps" -lt "$steps" ]; then
       $C train estimator --data "$DATA2" "$DATAP" "$DATA3" \
          --tokenizer "${ABL_TOKENIZER:-coordar/checkpoints/coordar_small}" $flags \
-         --out "$RUNS/ablation/$arm" --minutes "$run_min" --plan-minutes "${ABL_MIN:-100}" \
+         --out "$RUNS/ablation/$arm" --minutes "${ABL_RUN_MIN:-600}" --max-steps "$steps" \
          --rot-max-deg "$ROT_MAX" --threads "${THREADS:-1}" --checkpoint-minutes 10 \
          $(resume_flag "$RUNS/ablation/$arm")
     fi
-    echo "trained: $RUNS/ablation/$arm/model ($(minutes_left "$RUNS/ablation/$arm" "${ABL_MIN:-100}") of ${ABL_MIN:-100} minutes left)"
+    echo "trained: $RUNS/ablation/$arm/model ($(steps_done "$RUNS/ablation/$arm") of $steps steps)"
   done
 fi
 echo "copy the last trained model to coordar/checkpoints/coordar_small.* once the benchmark says it is better"
