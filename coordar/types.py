@@ -153,16 +153,17 @@ class LookAgainPolicy:
     references). ``LookAgainPolicy()`` accepts everything; :meth:`calibrated` gives the
     measured rule for the number of references used:
 
-    - one reference (:data:`LOOK_AGAIN_ONE_REFERENCE`): ``margin >= 0.41``. With one view the
-      confidence hardly tells right from wrong (AUROC 0.73) and the margin does (0.76);
+    - one reference (:data:`LOOK_AGAIN_ONE_REFERENCE`): ``confidence x margin >= 0.36``. With
+      one view neither score alone tells right from wrong well enough (AUROC 0.78 and 0.82)
+      and their product does (0.86);
     - several references (:data:`LOOK_AGAIN_SEVERAL_REFERENCES`): ``confidence >= 0.49``
-      (AUROC 0.95; the margin's is 0.64).
+      (AUROC 0.95; the margin's is 0.70).
 
     Measured with the ``default`` preset on development sets (200 estimates per row: 100
     training objects and 100 procedural training shapes, never the test split; right =
     ADD(-S) < 0.1 d), each threshold the lowest whose accepted estimates are right at least
     95 % of the time by the one-sided 95 % Wilson lower bound, in steps of 0.01: one reference,
-    100 % right among the 38 % accepted (85.5 % right in all); eight references, 98.8 %
+    99.1 % right among the 54.5 % accepted (86.0 % right in all); eight references, 98.8 %
     right among the 85 % accepted (93.5 % in all). Held-out objects score lower, so the rule
     refuses more of their right estimates.
 
@@ -243,6 +244,6 @@ class LookAgainPolicy:
 
 
 #: The calibrated policy for one reference view (see :class:`LookAgainPolicy`).
-LOOK_AGAIN_ONE_REFERENCE = LookAgainPolicy(min_margin=0.41)
+LOOK_AGAIN_ONE_REFERENCE = LookAgainPolicy(min_product=0.36)
 #: The calibrated policy for several reference views (see :class:`LookAgainPolicy`).
 LOOK_AGAIN_SEVERAL_REFERENCES = LookAgainPolicy(min_confidence=0.49)

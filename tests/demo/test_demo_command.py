@@ -230,6 +230,9 @@ def test_estimate_command_writes_the_pose_and_flags_a_doubtful_one(tiny_checkpoi
     assert json.loads(out.out) == report and "note:" not in out.err
     assert main(argv) == 0
     err = capsys.readouterr().err
-    # one reference: the calibrated rule is on the margin
+    # one reference: the calibrated rule for one reference, and what the estimate misses of it
+    from types import SimpleNamespace
+
     rule = LookAgainPolicy.calibrated(1)
-    assert f"margin 0.050 < {rule.min_margin:g}" in err and rule.describe() in err
+    missed = rule.why_not(SimpleNamespace(confidence=0.2, margin=0.05))
+    assert missed and missed in err and rule.describe() in err
