@@ -91,9 +91,9 @@ class EstimatorConfig:
             distinct hypothesis.
         early_stop_score: with the ``fused+color`` selector, the search stops at the first
             stage whose best hypothesis scores at least this: the references alone (network,
-            robust fit, gated ICP), then with the virtual views, then the flips. Half the
-            development queries stop after the first stage, and those were all right; 0 =
-            every stage runs (the selector's scores are in [0, 1]).
+            robust fit, gated ICP), then with the virtual views, then the flips. About half the
+            one-reference development queries stop after the first stage, 93-100 % of them
+            right; 0 = every stage runs (the selector's scores are in [0, 1]).
     """
 
     padding: float = 1.4

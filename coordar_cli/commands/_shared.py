@@ -52,7 +52,7 @@ def roll_angle(text: str) -> float:
 
 def add_estimator_arguments(parser: argparse.ArgumentParser) -> None:
     """``--checkpoint``, ``--preset``, ``--steps``, ``--virtual-views``, ``--virtual-roll-deg``,
-    ``--flip-top``, ``--no-symmetry-flips`` and ``--flip-axes``, as every
+    ``--flip-top``, ``--no-symmetry-flips``, ``--flip-axes`` and ``--early-stop-score``, as every
     command that runs the estimator takes them; :func:`estimator_overrides` turns them into
     ``PoseEstimator.from_pretrained`` arguments."""
     parser.add_argument("--checkpoint", default=None,
@@ -84,6 +84,10 @@ def add_estimator_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--flip-axes", choices=tuple(FLIP_AXES), default=None,
                         help="axes of the half turns (default: the estimator's, cube: 13 axes; "
                              "principal: the 3 principal axes, faster)")
+    parser.add_argument("--early-stop-score", type=fraction, default=None,
+                        help="staged search: stop at the first stage whose best hypothesis "
+                             "scores this much (default: the preset's, 0.55; 0 = every stage, "
+                             "as thorough)")
 
 
 def estimator_overrides(args: argparse.Namespace) -> dict:
@@ -91,8 +95,8 @@ def estimator_overrides(args: argparse.Namespace) -> dict:
     the ``EstimatorConfig`` overrides (none for defaults)."""
     names = {"preset": args.preset, "steps": args.steps, "virtual_views": args.virtual_views,
              "virtual_roll_deg": args.virtual_roll_deg, "symmetry_flips": args.symmetry_flips,
-             "flip_top": args.flip_top,
-             "flip_axes": args.flip_axes}
+             "flip_top": args.flip_top, "flip_axes": args.flip_axes,
+             "early_stop_score": args.early_stop_score}
     return {k: v for k, v in names.items() if v is not None}
 
 

@@ -195,6 +195,8 @@ def test_estimator_flags_map_onto_config_overrides():
         "flip_axes": "principal"}
     assert estimator_overrides(parser.parse_args(["--preset", "thorough", "--flip-top", "0"])) == {
         "preset": "thorough", "flip_top": 0}
+    assert estimator_overrides(parser.parse_args(["--early-stop-score", "0"])) == {
+        "early_stop_score": 0.0}
     with pytest.raises(SystemExit):
         parser.parse_args(["--preset", "quick"])
 
