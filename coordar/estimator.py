@@ -12,6 +12,7 @@ when none is clearly right (``EstimatorConfig.early_stop_score``), and only the 
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from functools import cached_property
 from pathlib import Path
@@ -34,7 +35,7 @@ from coordar.selection import check_selector, scorer
 from coordar.selection.config import SelectionConfig
 from coordar.selection.consistency import fused_scores
 from coordar.selection.margin import selection_margin
-from coordar.selection.surface import fused_reference_cloud, query_points
+from coordar.selection.surface import FusedSurface, query_points
 from coordar.types import Hypothesis, PoseEstimate, RGBDView
 
 #: The checkpoint shipped in the repository (``.safetensors`` weights + ``.json`` config).
@@ -265,22 +266,29 @@ class PoseEstimator:
             ransac=replace(self.config.ransac, seed=self.config.seed))
 
     def _stages(self, refs: list[RGBDView], usable: list[int], early_stop: bool
-                ) -> list[list[tuple[int, int, RGBDView]]]:
-        """What goes through the network, stage by stage: ``(reference index, view, posed
-        view)`` with view 0 the reference itself and k >= 1 its virtual views
-        (``config.virtual_views``, for a single usable reference only). With ``early_stop`` the
-        virtual views are a second stage, else all go in one batch."""
+                ) -> list[Callable[[], list[tuple[int, int, RGBDView]]]]:
+        """What goes through the network, stage by stage, each stage a function that makes its
+        ``(reference index, view, posed view)`` list when the search reaches it (rendering the
+        virtual views costs about a quarter of a search that stops at the first stage): view 0
+        is the reference itself and k >= 1 its virtual views (``config.virtual_views``, for a
+        single usable reference only). With ``early_stop`` the virtual views are a second
+        stage, else all go in one batch."""
         from coordar.views.virtual import virtual_references
 
-        stages = [[(i, 0, refs[i]) for i in usable]]
-        if self.config.virtual_views and len(usable) == 1:
+        def own() -> list[tuple[int, int, RGBDView]]:
+            return [(i, 0, refs[i]) for i in usable]
+
+        if not (self.config.virtual_views and len(usable) == 1):
+            return [own]
+
+        def virtual() -> list[tuple[int, int, RGBDView]]:
             i = usable[0]
             turned = virtual_references(refs[i], self.config.virtual_views,
                                         self.config.virtual_angle_deg,
                                         self.config.virtual_roll_deg)
-            views = [(i, k + 1, v) for k, v in enumerate(turned)]
-            stages = stages + [views] if early_stop else [stages[0] + views]
-        return stages
+            return [(i, k + 1, v) for k, v in enumerate(turned)]
+
+        return [own, virtual] if early_stop else [lambda: own() + virtual()]
 
     def _gated_icp(self, hypotheses: list[Hypothesis], fit: "_QueryFit") -> None:
         """Every hypothesis refined by one batched point-to-plane ICP of the query's points
@@ -358,16 +366,17 @@ class PoseEstimator:
         hypotheses, failures = [], {}
         posed = [refs[i] for i in usable]
         # what every later step shares: the query's diameter and the references' fused points
-        # (object frame); their colours, each view's shading divided out (a fit of ~20 ms a
-        # view), are the colour-aware selector's, made when it first scores (an estimate left
-        # with one hypothesis scores none)
+        # (object frame); their colours are the colour-aware selector's, made when it first
+        # scores (an estimate left with one hypothesis scores none)
         diameter = estimate_diameter(query.depth, query.mask, query.K)
-        cloud_obj = fused_reference_cloud(posed, config=c.selection)
+        surface = FusedSurface(posed, c.selection)
+        cloud_obj = surface.cloud
         fit = _QueryFit(query, posed, cloud_obj, diameter, c.seed)
-        score = scorer(query, posed, selector, None, c.selection, diameter)
+        score = scorer(query, posed, selector, surface, c.selection, diameter)
         scored = 0  # hypotheses[:scored] have their selection score
         stopped = False
-        for n, stage in enumerate(stages):
+        for n, make_stage in enumerate(stages):
+            stage = make_stage()
             t1 = time.perf_counter()
             preds = self.predict(query, [view for _, _, view in stage])
             timing["network"] += (time.perf_counter() - t1) * 1e3

@@ -51,7 +51,7 @@ from coordar.geometry.transforms import invert, transform_points
 from coordar.pose.flips import distinct_poses
 from coordar.selection.config import SelectionConfig
 from coordar.selection.multiview import choose_across_views
-from coordar.selection.surface import fused_reference_surface
+from coordar.selection.surface import FusedSurface
 from coordar.types import Hypothesis, LookAgainPolicy, PoseEstimate, RGBDView
 from coordar.validation import check_transform
 from graspkit.collision import PlaneCheck, gripper_min_heights
@@ -589,7 +589,7 @@ class GraspPipeline:
         choice = choose_across_views([v for v, _ in looks],
                                      np.stack([candidates[j] for j in unique]),
                                      self.references, selector, selection,
-                                     self._surface(selector, selection))
+                                     self._surface(selection))
         T_cam_world = invert(looks[-1][0].T_world_cam)
         hypotheses = [replace(origin[j], T_cam_obj=T_cam_world @ candidates[j], score=float(s),
                               roc_map=None)
@@ -608,14 +608,11 @@ class GraspPipeline:
         return (selector if isinstance(selector, str) else "fused+color",
                 selection if isinstance(selection, SelectionConfig) else SelectionConfig())
 
-    def _surface(self, selector: str, selection: SelectionConfig
-                 ) -> tuple[np.ndarray, np.ndarray]:
+    def _surface(self, selection: SelectionConfig) -> FusedSurface:
         """The references' fused surface as the estimator makes it, made once per settings."""
-        key = (selector == "fused+color", selection)
-        if key not in self._surfaces:
-            self._surfaces[key] = fused_reference_surface(
-                self.references, shading_free=key[0], config=selection)
-        return self._surfaces[key]
+        if selection not in self._surfaces:
+            self._surfaces[selection] = FusedSurface(self.references, selection)
+        return self._surfaces[selection]
 
     # ----------------------------------------------------------------------------- selection
     def _aligned(self, T_world_obj: np.ndarray, candidates: list[GraspCandidate]) -> np.ndarray:

@@ -35,6 +35,7 @@ from coordar.selection.config import SelectionConfig
 from coordar.selection.consistency import fused_scores
 from coordar.selection.fused_color import FusedColorScorer
 from coordar.selection.miou import miou_scores
+from coordar.selection.surface import FusedSurface
 from coordar.types import Hypothesis, RGBDView
 
 SELECTORS = ("miou", "fused", "fused+color", "confidence", "miou+confidence")
@@ -57,7 +58,7 @@ def confidence_scores(hypotheses: list[Hypothesis]) -> np.ndarray:
 
 
 def scorer(query: RGBDView, references: list[RGBDView], selector: str = "miou",
-           surface: tuple[np.ndarray, np.ndarray] | None = None,
+           surface: FusedSurface | None = None,
            config: SelectionConfig = SelectionConfig(), diameter: float | None = None
            ) -> Callable[[list[Hypothesis]], int]:
     """What :func:`select` does, as a function of the hypotheses alone: the work that depends on
@@ -69,8 +70,8 @@ def scorer(query: RGBDView, references: list[RGBDView], selector: str = "miou",
         query: the query view (full frame, its mask and depth).
         references: all reference views (posed).
         selector: one of :data:`SELECTORS`.
-        surface: the :func:`~coordar.selection.surface.fused_reference_surface` of
-            ``references`` when the caller has it (``fused`` and ``fused+color`` use it).
+        surface: the :class:`~coordar.selection.surface.FusedSurface` of ``references``
+            when the caller has it (``fused`` and ``fused+color`` use it).
         config: the selectors' tolerances.
         diameter: the query's estimated diameter (metres) when the caller has it (``fused``
             and ``fused+color``).
@@ -88,7 +89,7 @@ def scorer(query: RGBDView, references: list[RGBDView], selector: str = "miou",
             return fused_color()(hypotheses)
         if selector == "fused":
             return fused_scores(hypotheses, query, references,
-                                None if surface is None else surface[0], config, diameter)
+                                None if surface is None else surface.cloud, config, diameter)
         if selector == "confidence":
             return confidence_scores(hypotheses)
         miou = miou_scores(hypotheses, query, references, config)
@@ -109,7 +110,7 @@ def scorer(query: RGBDView, references: list[RGBDView], selector: str = "miou",
 
 
 def select(hypotheses: list[Hypothesis], query: RGBDView, references: list[RGBDView],
-           selector: str = "miou", surface: tuple[np.ndarray, np.ndarray] | None = None,
+           selector: str = "miou", surface: FusedSurface | None = None,
            config: SelectionConfig = SelectionConfig(), diameter: float | None = None) -> int:
     """Score every hypothesis in place (``Hypothesis.score``) and return the index of the best.
 

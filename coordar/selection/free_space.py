@@ -15,11 +15,12 @@ from coordar.types import RGBDView
 
 
 def nearest_depth(view: RGBDView, window_px: int) -> np.ndarray:
-    """HxW float64: the nearest valid depth (m) within a ``window_px`` square around each pixel,
+    """HxW float32: the nearest valid depth (m) within a ``window_px`` square around each pixel,
     inf where there is none. Tests against it are lenient at depth edges and sensor dropouts:
     a point is only said to be in free space if it is in front of every surface near its pixel.
     """
-    return minimum_filter(np.where(view.depth > 0, view.depth.astype(np.float64), np.inf),
+    # in the depth's own float32: a minimum picks one of its values, so nothing is rounded
+    return minimum_filter(np.where(view.depth > 0, view.depth.astype(np.float32), np.inf),
                           size=window_px, mode="nearest")
 
 
@@ -41,5 +42,5 @@ def seen_through_pixels(u: np.ndarray, v: np.ndarray, z: np.ndarray, inside: np.
                         nearest: np.ndarray, tol_m: float) -> np.ndarray:
     """:func:`seen_through` of points already projected by
     :func:`~coordar.selection.render.pixels_of` (its ``u, v, z, inside``)."""
-    observed = np.where(inside, nearest[v, u], np.inf)
+    observed = np.where(inside, nearest[v, u].astype(np.float64), np.inf)
     return inside & np.isfinite(observed) & (z < observed - tol_m)

@@ -40,7 +40,7 @@ from coordar.selection.config import SelectionConfig
 from coordar.selection.free_space import nearest_depth, seen_through, seen_through_pixels
 from coordar.selection.render import pixels_of
 from coordar.selection.shading import shading_free_rgb
-from coordar.selection.surface import fused_reference_surface, query_points
+from coordar.selection.surface import FusedSurface, query_points
 from coordar.types import Hypothesis, RGBDView
 
 #: The factors of the ``fused+color`` score, in the order :meth:`FusedColorScorer.terms` gives them.
@@ -74,20 +74,20 @@ class FusedColorScorer:
 
     Args:
         query: the query view. references: the posed views.
-        surface: the :func:`~coordar.selection.surface.fused_reference_surface` of
-            ``references`` when the caller has it (its colours with the shading divided out,
-            as the query's are here).
+        surface: the :class:`~coordar.selection.surface.FusedSurface` of ``references``
+            when the caller has it (its colours have the shading divided out, as the query's
+            are here).
         config: the tolerances (``free_space_tol_d``, ``surface_tol_d``, ``fit_tol_d`` or
             ``fit_tol_single_d``, the windows, counts and the query's ``query_points``).
         diameter: the query's estimated diameter (metres) when the caller has it.
     """
 
     def __init__(self, query: RGBDView, references: list[RGBDView],
-                 surface: tuple[np.ndarray, np.ndarray] | None = None,
+                 surface: FusedSurface | None = None,
                  config: SelectionConfig = SelectionConfig(), diameter: float | None = None):
         self.query, self.references, self.config = query, references, config
-        self.cloud, self.colors = (fused_reference_surface(references, config=config)
-                                   if surface is None else surface)
+        surface = FusedSurface(references, config) if surface is None else surface
+        self.cloud, self.colors = surface.cloud, surface.colors
         self.query_colors = shading_free_rgb(query, config)
         if diameter is None:
             diameter = estimate_diameter(query.depth, query.mask, query.K)

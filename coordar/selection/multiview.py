@@ -21,7 +21,7 @@ from coordar.selection import check_selector, select
 from coordar.selection.config import SelectionConfig
 from coordar.selection.consistency import fused_scores
 from coordar.selection.margin import selection_margin
-from coordar.selection.surface import fused_reference_surface
+from coordar.selection.surface import FusedSurface
 from coordar.types import Hypothesis, RGBDView
 from coordar.validation import check_transform
 
@@ -52,7 +52,7 @@ class MultiViewChoice:
 def choose_across_views(views: list[RGBDView], T_world_obj: np.ndarray,
                         references: list[RGBDView], selector: str = "fused+color",
                         config: SelectionConfig = SelectionConfig(),
-                        surface: tuple[np.ndarray, np.ndarray] | None = None
+                        surface: FusedSurface | None = None
                         ) -> MultiViewChoice:
     """Score every candidate world pose in every view and choose the best mean score.
 
@@ -67,9 +67,8 @@ def choose_across_views(views: list[RGBDView], T_world_obj: np.ndarray,
         references: the posed reference views (``T_cam_obj`` set) the estimates were made from.
         selector: one of :data:`coordar.selection.SELECTORS`, the estimator's.
         config: the selectors' tolerances, the estimator's.
-        surface: the references' :func:`~coordar.selection.surface.fused_reference_surface`
-            (shading free for ``fused+color``, as the estimator makes it) when the caller has
-            it; made here otherwise.
+        surface: the references' :class:`~coordar.selection.surface.FusedSurface` when the
+            caller has it; made here otherwise.
 
     Returns:
         the :class:`MultiViewChoice`.
@@ -95,8 +94,7 @@ def choose_across_views(views: list[RGBDView], T_world_obj: np.ndarray,
     if not references or any(r.T_cam_obj is None for r in references):
         raise InputError("references: need at least one view, each with its T_cam_obj")
     if surface is None:
-        surface = fused_reference_surface(references, shading_free=selector == "fused+color",
-                                          config=config)
+        surface = FusedSurface(references, config)
     scores = np.zeros((len(views), len(T_world_obj)))                     # (V, C)
     for v, view in enumerate(views):
         T_cam_obj = np.einsum("ij,cjk->cik", invert(view.T_world_cam), T_world_obj)  # (C, 4, 4)
@@ -107,12 +105,12 @@ def choose_across_views(views: list[RGBDView], T_world_obj: np.ndarray,
     best = int(np.argmax(mean_scores))
     confidence = float(np.mean([
         fused_scores([Hypothesis(invert(view.T_world_cam) @ T_world_obj[best], -1, 1.0, 1.0)],
-                     view, references, cloud=surface[0], config=config)[0] for view in views]))
+                     view, references, cloud=surface.cloud, config=config)[0] for view in views]))
     # the margin compares poses by their mean point distance, the same in any common frame
     ranked = [Hypothesis(T, -1, 1.0, 1.0, score=float(s))
               for T, s in zip(T_world_obj, mean_scores)]
     diameter = float(np.mean([estimate_diameter(view.depth, view.mask, view.K)
                               for view in views]))
-    margin = selection_margin(ranked, best, surface[0], diameter, config)
+    margin = selection_margin(ranked, best, surface.cloud, diameter, config)
     return MultiViewChoice(best=best, scores=scores, mean_scores=mean_scores,
                            confidence=float(np.clip(confidence, 0.0, 1.0)), margin=margin)

@@ -8,6 +8,8 @@ this surface seen from turned cameras.
 
 from __future__ import annotations
 
+from functools import cached_property
+
 import numpy as np
 
 from coordar.errors import InputError
@@ -16,6 +18,20 @@ from coordar.geometry.transforms import invert, transform_points
 from coordar.selection.config import SelectionConfig
 from coordar.selection.shading import shading_free_colors
 from coordar.types import RGBDView
+
+
+def _visible_points(reference: RGBDView, max_points: int | None, seed: int
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """``(points, pixels)``: the reference's masked points with depth in the object frame
+    (N, 3) metres and their ``(u, v)`` pixels (N, 2), subsampled to ``max_points`` (seeded;
+    None = all)."""
+    if reference.T_cam_obj is None:
+        raise InputError("reference.T_cam_obj: a reference view needs its known object pose")
+    points, pixels = backproject(reference.depth, reference.K, reference.mask)
+    if max_points is not None and len(points) > max_points:
+        keep = np.random.default_rng(seed).choice(len(points), max_points, False)
+        points, pixels = points[keep], pixels[keep]
+    return transform_points(invert(reference.T_cam_obj), points), pixels
 
 
 def reference_surface(reference: RGBDView, max_points: int | None, seed: int = 0,
@@ -36,16 +52,18 @@ def reference_surface(reference: RGBDView, max_points: int | None, seed: int = 0
         colors: (N, 3) float32 RGB in [0, 1] of those points in the reference image (shading
         free: about 1 where the albedo is the object's mean, unbounded).
     """
-    if reference.T_cam_obj is None:
-        raise InputError("reference.T_cam_obj: a reference view needs its known object pose")
-    points, pixels = backproject(reference.depth, reference.K, reference.mask)
+    points, pixels = _visible_points(reference, max_points, seed)
+    return points, _colors(reference, pixels, shading_free, config)
+
+
+def _colors(reference: RGBDView, pixels: np.ndarray, shading_free: bool,
+            config: SelectionConfig) -> np.ndarray:
+    """(N, 3) float32 colours of the reference's ``pixels`` (N, 2) ``(u, v)``: RGB in [0, 1],
+    or with the view's shading divided out."""
     u, v = pixels[:, 0], pixels[:, 1]
-    colors = (shading_free_colors(reference, u, v, config).astype(np.float32) if shading_free
-              else reference.rgb[v, u].astype(np.float32) / 255.0)
-    if max_points is not None and len(points) > max_points:
-        keep = np.random.default_rng(seed).choice(len(points), max_points, False)
-        points, colors = points[keep], colors[keep]
-    return transform_points(invert(reference.T_cam_obj), points), colors
+    if shading_free:
+        return shading_free_colors(reference, u, v, config).astype(np.float32)
+    return reference.rgb[v, u].astype(np.float32) / 255.0
 
 
 def query_points(query: RGBDView, max_points: int, seed: int = 0) -> np.ndarray:
@@ -57,29 +75,50 @@ def query_points(query: RGBDView, max_points: int, seed: int = 0) -> np.ndarray:
     return points
 
 
-def fused_reference_surface(references: list[RGBDView], shading_free: bool = True,
-                            config: SelectionConfig = SelectionConfig()
-                            ) -> tuple[np.ndarray, np.ndarray]:
-    """Object-frame points (N, 3) of every reference together and their colours (N, 3).
+class FusedSurface:
+    """The references' visible surfaces in the object frame fused into one cloud, and the
+    colours of its points.
 
-    Each reference is subsampled to ``config.fused_points``, and so is the union (seeded). The
-    colours have each view's shading divided out by default, as the colour term of
-    ``fused+color`` compares them (``shading_free`` as in :func:`reference_surface`; the same
-    points either way).
+    Each reference is subsampled to ``config.fused_points``, and so is the union (seeded).
+    ``cloud`` is made at once; the colours when first read, since dividing a view's shading
+    out is a fit of about 15 ms per reference that only the colour-aware selector needs.
+
+    Attributes:
+        cloud: (N, 3) object-frame points, metres.
+        colors: (N, 3) float32 their colours with each view's shading divided out, as the
+            colour term of ``fused+color`` compares them (about 1 where the albedo is the
+            object's mean, unbounded).
+        rgb: (N, 3) float32 their plain RGB colours in [0, 1].
+
+    Raises:
+        InputError: a reference without ``T_cam_obj``.
     """
-    max_points = config.fused_points
-    parts = [reference_surface(r, max_points, shading_free=shading_free, config=config)
-             for r in references]
-    cloud = np.concatenate([p for p, _ in parts])
-    colors = np.concatenate([c for _, c in parts])
-    if len(cloud) > max_points:
-        keep = np.random.default_rng(0).choice(len(cloud), max_points, replace=False)
-        cloud, colors = cloud[keep], colors[keep]
-    return cloud, colors
+
+    def __init__(self, references: list[RGBDView], config: SelectionConfig = SelectionConfig()):
+        self.references, self.config = list(references), config
+        parts = [_visible_points(r, config.fused_points, 0) for r in self.references]
+        self._pixels = [pixels for _, pixels in parts]
+        cloud = np.concatenate([points for points, _ in parts])
+        self._keep = (np.random.default_rng(0).choice(len(cloud), config.fused_points,
+                                                      replace=False)
+                      if len(cloud) > config.fused_points else np.arange(len(cloud)))
+        self.cloud = cloud[self._keep]
+
+    def _fused_colors(self, shading_free: bool) -> np.ndarray:
+        return np.concatenate([_colors(r, pixels, shading_free, self.config)
+                               for r, pixels in zip(self.references, self._pixels)])[self._keep]
+
+    @cached_property
+    def colors(self) -> np.ndarray:
+        return self._fused_colors(shading_free=True)
+
+    @cached_property
+    def rgb(self) -> np.ndarray:
+        return self._fused_colors(shading_free=False)
 
 
 def fused_reference_cloud(references: list[RGBDView],
                           config: SelectionConfig = SelectionConfig()) -> np.ndarray:
-    """(N, 3) object-frame points of every reference together: the points of
-    :func:`fused_reference_surface`, without their colours."""
-    return fused_reference_surface(references, shading_free=False, config=config)[0]
+    """(N, 3) object-frame points of every reference together: :class:`FusedSurface`'s
+    ``cloud``."""
+    return FusedSurface(references, config).cloud

@@ -98,6 +98,26 @@ def test_a_clearly_right_first_stage_ends_the_search(views):
     assert any(h.flip for h in full.estimate(query, refs).hypotheses)
 
 
+def test_the_virtual_views_are_rendered_only_when_the_search_reaches_them(views, monkeypatch):
+    import coordar.views.virtual as virtual
+
+    class Rendered(Exception):
+        pass
+
+    def render(*args, **kwargs):
+        raise Rendered
+
+    monkeypatch.setattr(virtual, "virtual_references", render)
+    refs, query, T_gt = views
+    # exact map: the first stage is clearly right, so its virtual views are never made
+    out = PoseEstimator(_net(refs[:1], T_gt)).estimate(query, refs[0])
+    assert [h.view for h in out.hypotheses] == [0]
+    # every stage runs: they are
+    with pytest.raises(Rendered):
+        PoseEstimator(_net(refs[:1], T_gt), EstimatorConfig(early_stop_score=0.0)
+                      ).estimate(query, refs[0])
+
+
 def test_a_wrong_first_stage_goes_on_to_the_flips(views):
     refs, query, T_gt = views
     # every reference's map names the pose turned half-way round: the first stage is wrong and

@@ -6,7 +6,7 @@ from coordar.selection import select
 from coordar.selection.color import color_agreement
 from coordar.selection.fused_color import FusedColorScorer
 from coordar.selection.render import pixels_of
-from coordar.selection.surface import fused_reference_surface
+from coordar.selection.surface import FusedSurface
 from coordar.selection.shading import lambertian_shading, shading_free_rgb
 from coordar.types import Hypothesis
 from tests.synthetic import camera_pose_on_sphere, render_view
@@ -88,7 +88,8 @@ def test_shading_free_colours_let_the_texture_decide_under_different_lights():
     flipped = T_gt @ make_transform(axis_angle_to_matrix([0, 0, 1], np.pi), [0, 0, 0])
 
     def colour_correlation(T, shading_free):
-        cloud, colors = fused_reference_surface(refs, shading_free=shading_free)
+        surface = FusedSurface(refs)
+        cloud, colors = surface.cloud, (surface.colors if shading_free else surface.rgb)
         u, v, z, inside = pixels_of(transform_points(T, cloud), query.K, query.shape)
         on = inside & query.mask[v, u] & (np.abs(z - query.depth[v, u]) < 0.004)
         image = shading_free_rgb(query) if shading_free else query.rgb / 255.0
@@ -115,3 +116,32 @@ def test_too_few_object_pixels_leave_the_colours_as_they_are():
     view = RGBDView(rgb, depth, mask, np.array([[50.0, 0, 14.5], [0, 50.0, 9.5], [0, 0, 1]]))
     assert (lambertian_shading(view) == 1).all()
     np.testing.assert_array_equal(shading_free_rgb(view), rgb / 255.0)
+
+
+def test_the_fused_surface_is_the_references_surfaces_together_its_colours_made_once():
+    from dataclasses import replace
+
+    from coordar.errors import InputError
+    from coordar.selection.config import SelectionConfig
+    from coordar.selection.surface import reference_surface
+
+    box = _box()
+    refs = [render_view(box, camera_pose_on_sphere(az, 35), shape=(120, 160),
+                        texture=_lit([1.0, 0.2, 0.5])) for az in (10, 130)]
+    parts = [reference_surface(r, None) for r in refs]
+    shading_free = [reference_surface(r, None, shading_free=True)[1] for r in refs]
+    # room for every point: the union of the references' own surfaces, in order
+    total = sum(len(p) for p, _ in parts)
+    surface = FusedSurface(refs, replace(SelectionConfig(), fused_points=total))
+    assert np.array_equal(surface.cloud, np.concatenate([p for p, _ in parts]))
+    assert np.array_equal(surface.rgb, np.concatenate([c for _, c in parts]))
+    assert np.array_equal(surface.colors, np.concatenate(shading_free))
+    assert surface.colors is surface.colors  # fitted once
+    # fewer points: a subsample of the same points, each with its own colours
+    small = FusedSurface(refs, replace(SelectionConfig(), fused_points=500))
+    assert small.cloud.shape == (500, 3) and small.colors.shape == (500, 3)
+    row = {tuple(p): i for i, p in enumerate(surface.cloud)}
+    index = [row[tuple(p)] for p in small.cloud]
+    assert np.array_equal(small.colors, surface.colors[index])
+    with pytest.raises(InputError, match="T_cam_obj"):
+        FusedSurface([replace(refs[0], T_cam_obj=None)])
