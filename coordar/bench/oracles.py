@@ -5,8 +5,8 @@ selector (evaluation only; the estimator's API never takes ground truth).
   ``CoordARNet`` and returns the true query ROC map (the ``gt-roc`` ceiling); with a tokenizer,
   the true ROC map is tokenized and decoded first (``tokenizer-oracle``): what a perfect token
   predictor could reach through the VQ bottleneck. The ceilings so run through exactly the same
-  crops, pose solver and selector as the real method. They need the ground-truth poses of the
-  query and the references, set per query with :meth:`GroundTruthRocNet.set_ground_truth`.
+  crops, pose solver and selector as the real method. They need the query's ground-truth pose,
+  set per query with :meth:`GroundTruthRocNet.set_ground_truth` (the references carry theirs).
 - :func:`oracle_select` chooses, among the hypotheses an estimate returned
   (``PoseEstimate.hypotheses``), the one closest to the ground truth (smallest ADD): the bench's
   ``oracle`` rows, the ceiling of any selector on those hypotheses.
@@ -37,26 +37,26 @@ class GroundTruthRocNet:
         self.config = _Config(resolution)
         self.tokenizer = tokenizer
         self._T_query_obj: np.ndarray | None = None
-        self._T_refs_obj: list[np.ndarray] = []
 
     def eval(self) -> "GroundTruthRocNet":
         return self
 
-    def set_ground_truth(self, T_query_obj: np.ndarray, T_refs_obj: list[np.ndarray]) -> None:
-        """Ground-truth ``T_cam_obj`` of the query and of each reference, in call order."""
+    def set_ground_truth(self, T_query_obj: np.ndarray) -> None:
+        """The query's ground-truth ``T_cam_obj`` (4x4), for every call until set again."""
         self._T_query_obj = np.asarray(T_query_obj, dtype=np.float64)
-        self._T_refs_obj = [np.asarray(T, dtype=np.float64) for T in T_refs_obj]
 
     def predict_views(self, references: list, queries: list, **_) -> RocPrediction:
         """As :meth:`coordar.nn.model.CoordARNet.predict_views` (one query per reference, or
-        one for all)."""
-        if self._T_query_obj is None or len(self._T_refs_obj) != len(references):
-            raise RuntimeError("GroundTruthRocNet: call set_ground_truth with one pose per reference")
+        one for all); each reference (crop) carries its ``T_cam_obj``."""
+        if self._T_query_obj is None:
+            raise RuntimeError("GroundTruthRocNet: call set_ground_truth with the query's pose")
+        if any(getattr(ref, "T_cam_obj", None) is None for ref in references):
+            raise InputError("references: GroundTruthRocNet needs each reference's T_cam_obj")
         queries = list(queries) * len(references) if len(queries) == 1 else queries
         rocs, masks, centers, diameters = [], [], [], []
-        for ref, qry, T_ref_obj in zip(references, queries, self._T_refs_obj):
+        for ref, qry in zip(references, queries):
             frame = estimate_roc_frame(ref.depth, ref.mask, ref.K)
-            T_ref_query = T_ref_obj @ invert(self._T_query_obj)
+            T_ref_query = np.asarray(ref.T_cam_obj, np.float64) @ invert(self._T_query_obj)
             roc, valid = query_roc_map(qry.depth, qry.mask, qry.K, T_ref_query, frame)
             rocs.append(roc)
             masks.append(valid)

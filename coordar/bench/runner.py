@@ -121,7 +121,7 @@ class MethodRunner:
     # -- internals ---------------------------------------------------------------------
     def _estimate(self, case: BenchCase, refs: list, selector: str):
         if self.ground_truth_net is not None:
-            self.ground_truth_net.set_ground_truth(case.T_cam_obj_gt, [r.T_cam_obj for r in refs])
+            self.ground_truth_net.set_ground_truth(case.T_cam_obj_gt)
         return self.estimator.estimate(case.query, refs, selector=selector)
 
     def _single(self, case: BenchCase) -> Outcome:

@@ -20,6 +20,8 @@ class CroppedView:
         rgb: RxRx3 uint8 (0 outside the mask). depth: RxR float32 metres (0 outside the mask).
         mask: RxR bool. K: 3x3 crop intrinsics. A: 3x3 full-image -> crop pixel map.
         box: the crop window in full-image pixels.
+        T_cam_obj: the view's object pose (4x4), None when unknown: a crop moves the principal
+            point, not the camera.
     """
 
     rgb: np.ndarray
@@ -28,6 +30,7 @@ class CroppedView:
     K: np.ndarray
     A: np.ndarray
     box: CropBox
+    T_cam_obj: np.ndarray | None = None
 
 
 def zoom_in(view: RGBDView, size: int = 128, padding: float = 1.4,
@@ -44,4 +47,5 @@ def zoom_in(view: RGBDView, size: int = 128, padding: float = 1.4,
     if clean_background:
         rgb = rgb * mask[..., None].astype(np.uint8)
         depth = np.where(mask, depth, 0.0).astype(np.float32)
-    return CroppedView(rgb=rgb, depth=depth, mask=mask, K=crop_intrinsics(view.K, A), A=A, box=box)
+    return CroppedView(rgb=rgb, depth=depth, mask=mask, K=crop_intrinsics(view.K, A), A=A, box=box,
+                       T_cam_obj=view.T_cam_obj)

@@ -12,3 +12,14 @@ def views():
     refs = [render_view(mesh, camera_pose_on_sphere(az, 35)) for az in (0, 120, 240)]
     T_gt = camera_pose_on_sphere(30, 45, 0.45)
     return refs, render_view(mesh, T_gt), T_gt
+
+
+@pytest.fixture
+def served():
+    """``served(preds, refs)``: a stand-in for ``PoseEstimator.predict`` that returns, for the
+    views of each call, the edited predictions ``preds`` made for ``refs`` (matched by the
+    view itself, since a staged search asks for a few references at a time)."""
+    def make(preds, refs):
+        by_view = {id(r): p for r, p in zip(refs, preds)}
+        return lambda query, views: [by_view[id(v)] for v in views]
+    return make

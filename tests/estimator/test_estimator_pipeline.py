@@ -13,7 +13,7 @@ from coordar.types import RGBDView
 def test_gt_roc_network_recovers_pose_through_crops(views):
     refs, query, T_gt = views
     net = GroundTruthRocNet(resolution=64)
-    net.set_ground_truth(T_gt, [r.T_cam_obj for r in refs])
+    net.set_ground_truth(T_gt)
     # the plumbing alone (no ICP): an exact ROC map must give the exact pose
     est = PoseEstimator(net).with_config(refine_icp=False).estimate(query, refs, selector="miou")
     assert np.linalg.norm(est.T_cam_obj[:3, 3] - T_gt[:3, 3]) < 1e-3
@@ -37,7 +37,7 @@ def test_reference_without_pose_is_skipped_with_reason(views):
     refs, query, T_gt = views
     unposed = RGBDView(rgb=refs[1].rgb, depth=refs[1].depth, mask=refs[1].mask, K=refs[1].K)
     net = GroundTruthRocNet(resolution=64)
-    net.set_ground_truth(T_gt, [refs[0].T_cam_obj])
+    net.set_ground_truth(T_gt)
     est = PoseEstimator(net).with_config(virtual_views=0).estimate(query, [refs[0], unposed])
     assert est.reference_index == 0 and "T_cam_obj" in est.skipped[1]
     with pytest.raises(EstimationError, match="no usable reference"):
@@ -56,19 +56,19 @@ def test_bad_arguments(views):
 def test_gated_icp_keeps_an_exact_pose_exact(views):
     refs, query, T_gt = views
     net = GroundTruthRocNet(resolution=64)
-    net.set_ground_truth(T_gt, [refs[0].T_cam_obj])
+    net.set_ground_truth(T_gt)
     est = PoseEstimator(net).with_config(refine_icp=True, virtual_views=0).estimate(query, refs[0])
     assert np.linalg.norm(est.T_cam_obj[:3, 3] - T_gt[:3, 3]) < 2e-3
     assert np.rad2deg(rotation_angle(est.T_cam_obj, T_gt)) < 1.0
     assert est.confidence > 0.3  # a correct pose explains the query
 
 
-def test_icp_onto_the_fused_references_corrects_a_rotated_roc_map(views):
+def test_icp_onto_the_fused_references_corrects_a_rotated_roc_map(views, served):
     from coordar.geometry.transforms import axis_angle_to_matrix
 
     refs, query, T_gt = views
     net = GroundTruthRocNet(resolution=64)
-    net.set_ground_truth(T_gt, [r.T_cam_obj for r in refs])
+    net.set_ground_truth(T_gt)
     est = PoseEstimator(net).with_config(refine_icp=True, symmetry_flips=False)
     preds = est.predict(query, refs)
     # every prediction 6 degrees off: the exact ROC maps rotated about the frame centre
@@ -76,7 +76,7 @@ def test_icp_onto_the_fused_references_corrects_a_rotated_roc_map(views):
     for pred in preds:
         pred.roc = (pred.roc - 0.5) @ R.T + 0.5
     raw_err = np.rad2deg(rotation_angle(est.solve(preds[0], refs[0]).T_query_obj, T_gt))
-    est.predict = lambda query, refs: preds
+    est.predict = served(preds, refs)
     out = est.estimate(query, refs)
     assert raw_err > 4.0  # the perturbation is really there
     # the gated ICP of every hypothesis onto the three views' fused surface pins the pose down
@@ -86,12 +86,10 @@ def test_icp_onto_the_fused_references_corrects_a_rotated_roc_map(views):
 
 
 def test_virtual_views_add_hypotheses_for_a_single_reference_only(views):
-    from coordar.views.virtual import virtual_references
-
     refs, query, T_gt = views
-    turned = virtual_references(refs[0], 2, angle_deg=40, roll_deg=90)  # 2 turned, 2 rolled
-    net = GroundTruthRocNet(resolution=64)
-    net.set_ground_truth(T_gt, [refs[0].T_cam_obj] + [v.T_cam_obj for v in turned])
+    net = GroundTruthRocNet(resolution=64)  # each virtual view's map from its own pose
+    net.set_ground_truth(T_gt)
+    # 2 turned and 2 rolled virtual views
     est = PoseEstimator(net).with_config(refine_icp=False, virtual_views=2, virtual_angle_deg=40,
                                          virtual_roll_deg=90, symmetry_flips=False,
                                          early_stop_score=0.0)
@@ -103,14 +101,14 @@ def test_virtual_views_add_hypotheses_for_a_single_reference_only(views):
         assert np.rad2deg(rotation_angle(h.T_cam_obj, T_gt)) < 1.0
         assert np.linalg.norm(h.T_cam_obj[:3, 3] - T_gt[:3, 3]) < 3e-3
     # several references: no virtual views
-    net.set_ground_truth(T_gt, [r.T_cam_obj for r in refs[:2]])
+    net.set_ground_truth(T_gt)
     assert [h.view for h in est.estimate(query, refs[:2]).hypotheses] == [0, 0]
 
 
 def test_margin_over_the_flips_of_an_exact_pose(views):
     refs, query, T_gt = views
     net = GroundTruthRocNet(resolution=64)
-    net.set_ground_truth(T_gt, [r.T_cam_obj for r in refs])
+    net.set_ground_truth(T_gt)
     # the default's flips and selector, every stage run
     est = PoseEstimator(net).with_config(early_stop_score=0.0).estimate(query, refs)
     assert np.rad2deg(rotation_angle(est.T_cam_obj, T_gt)) < 1.0
@@ -126,7 +124,7 @@ def test_the_estimator_takes_no_ground_truth(views):
     truth, neither as an argument nor as a selector."""
     refs, query, T_gt = views
     net = GroundTruthRocNet(resolution=64)
-    net.set_ground_truth(T_gt, [r.T_cam_obj for r in refs])
+    net.set_ground_truth(T_gt)
     est = PoseEstimator(net)
     with pytest.raises(TypeError, match="ground_truth"):
         est.estimate(query, refs, ground_truth=(T_gt, np.zeros((1, 3))))

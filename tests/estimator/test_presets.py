@@ -41,15 +41,15 @@ def test_from_pretrained_takes_a_preset():
         PoseEstimator.from_pretrained(preset="quick")
 
 
-def _net(refs, T_gt):
+def _net(T_gt):
     net = GroundTruthRocNet(resolution=64)
-    net.set_ground_truth(T_gt, [r.T_cam_obj for r in refs])
+    net.set_ground_truth(T_gt)
     return net
 
 
 def test_staged_search_turns_only_the_best_hypotheses(views):
     refs, query, T_gt = views
-    net = _net(refs, T_gt)
+    net = _net(T_gt)
     cfg = dict(refine_icp=False, flip_axes="principal", early_stop_score=0.0)
     every = PoseEstimator(net, EstimatorConfig(**cfg, flip_top=0)).estimate(query, refs)
     staged = PoseEstimator(net, EstimatorConfig(**cfg, flip_top=1)).estimate(query, refs)
@@ -62,9 +62,9 @@ def test_staged_search_turns_only_the_best_hypotheses(views):
     assert np.allclose([h.score for h in every.hypotheses], [h.score for h in staged.hypotheses])
 
 
-def test_staged_search_turns_the_best_scored_hypothesis_first(views):
+def test_staged_search_turns_the_best_scored_hypothesis_first(views, served):
     refs, query, T_gt = views
-    net = _net(refs, T_gt)
+    net = _net(T_gt)
     est = PoseEstimator(net, EstimatorConfig(refine_icp=False, flip_axes="principal",
                                              flip_top=1, early_stop_score=0.0))
     preds = est.predict(query, refs)
@@ -73,7 +73,7 @@ def test_staged_search_turns_the_best_scored_hypothesis_first(views):
     for pred, deg in zip(preds[:2], (40.0, 70.0)):
         R = axis_angle_to_matrix(np.array([0.2, 1.0, 0.1]), np.deg2rad(deg))
         pred.roc = (pred.roc - 0.5) @ R.T + 0.5
-    est.predict = lambda query, refs: preds
+    est.predict = served(preds, refs)
     out = est.estimate(query, refs)
     flipped = [h for h in out.hypotheses if h.flip]
     assert len(out.hypotheses) == 3 + 3 and len(flipped) == 3
@@ -85,16 +85,18 @@ def test_a_clearly_right_first_stage_ends_the_search(views):
     refs, query, T_gt = views
     # one reference, exact ROC map: the reference alone gives the pose, scored far above the
     # threshold, so neither its virtual views nor the flips are made
-    out = PoseEstimator(_net(refs[:1], T_gt)).estimate(query, refs[0])
+    out = PoseEstimator(_net(T_gt)).estimate(query, refs[0])
     assert [(h.view, h.flip) for h in out.hypotheses] == [(0, 0)]
     assert out.hypotheses[0].score >= EstimatorConfig().early_stop_score
     assert np.rad2deg(rotation_angle(out.T_cam_obj, T_gt)) < 1.0
     assert out.margin == 1.0  # no other answer was on offer
-    # several references: the flips are skipped the same way
-    out = PoseEstimator(_net(refs, T_gt)).estimate(query, refs)
-    assert len(out.hypotheses) == 3 and not any(h.flip for h in out.hypotheses)
+    # several references: every other one goes first, and being clearly right it skips the
+    # others as well as the flips
+    out = PoseEstimator(_net(T_gt)).estimate(query, refs)
+    assert [(h.reference_index, h.flip) for h in out.hypotheses] == [(0, 0), (2, 0)]
+    assert np.rad2deg(rotation_angle(out.T_cam_obj, T_gt)) < 1.0
     # the threshold at 0 runs every stage
-    full = PoseEstimator(_net(refs, T_gt), EstimatorConfig(early_stop_score=0.0))
+    full = PoseEstimator(_net(T_gt), EstimatorConfig(early_stop_score=0.0))
     assert any(h.flip for h in full.estimate(query, refs).hypotheses)
 
 
@@ -110,24 +112,40 @@ def test_the_virtual_views_are_rendered_only_when_the_search_reaches_them(views,
     monkeypatch.setattr(virtual, "virtual_references", render)
     refs, query, T_gt = views
     # exact map: the first stage is clearly right, so its virtual views are never made
-    out = PoseEstimator(_net(refs[:1], T_gt)).estimate(query, refs[0])
+    out = PoseEstimator(_net(T_gt)).estimate(query, refs[0])
     assert [h.view for h in out.hypotheses] == [0]
     # every stage runs: they are
     with pytest.raises(Rendered):
-        PoseEstimator(_net(refs[:1], T_gt), EstimatorConfig(early_stop_score=0.0)
+        PoseEstimator(_net(T_gt), EstimatorConfig(early_stop_score=0.0)
                       ).estimate(query, refs[0])
 
 
-def test_a_wrong_first_stage_goes_on_to_the_flips(views):
+def test_a_wrong_first_half_goes_on_to_the_other_references(views, served):
+    refs, query, T_gt = views
+    # references 0 and 2 (the first half) name the pose turned half-way round, reference 1 the
+    # true one: the first half scores below the threshold, the second half is asked for
+    est = PoseEstimator(_net(T_gt), EstimatorConfig(symmetry_flips=False))
+    preds = est.predict(query, refs)
+    R = axis_angle_to_matrix(np.array([0.0, 1.0, 0.0]), np.pi)
+    for pred in (preds[0], preds[2]):
+        pred.roc = np.where(pred.valid[..., None], (pred.roc - 0.5) @ R.T + 0.5, pred.roc)
+    est.predict = served(preds, refs)
+    out = est.estimate(query, refs)
+    assert [h.reference_index for h in out.hypotheses] == [0, 2, 1]
+    assert max(out.hypotheses[0].score, out.hypotheses[1].score) < est.config.early_stop_score
+    assert out.reference_index == 1 and np.rad2deg(rotation_angle(out.T_cam_obj, T_gt)) < 1.0
+
+
+def test_a_wrong_first_stage_goes_on_to_the_flips(views, served):
     refs, query, T_gt = views
     # every reference's map names the pose turned half-way round: the first stage is wrong and
     # scores below the threshold, so the flips run and turn it back
-    est = PoseEstimator(_net(refs, T_gt), EstimatorConfig(flip_axes="principal"))
+    est = PoseEstimator(_net(T_gt), EstimatorConfig(flip_axes="principal"))
     preds = est.predict(query, refs)
     R = axis_angle_to_matrix(np.array([0.0, 1.0, 0.0]), np.pi)
     for pred in preds:
         pred.roc = np.where(pred.valid[..., None], (pred.roc - 0.5) @ R.T + 0.5, pred.roc)
-    est.predict = lambda query, refs: preds
+    est.predict = served(preds, refs)
     out = est.estimate(query, refs)
     first = [h for h in out.hypotheses if not h.flip]
     assert max(h.score for h in first) < est.config.early_stop_score

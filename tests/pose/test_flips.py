@@ -134,7 +134,7 @@ def test_estimator_turns_a_flipped_prediction_the_right_way_round(axis):
     half_turn = make_transform(axis_angle_to_matrix(np.eye(3)[axis], np.pi), np.zeros(3))
     # the network's mistake: an exact ROC map of the object turned half-way round
     net = GroundTruthRocNet(resolution=64)
-    net.set_ground_truth(T_gt @ half_turn, [reference.T_cam_obj])
+    net.set_ground_truth(T_gt @ half_turn)
     est = PoseEstimator(net).with_config(virtual_views=0, selector="fused+color")
     plain = est.with_config(symmetry_flips=False).estimate(query, reference)
     assert np.degrees(rotation_angle(plain.T_cam_obj, T_gt)) > 150.0
@@ -155,7 +155,7 @@ def test_selectors_blind_to_texture_get_no_flips():
     T_gt = camera_pose_on_sphere(55, 45, 0.45)
     query = render_view(mesh, T_gt, texture=texture)
     net = GroundTruthRocNet(resolution=64)
-    net.set_ground_truth(T_gt, [reference.T_cam_obj] * 2)
+    net.set_ground_truth(T_gt)
     est = PoseEstimator(net).with_config(virtual_views=0)
     for selector in ("miou", "fused", "confidence"):
         out = est.estimate(query, [reference, reference], selector=selector)
