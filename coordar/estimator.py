@@ -6,8 +6,7 @@ fit onto the fused surface of all references (each kept only where it improves t
 consistency score); with one reference the same again for its virtual views; the symmetry flips
 of the best distinct hypotheses for the colour-aware selector; then the selector among them
 all. The search is staged: the hypotheses are scored after each stage, the next stage runs only
-when none is clearly right (``EstimatorConfig.early_stop_score``; several references go through
-the network in two halves), and only the best are turned.
+when none is clearly right (``EstimatorConfig.early_stop_score``), and only the best are turned.
 """
 
 from __future__ import annotations
@@ -92,9 +91,8 @@ class EstimatorConfig:
             the ``flip_top`` best distinct ones are turned (then scored too); 0 = every
             distinct hypothesis.
         early_stop_score: with the ``fused+color`` selector, the search stops at the first
-            stage whose best hypothesis scores at least this: the reference alone (network,
-            robust fit, gated ICP), then with its virtual views, then the flips; with several
-            references, every other one, then all of them, then the flips. About half the
+            stage whose best hypothesis scores at least this: the references alone (network,
+            robust fit, gated ICP), then with the virtual views, then the flips. About half the
             one-reference development queries stop after the first stage, 93-100 % of them
             right; 0 = every stage runs (the selector's scores are in [0, 1]).
     """
@@ -273,18 +271,13 @@ class PoseEstimator:
         ``(reference index, view, posed view)`` list when the search reaches it (rendering the
         virtual views costs about a quarter of a search that stops at the first stage): view 0
         is the reference itself and k >= 1 its virtual views (``config.virtual_views``, for a
-        single usable reference only). With ``early_stop``, several references go in two
-        stages (every other one first) and one reference's virtual views are a second stage;
-        without, everything goes in one batch."""
+        single usable reference only). With ``early_stop`` the virtual views are a second
+        stage, else all go in one batch."""
         from coordar.views.virtual import virtual_references
 
-        def own(part: list[int] = usable) -> list[tuple[int, int, RGBDView]]:
-            return [(i, 0, refs[i]) for i in part]
+        def own() -> list[tuple[int, int, RGBDView]]:
+            return [(i, 0, refs[i]) for i in usable]
 
-        if len(usable) >= 2 and early_stop:
-            # every other reference first, the rest when those found no clearly right pose:
-            # the scores use every reference either way
-            return [lambda: own(usable[0::2]), lambda: own(usable[1::2])]
         if not (self.config.virtual_views and len(usable) == 1):
             return [own]
 

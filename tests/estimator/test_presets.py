@@ -90,11 +90,9 @@ def test_a_clearly_right_first_stage_ends_the_search(views):
     assert out.hypotheses[0].score >= EstimatorConfig().early_stop_score
     assert np.rad2deg(rotation_angle(out.T_cam_obj, T_gt)) < 1.0
     assert out.margin == 1.0  # no other answer was on offer
-    # several references: every other one goes first, and being clearly right it skips the
-    # others as well as the flips
+    # several references: the flips are skipped the same way
     out = PoseEstimator(_net(T_gt)).estimate(query, refs)
-    assert [(h.reference_index, h.flip) for h in out.hypotheses] == [(0, 0), (2, 0)]
-    assert np.rad2deg(rotation_angle(out.T_cam_obj, T_gt)) < 1.0
+    assert len(out.hypotheses) == 3 and not any(h.flip for h in out.hypotheses)
     # the threshold at 0 runs every stage
     full = PoseEstimator(_net(T_gt), EstimatorConfig(early_stop_score=0.0))
     assert any(h.flip for h in full.estimate(query, refs).hypotheses)
@@ -118,22 +116,6 @@ def test_the_virtual_views_are_rendered_only_when_the_search_reaches_them(views,
     with pytest.raises(Rendered):
         PoseEstimator(_net(T_gt), EstimatorConfig(early_stop_score=0.0)
                       ).estimate(query, refs[0])
-
-
-def test_a_wrong_first_half_goes_on_to_the_other_references(views, served):
-    refs, query, T_gt = views
-    # references 0 and 2 (the first half) name the pose turned half-way round, reference 1 the
-    # true one: the first half scores below the threshold, the second half is asked for
-    est = PoseEstimator(_net(T_gt), EstimatorConfig(symmetry_flips=False))
-    preds = est.predict(query, refs)
-    R = axis_angle_to_matrix(np.array([0.0, 1.0, 0.0]), np.pi)
-    for pred in (preds[0], preds[2]):
-        pred.roc = np.where(pred.valid[..., None], (pred.roc - 0.5) @ R.T + 0.5, pred.roc)
-    est.predict = served(preds, refs)
-    out = est.estimate(query, refs)
-    assert [h.reference_index for h in out.hypotheses] == [0, 2, 1]
-    assert max(out.hypotheses[0].score, out.hypotheses[1].score) < est.config.early_stop_score
-    assert out.reference_index == 1 and np.rad2deg(rotation_angle(out.T_cam_obj, T_gt)) < 1.0
 
 
 def test_a_wrong_first_stage_goes_on_to_the_flips(views, served):
