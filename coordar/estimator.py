@@ -374,6 +374,14 @@ class PoseEstimator:
         fit = _QueryFit(query, posed, cloud_obj, diameter, c.seed)
         score = scorer(query, posed, selector, surface, c.selection, diameter)
         scored = 0  # hypotheses[:scored] have their selection score
+
+        def score_new() -> None:
+            # the hypotheses made since the last scoring (a stage may have added none)
+            nonlocal scored
+            if scored < len(hypotheses):
+                score(hypotheses[scored:])
+                scored = len(hypotheses)
+
         stopped = False
         for n, make_stage in enumerate(stages):
             stage = make_stage()
@@ -396,8 +404,7 @@ class PoseEstimator:
             hypotheses += new
             if early_stop and hypotheses and (n + 1 < len(stages) or flip):
                 # staged: a stage whose best pose is clearly right ends the search
-                score(hypotheses[scored:])
-                scored = len(hypotheses)
+                score_new()
                 if max(h.score for h in hypotheses) >= c.early_stop_score:
                     stopped = True
                     break
@@ -408,9 +415,7 @@ class PoseEstimator:
         if flip and not stopped:
             if c.flip_top and len(hypotheses) > 1:
                 # staged: score the network's hypotheses, turn only the best few
-                if scored < len(hypotheses):
-                    score(hypotheses[scored:])
-                    scored = len(hypotheses)
+                score_new()
                 ranked = sorted(hypotheses, key=lambda h: -h.score)
                 hypotheses += self._flips(ranked, fit, c.flip_top)
             else:
@@ -421,8 +426,7 @@ class PoseEstimator:
             best = 0
             hypotheses[0].score = hypotheses[0].token_confidence * hypotheses[0].inlier_ratio
         else:
-            if scored < len(hypotheses):
-                score(hypotheses[scored:])
+            score_new()
             best = int(np.argmax([h.score for h in hypotheses]))
         timing["select"] = (time.perf_counter() - t2) * 1e3
         timing["total"] = (time.perf_counter() - t0) * 1e3
