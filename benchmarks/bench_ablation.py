@@ -10,7 +10,8 @@ rows go to a ``"kind": "table"`` file for ``scripts/results_tables.py``::
         --pairs 100 --seed 0 --out bench_out/ablation --json docs/results/11_ablation.json
 
 A bench already run is not run again (``--resume``), so adding an arm later benches that arm
-alone. An arm without a trained ``model`` keeps its row from the table file when that file was
+alone. An arm short of its step budget is not benched (its checkpoint is mid-training). An arm
+without a finished ``model`` keeps its row from the table file when that file was
 made on the same cases (the arms can train on different machines, one after another); else it is
 left out with a message.
 """
@@ -113,6 +114,13 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"{arm}: no trained model at {model}, left out")
             continue
         header = load_checkpoint_config(model)
+        budget = json.loads((args.runs / arm / "config.json").read_text())["train"]["loop"]["max_steps"]
+        if header["meta"]["step"] < budget:  # a checkpoint of an arm still training
+            print(f"{arm}: still training ({header['meta']['step']} of {budget} steps)"
+                  + (f", its row kept from {args.json}" if name in kept else ", left out"))
+            if name in kept:
+                rows.append(kept[name])
+            continue
         steps = "1" if header["config"]["model"]["head"] == "regression" else "1,4"
         out = args.out / arm
         out.mkdir(parents=True, exist_ok=True)

@@ -55,3 +55,16 @@ def test_an_arm_benched_elsewhere_keeps_its_row_only_from_the_same_cases(tmp_pat
     assert ab.main(["--runs", str(tmp_path / "none"), "--out", str(tmp_path / "o"),
                     "--json", str(table), "--seed", "1"]) == 2
     assert ab.json.loads(table.read_text())["rows"] == [row]  # the file is left as it was
+
+
+def test_an_arm_short_of_its_step_budget_is_not_benched(tmp_path, capsys):
+    arm = tmp_path / "runs" / "parallel"
+    arm.mkdir(parents=True)
+    (arm / "config.json").write_text(ab.json.dumps({"train": {"loop": {"max_steps": 1500}}}))
+    (arm / "model.json").write_text(ab.json.dumps(
+        {"kind": "estimator", "config": {"model": {"head": "tokens"}},
+         "meta": {"step": 1059, "elapsed_s": 2800.0}}))
+    assert ab.main(["--runs", str(tmp_path / "runs"), "--out", str(tmp_path / "o"),
+                    "--json", str(tmp_path / "t.json")]) == 2  # nothing benched, nothing written
+    assert "still training (1059 of 1500 steps)" in capsys.readouterr().out
+    assert not (tmp_path / "o" / "parallel").exists()
