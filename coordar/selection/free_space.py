@@ -7,8 +7,8 @@ view; surface behind the observed depth (hidden) or where the view measured noth
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
-from scipy.ndimage import minimum_filter
 
 from coordar.selection.render import pixels_of
 from coordar.types import RGBDView
@@ -19,9 +19,11 @@ def nearest_depth(view: RGBDView, window_px: int) -> np.ndarray:
     inf where there is none. Tests against it are lenient at depth edges and sensor dropouts:
     a point is only said to be in free space if it is in front of every surface near its pixel.
     """
-    # in the depth's own float32: a minimum picks one of its values, so nothing is rounded
-    return minimum_filter(np.where(view.depth > 0, view.depth.astype(np.float32), np.inf),
-                          size=window_px, mode="nearest")
+    # in the depth's own float32: a minimum picks one of its values, so nothing is rounded; an
+    # erosion with a square kernel is that minimum, the image's edge repeated beyond it
+    depth = np.where(view.depth > 0, view.depth.astype(np.float32), np.inf)
+    return cv2.erode(depth, np.ones((window_px, window_px), np.uint8),
+                     borderType=cv2.BORDER_REPLICATE)
 
 
 def seen_through(points_cam: np.ndarray, K: np.ndarray, nearest: np.ndarray, tol_m: float

@@ -110,6 +110,23 @@ def test_color_agreement_is_one_for_a_match_and_ignores_gain_and_offset():
         color_agreement(colors, colors[:10])
 
 
+def test_nearest_depth_is_the_minimum_valid_depth_over_the_window():
+    rng = np.random.default_rng(0)
+    depth = rng.uniform(0.3, 2.0, (13, 17)).astype(np.float32)
+    depth[rng.random(depth.shape) < 0.3] = 0.0  # dropouts are not depths
+    depth[:5, :6] = 0.0  # a hole wider than the window: nothing near
+    view = RGBDView(np.zeros((13, 17, 3), np.uint8), depth, depth > 0, np.eye(3))
+    padded = np.pad(np.where(depth > 0, depth, np.inf), 2, mode="edge")  # the edge repeated
+    for w in (3, 5):
+        near = nearest_depth(view, w)
+        o = 2 - w // 2
+        expected = [[padded[o + i:o + i + w, o + j:o + j + w].min() for j in range(17)]
+                    for i in range(13)]
+        assert near.dtype == np.float32
+        np.testing.assert_array_equal(near, np.array(expected, np.float32))
+    assert np.isinf(nearest_depth(view, 3)[1, 1]) and np.isfinite(nearest_depth(view, 3)).any()
+
+
 def test_seen_through_flags_points_in_front_of_the_observed_surface():
     K = np.array([[100.0, 0, 16], [0, 100.0, 12], [0, 0, 1]])
     depth = np.full((24, 32), 1.0, np.float32)  # a wall 1 m away
