@@ -2,7 +2,8 @@
 
 Prints the median over repeats of: the network at 1, 4 and 16 generation steps (batch 1), the
 robust fit alone (RANSAC-Umeyama on the predicted ROC map), and whole ``estimate`` calls of
-each preset (``coordar.estimator.PRESETS``) with one reference and with eight.
+each preset (``coordar.estimator.PRESETS``) with one reference and with eight, given as views and
+as a ``ReferenceSet`` kept between the calls (a loop over queries of the same object).
 
     python benchmarks/bench_latency.py [--checkpoint PATH] [--threads 2] [--repeats 20] \
         [--json docs/results/06_latency.json]
@@ -56,6 +57,7 @@ def main() -> None:
 
     from coordar.checkpoint import checkpoint_paths
     from coordar.estimator import PRESETS, SHIPPED_CHECKPOINT, PoseEstimator
+    from coordar.references import ReferenceSet
 
     query, refs = duck_views(8)
     ref = refs[0]
@@ -77,10 +79,17 @@ def main() -> None:
         preset = PoseEstimator(est.net, config)
         rows += [(f"estimate(), {name}, 1 reference", lambda e=preset: e.estimate(query, ref)),
                  (f"estimate(), {name}, 8 references", lambda e=preset: e.estimate(query, refs))]
+        if name != "thorough":
+            # a loop over queries with the same references: their own work is made once
+            one, eight = ReferenceSet(ref), ReferenceSet(refs)
+            rows += [(f"estimate(), {name}, 1 reference, a ReferenceSet",
+                      lambda e=preset, s=one: e.estimate(query, s)),
+                     (f"estimate(), {name}, 8 references, a ReferenceSet",
+                      lambda e=preset, s=eight: e.estimate(query, s))]
     for name, fn in rows:
         ms = median_ms(fn, args.repeats)
         table.append((name, ms))
-        print(f"{name + ':':42s} {ms:7.1f} ms")
+        print(f"{name + ":":52s} {ms:7.1f} ms")
     if args.json:
         import json
         import subprocess

@@ -3,7 +3,7 @@ coordinate maps.
 
 The door to the library::
 
-    from coordar import PoseEstimator, EstimatorConfig, RGBDView, PoseEstimate
+    from coordar import PoseEstimator, EstimatorConfig, RGBDView, PoseEstimate, ReferenceSet
 
 :class:`RGBDView` in, :class:`PoseEstimate` out, via :class:`PoseEstimator` (configured by the
 frozen :class:`EstimatorConfig`). ``import coordar`` is cheap: the estimator (and SciPy, which it
@@ -15,6 +15,7 @@ Where things are (the pipeline in order; docs/architecture.md tells it in full):
     types, errors, validation   RGBDView, PoseEstimate, Hypothesis, LookAgainPolicy; the errors;
                    input checks
     estimator      PoseEstimator, EstimatorConfig: the pipeline, step by step
+    references     ReferenceSet: the references' own work made once, for many estimates
     views/         zoom-in crops (crops), virtual reference views (virtual)
     nn/            the network: ROC tokenizer (tokenizer), encoders, fusion, masked-AR decoder
                    and its sampler (mar), the assembled model (model)
@@ -36,10 +37,11 @@ from coordar.errors import CoordARError, InputError
 from coordar.types import Hypothesis, LookAgainPolicy, PoseEstimate, RGBDView
 
 __all__ = ["CoordARError", "EstimatorConfig", "Hypothesis", "InputError", "LookAgainPolicy",
-           "PoseEstimate", "PoseEstimator", "RGBDView"]
+           "PoseEstimate", "PoseEstimator", "RGBDView", "ReferenceSet"]
 __version__ = "0.1.0"
 
-_LAZY = {"PoseEstimator": "coordar.estimator", "EstimatorConfig": "coordar.estimator"}
+_LAZY = {"PoseEstimator": "coordar.estimator", "EstimatorConfig": "coordar.estimator",
+         "ReferenceSet": "coordar.references"}
 
 
 def __getattr__(name: str):

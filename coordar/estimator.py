@@ -30,12 +30,13 @@ from coordar.pose.icp import (
 )
 from coordar.pose.ransac import RansacConfig
 from coordar.pose.roc_solver import RocSolution, solve_pose_from_roc
+from coordar.references import ReferenceSet
 from coordar.views.crops import CroppedView, zoom_in
 from coordar.selection import check_selector, scorer
 from coordar.selection.config import SelectionConfig
 from coordar.selection.consistency import fused_scores
 from coordar.selection.margin import selection_margin
-from coordar.selection.surface import FusedSurface, query_points
+from coordar.selection.surface import query_points
 from coordar.types import Hypothesis, PoseEstimate, RGBDView
 
 #: The checkpoint shipped in the repository (``.safetensors`` weights + ``.json`` config).
@@ -237,11 +238,12 @@ class PoseEstimator:
     def crop(self, view: RGBDView) -> CroppedView:
         return zoom_in(view, self.net.config.resolution, self.config.padding)
 
-    def predict(self, query: RGBDView, references: list[RGBDView]) -> list[PairPrediction]:
+    def predict(self, query: RGBDView, references: list[RGBDView | CroppedView]
+                ) -> list[PairPrediction]:
         """Network pass for every (reference, query) pair, batched (the query encoded once); one
-        PairPrediction each."""
+        PairPrediction each. A reference already cropped (:meth:`crop`) is used as it is."""
         q = self.crop(query)
-        refs = [self.crop(r) for r in references]
+        refs = [r if isinstance(r, CroppedView) else self.crop(r) for r in references]
         c = self.config
         pred = self.net.predict_views(refs, [q], steps=c.steps, schedule=c.schedule,
                                       order=c.order, temperature=c.temperature, seed=c.seed)
@@ -265,7 +267,7 @@ class PoseEstimator:
             reference.T_cam_obj, weights=pred.pixel_confidence,
             ransac=replace(self.config.ransac, seed=self.config.seed))
 
-    def _stages(self, refs: list[RGBDView], usable: list[int], early_stop: bool
+    def _stages(self, refs: ReferenceSet, early_stop: bool
                 ) -> list[Callable[[], list[tuple[int, int, RGBDView]]]]:
         """What goes through the network, stage by stage, each stage a function that makes its
         ``(reference index, view, posed view)`` list when the search reaches it (rendering the
@@ -273,19 +275,17 @@ class PoseEstimator:
         is the reference itself and k >= 1 its virtual views (``config.virtual_views``, for a
         single usable reference only). With ``early_stop`` the virtual views are a second
         stage, else all go in one batch."""
-        from coordar.views.virtual import virtual_references
+        c = self.config
 
         def own() -> list[tuple[int, int, RGBDView]]:
-            return [(i, 0, refs[i]) for i in usable]
+            return [(i, 0, refs.views[i]) for i in refs.usable]
 
-        if not (self.config.virtual_views and len(usable) == 1):
+        if not (c.virtual_views and len(refs.usable) == 1):
             return [own]
 
         def virtual() -> list[tuple[int, int, RGBDView]]:
-            i = usable[0]
-            turned = virtual_references(refs[i], self.config.virtual_views,
-                                        self.config.virtual_angle_deg,
-                                        self.config.virtual_roll_deg)
+            i = refs.usable[0]
+            turned = refs.virtual(i, c.virtual_views, c.virtual_angle_deg, c.virtual_roll_deg)
             return [(i, k + 1, v) for k, v in enumerate(turned)]
 
         return [own, virtual] if early_stop else [lambda: own() + virtual()]
@@ -323,13 +323,16 @@ class PoseEstimator:
                 for i, h in enumerate(chosen) for k in range(len(flips))]
 
     # --- step 5: several references -------------------------------------------------------
-    def estimate(self, query: RGBDView, references: RGBDView | list[RGBDView],
+    def estimate(self, query: RGBDView, references: RGBDView | list[RGBDView] | ReferenceSet,
                  selector: str | None = None) -> PoseEstimate:
         """Estimate ``T_cam_obj`` of the object in ``query`` from posed references.
 
         Args:
             query: the query view (its ``T_cam_obj`` is ignored).
-            references: one view or a list; each needs ``T_cam_obj``.
+            references: one view, a list, or a :class:`~coordar.references.ReferenceSet` of
+                them; each needs ``T_cam_obj``. Estimating many queries with the same
+                references, pass one ``ReferenceSet``: what depends on the references alone is
+                then made once (the same estimate, sooner).
             selector: ``fused+color`` (the default) | ``miou`` (the paper's) | ``fused`` |
                 ``confidence`` | ``miou+confidence``; None takes ``config.selector``.
 
@@ -341,20 +344,10 @@ class PoseEstimator:
         """
         if not isinstance(query, RGBDView):
             raise InputError(f"query: expected an RGBDView, got {type(query).__name__}")
-        refs = [references] if isinstance(references, RGBDView) else list(references)
-        if not refs:
-            raise InputError("references: need at least one reference view")
+        refs = references if isinstance(references, ReferenceSet) else ReferenceSet(references)
         selector = check_selector(self.config.selector if selector is None else selector)
-        skipped: dict[int, str] = {}
-        usable = []
-        for i, r in enumerate(refs):
-            if not isinstance(r, RGBDView):
-                raise InputError(f"references[{i}]: expected an RGBDView, got {type(r).__name__}")
-            if r.T_cam_obj is None:
-                skipped[i] = "no T_cam_obj (a reference needs its known object pose)"
-            else:
-                usable.append(i)
-        if not usable:
+        skipped = dict(refs.skipped)
+        if not refs.usable:
             raise EstimationError(f"no usable reference: {skipped}")
 
         timing = {"network": 0.0}
@@ -362,14 +355,14 @@ class PoseEstimator:
         c = self.config
         flip = c.symmetry_flips and selector in FLIP_SELECTORS
         early_stop = selector == "fused+color" and c.early_stop_score > 0
-        stages = self._stages(refs, usable, early_stop)
+        stages = self._stages(refs, early_stop)
         hypotheses, failures = [], {}
-        posed = [refs[i] for i in usable]
+        posed = refs.posed
         # what every later step shares: the query's diameter and the references' fused points
         # (object frame); their colours are the colour-aware selector's, made when it first
         # scores (an estimate left with one hypothesis scores none)
         diameter = estimate_diameter(query.depth, query.mask, query.K)
-        surface = FusedSurface(posed, c.selection)
+        surface = refs.surface(c.selection)
         cloud_obj = surface.cloud
         fit = _QueryFit(query, posed, cloud_obj, diameter, c.seed)
         score = scorer(query, posed, selector, surface, c.selection, diameter)
@@ -386,7 +379,8 @@ class PoseEstimator:
         for n, make_stage in enumerate(stages):
             stage = make_stage()
             t1 = time.perf_counter()
-            preds = self.predict(query, [view for _, _, view in stage])
+            R = self.net.config.resolution
+            preds = self.predict(query, [refs.crop(view, R, c.padding) for _, _, view in stage])
             timing["network"] += (time.perf_counter() - t1) * 1e3
             new = []
             for (i, k, view), pred in zip(stage, preds):

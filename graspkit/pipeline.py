@@ -49,9 +49,9 @@ from coordar.errors import InputError
 from coordar.geometry.roc import estimate_diameter
 from coordar.geometry.transforms import invert, transform_points
 from coordar.pose.flips import distinct_poses
+from coordar.references import ReferenceSet
 from coordar.selection.config import SelectionConfig
 from coordar.selection.multiview import choose_across_views
-from coordar.selection.surface import FusedSurface
 from coordar.types import Hypothesis, LookAgainPolicy, PoseEstimate, RGBDView
 from coordar.validation import check_transform
 from graspkit.collision import PlaneCheck, gripper_min_heights
@@ -307,6 +307,8 @@ class GraspPipeline:
             raise InputError("estimator: needs an estimate(query, references) method or must be "
                              "callable as estimator(query, references)")
         self.references = list(references)
+        # what the estimator derives from the references alone, kept for every estimate
+        self.reference_set = ReferenceSet(self.references)
         t0 = time.perf_counter()
         self.cloud: FusedCloud = fuse_reference_points(
             self.references, config.grasp.voxel_m, config.grasp.normal_neighbours)
@@ -318,7 +320,6 @@ class GraspPipeline:
         self.T_world_base = check_transform(T_world_base, "T_world_base")
         self.collision_checker = collision_checker
         self.support_height_m = support_height_m
-        self._surfaces: dict = {}  # the references' fused surface per selection settings
         #: the look-again policy in force: the config's, else the calibrated one
         self.policy = (config.look_again if config.look_again is not None
                        else LookAgainPolicy.calibrated(max(1, len(self.references))))
@@ -350,8 +351,8 @@ class GraspPipeline:
     # ---------------------------------------------------------------------------- estimation
     def _estimate(self, query: RGBDView) -> PoseEstimate:
         if isinstance(self.estimator, PoseEstimatorLike):
-            return self.estimator.estimate(query, self.references)
-        return self.estimator(query, self.references)
+            return self.estimator.estimate(query, self.reference_set)
+        return self.estimator(query, self.reference_set)
 
     def plan_frame(self, rgb: np.ndarray, depth: np.ndarray, mask: np.ndarray, K: np.ndarray,
                    T_world_cam: np.ndarray, q_current: np.ndarray | None = None,
@@ -589,7 +590,7 @@ class GraspPipeline:
         choice = choose_across_views([v for v, _ in looks],
                                      np.stack([candidates[j] for j in unique]),
                                      self.references, selector, selection,
-                                     self._surface(selection))
+                                     self.reference_set.surface(selection))
         T_cam_world = invert(looks[-1][0].T_world_cam)
         hypotheses = [replace(origin[j], T_cam_obj=T_cam_world @ candidates[j], score=float(s),
                               roc_map=None)
@@ -607,12 +608,6 @@ class GraspPipeline:
         selection = getattr(config, "selection", None)
         return (selector if isinstance(selector, str) else "fused+color",
                 selection if isinstance(selection, SelectionConfig) else SelectionConfig())
-
-    def _surface(self, selection: SelectionConfig) -> FusedSurface:
-        """The references' fused surface as the estimator makes it, made once per settings."""
-        if selection not in self._surfaces:
-            self._surfaces[selection] = FusedSurface(self.references, selection)
-        return self._surfaces[selection]
 
     # ----------------------------------------------------------------------------- selection
     def _aligned(self, T_world_obj: np.ndarray, candidates: list[GraspCandidate]) -> np.ndarray:

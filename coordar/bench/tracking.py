@@ -29,6 +29,7 @@ import numpy as np
 from coordar.errors import InputError
 from coordar.geometry.transforms import rotation_angle, translation_distance
 from coordar.metrics import evaluate_pose, summarize_errors
+from coordar.references import ReferenceSet
 from coordar.types import PoseEstimate, RGBDView
 from coordar.validation import check_transform
 
@@ -108,7 +109,8 @@ def track_first_frame(estimator, reference: RGBDView, queries: Sequence[RGBDView
 
     Args:
         estimator: anything with ``estimate(query, references) -> PoseEstimate`` (e.g.
-            :class:`coordar.estimator.PoseEstimator`).
+            :class:`coordar.estimator.PoseEstimator`); ``references`` is a
+            :class:`~coordar.references.ReferenceSet` of the first frame, a sequence of views.
         reference: frame 0, with its known ``T_cam_obj``.
         queries: frames 1..N-1; None for a frame with no usable view (counted as a miss). Any
             ``T_cam_obj`` they carry is removed before the estimator sees them.
@@ -125,6 +127,8 @@ def track_first_frame(estimator, reference: RGBDView, queries: Sequence[RGBDView
     if len(queries) != len(ground_truth):
         raise InputError(f"ground_truth: {len(ground_truth)} poses for {len(queries)} frames")
     T_ref_obj = reference.T_cam_obj
+    # the reference's own work (crops, fused surface, virtual views) made once for every frame
+    references = ReferenceSet([reference])
     frames: list[FrameResult] = []
     estimates: list[PoseEstimate | None] = []
     for i, (query, T_gt) in enumerate(zip(queries, ground_truth), start=1):
@@ -137,7 +141,7 @@ def track_first_frame(estimator, reference: RGBDView, queries: Sequence[RGBDView
             failure = "not_visible"
         else:
             try:
-                estimate = estimator.estimate(replace(query, T_cam_obj=None), [reference])
+                estimate = estimator.estimate(replace(query, T_cam_obj=None), references)
             except ValueError as exc:  # the project's estimation errors are ValueErrors
                 failure = f"{type(exc).__name__}: {exc}"
         wall_ms = 1e3 * (time.perf_counter() - t0)

@@ -97,7 +97,7 @@ class FusedColorScorer:
                         else config.fit_tol_single_d) * diameter
         self.weight = texture_weight(self.colors, config.chroma_floor)
         self.query_near = nearest_depth(query, config.query_window_px)
-        self.reference_near = [nearest_depth(r, config.reference_window_px) for r in references]
+        self.reference_near = surface.nearest_depths(config.reference_window_px)
         self.points = query_points(query, config.query_points)
         self.tree = cKDTree(self.cloud)
 

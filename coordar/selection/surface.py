@@ -16,6 +16,7 @@ from coordar.errors import InputError
 from coordar.geometry.camera import backproject
 from coordar.geometry.transforms import invert, transform_points
 from coordar.selection.config import SelectionConfig
+from coordar.selection.free_space import nearest_depth
 from coordar.selection.shading import shading_free_colors
 from coordar.types import RGBDView
 
@@ -80,8 +81,9 @@ class FusedSurface:
     colours of its points.
 
     Each reference is subsampled to ``config.fused_points``, and so is the union (seeded).
-    ``cloud`` is made at once; the colours when first read, since dividing a view's shading
-    out is a fit of about 15 ms per reference that only the colour-aware selector needs.
+    ``cloud`` is made at once; the colours and the free space each reference saw when first
+    read, since dividing a view's shading out is a fit of about 8 ms per reference that only
+    the colour-aware selector needs.
 
     Attributes:
         cloud: (N, 3) object-frame points, metres.
@@ -103,6 +105,7 @@ class FusedSurface:
                                                       replace=False)
                       if len(cloud) > config.fused_points else np.arange(len(cloud)))
         self.cloud = cloud[self._keep]
+        self._nearest: dict[int, list[np.ndarray]] = {}
 
     def _fused_colors(self, shading_free: bool) -> np.ndarray:
         return np.concatenate([_colors(r, pixels, shading_free, self.config)
@@ -115,6 +118,14 @@ class FusedSurface:
     @cached_property
     def rgb(self) -> np.ndarray:
         return self._fused_colors(shading_free=False)
+
+    def nearest_depths(self, window_px: int) -> list[np.ndarray]:
+        """Each reference's :func:`~coordar.selection.free_space.nearest_depth` over a
+        ``window_px`` square (HxW float32 metres), made once per window: where each reference
+        saw past, no surface can be."""
+        if window_px not in self._nearest:
+            self._nearest[window_px] = [nearest_depth(r, window_px) for r in self.references]
+        return self._nearest[window_px]
 
 
 def fused_reference_cloud(references: list[RGBDView],

@@ -17,9 +17,10 @@ def views():
 @pytest.fixture
 def served():
     """``served(preds, refs)``: a stand-in for ``PoseEstimator.predict`` that returns, for the
-    views of each call, the edited predictions ``preds`` made for ``refs`` (matched by the
-    view itself, since a staged search asks for a few references at a time)."""
+    views or crops of each call, the edited predictions ``preds`` made for ``refs`` (matched by
+    the object pose a view and its crop carry, since a staged search asks for a few references
+    at a time, cropped)."""
     def make(preds, refs):
-        by_view = {id(r): p for r, p in zip(refs, preds)}
-        return lambda query, views: [by_view[id(v)] for v in views]
+        by_pose = {r.T_cam_obj.tobytes(): p for r, p in zip(refs, preds)}
+        return lambda query, views: [by_pose[v.T_cam_obj.tobytes()] for v in views]
     return make
