@@ -30,7 +30,8 @@ class ReferenceSet(Sequence):
     """Posed reference views and what is derived from them alone, each made when first asked.
 
     A sequence of its views (``len``, indexing, iteration), so anything that takes a list of
-    references takes a set too.
+    references takes a set too. What it keeps is made from the views as they were when first
+    needed: views changed in place afterwards need a new set.
 
     Args:
         views: one view or a sequence of them; each should carry its ``T_cam_obj`` (a view
