@@ -89,7 +89,7 @@ def main() -> None:
     for name, fn in rows:
         ms = median_ms(fn, args.repeats)
         table.append((name, ms))
-        print(f"{name + ":":52s} {ms:7.1f} ms")
+        print(f"{name + ':':52s} {ms:7.1f} ms")
     if args.json:
         import json
         import subprocess
