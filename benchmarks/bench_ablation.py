@@ -9,9 +9,10 @@ rows go to a ``"kind": "table"`` file for ``scripts/results_tables.py``::
     python benchmarks/bench_ablation.py --runs ~/coordar-runs/ablation --objects test \\
         --pairs 100 --seed 0 --out bench_out/ablation --json docs/results/11_ablation.json
 
-A bench already run is not run again (``--resume``), so adding an arm later benches that arm
-alone. An arm short of its step budget is not benched (its checkpoint is mid-training). An arm
-without a finished ``model`` keeps its row from the table file when that file was
+A checkpoint already benched is not benched again (``--resume``, one folder per arm and
+training step), so adding an arm later benches that arm alone. On the test split an arm short
+of its step budget is not benched (its ``model`` is a mid-training checkpoint); ``--dev``
+benches any checkpoint, to compare the arms while they train. An arm without a ``model`` keeps its row from the table file when that file was
 made on the same cases (the arms can train on different machines, one after another); else it is
 left out with a message.
 """
@@ -115,17 +116,18 @@ def main(argv: list[str] | None = None) -> int:
             continue
         header = load_checkpoint_config(model)
         budget = json.loads((args.runs / arm / "config.json").read_text())["train"]["loop"]["max_steps"]
-        if header["meta"]["step"] < budget:  # a checkpoint of an arm still training
-            print(f"{arm}: still training ({header['meta']['step']} of {budget} steps)"
+        step = header["meta"]["step"]
+        if step < budget and not args.dev:  # the test split is read at the budget only
+            print(f"{arm}: still training ({step} of {budget} steps)"
                   + (f", its row kept from {args.json}" if name in kept else ", left out"))
             if name in kept:
                 rows.append(kept[name])
             continue
         steps = "1" if header["config"]["model"]["head"] == "regression" else "1,4"
-        out = args.out / arm
+        out = args.out / arm / f"step{step}"  # a checkpoint benched once, at its own step
         out.mkdir(parents=True, exist_ok=True)
         if not (out / "cases").exists():
-            (out / "cases").symlink_to(Path("..") / "cases")  # every arm on the same cases
+            (out / "cases").symlink_to(Path("../..") / "cases")  # every arm on the same cases
         if not (out / "results.json").exists():
             rc = coordar_main(bench_args(args.objects, args.pairs, args.seed, str(model), steps,
                                          out, args.dev))

@@ -57,7 +57,8 @@ def test_an_arm_benched_elsewhere_keeps_its_row_only_from_the_same_cases(tmp_pat
     assert ab.json.loads(table.read_text())["rows"] == [row]  # the file is left as it was
 
 
-def test_an_arm_short_of_its_step_budget_is_not_benched(tmp_path, capsys):
+def test_an_arm_short_of_its_step_budget_is_benched_on_a_development_set_only(
+        tmp_path, capsys, monkeypatch):
     arm = tmp_path / "runs" / "parallel"
     arm.mkdir(parents=True)
     (arm / "config.json").write_text(ab.json.dumps({"train": {"loop": {"max_steps": 1500}}}))
@@ -68,3 +69,10 @@ def test_an_arm_short_of_its_step_budget_is_not_benched(tmp_path, capsys):
                     "--json", str(tmp_path / "t.json")]) == 2  # nothing benched, nothing written
     assert "still training (1059 of 1500 steps)" in capsys.readouterr().out
     assert not (tmp_path / "o" / "parallel").exists()
+    # a development set benches it at its step (the bench itself stubbed out)
+    calls = []
+    monkeypatch.setattr("coordar_cli.main.main", lambda argv: calls.append(argv) or 1)
+    assert ab.main(["--runs", str(tmp_path / "runs"), "--out", str(tmp_path / "o"), "--dev",
+                    "--objects", "train", "--json", str(tmp_path / "t.json")]) == 1
+    out = calls[0][calls[0].index("--out") + 1]
+    assert out == str(tmp_path / "o" / "parallel" / "step1059") and "--dev" in calls[0]
