@@ -9,12 +9,12 @@ rows go to a ``"kind": "table"`` file for ``scripts/results_tables.py``::
     python benchmarks/bench_ablation.py --runs ~/coordar-runs/ablation --objects test \\
         --pairs 100 --seed 0 --out bench_out/ablation --json docs/results/11_ablation.json
 
-A checkpoint already benched is not benched again (``--resume``, one folder per arm and
-training step), so adding an arm later benches that arm alone. On the test split an arm short
-of its step budget is not benched (its ``model`` is a mid-training checkpoint); ``--dev``
-benches any checkpoint, to compare the arms while they train. An arm without a ``model`` keeps its row from the table file when that file was
-made on the same cases (the arms can train on different machines, one after another); else it is
-left out with a message.
+A checkpoint already benched is not benched again (``--resume``, one folder per arm and training
+step), so adding an arm later benches that arm alone. On the test split an arm short of its step
+budget is not benched (its ``model`` is a mid-training checkpoint); ``--dev`` benches any
+checkpoint, to compare the arms while they train. An arm without a ``model`` keeps its row from
+the table file when that file was made on the same cases (the arms can train on different
+machines, one after another); else it is left out with a message.
 """
 
 from __future__ import annotations
@@ -115,7 +115,8 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"{arm}: no trained model at {model}, left out")
             continue
         header = load_checkpoint_config(model)
-        budget = json.loads((args.runs / arm / "config.json").read_text())["train"]["loop"]["max_steps"]
+        run_config = json.loads((args.runs / arm / "config.json").read_text())
+        budget = run_config["train"]["loop"]["max_steps"]
         step = header["meta"]["step"]
         if step < budget and not args.dev:  # the test split is read at the budget only
             print(f"{arm}: still training ({step} of {budget} steps)"
