@@ -238,15 +238,18 @@ class PoseEstimator:
     def crop(self, view: RGBDView) -> CroppedView:
         return zoom_in(view, self.net.config.resolution, self.config.padding)
 
-    def predict(self, query: RGBDView, references: list[RGBDView | CroppedView]
-                ) -> list[PairPrediction]:
+    def predict(self, query: RGBDView, references: list[RGBDView | CroppedView],
+                encoded=None) -> list[PairPrediction]:
         """Network pass for every (reference, query) pair, batched (the query encoded once); one
-        PairPrediction each. A reference already cropped (:meth:`crop`) is used as it is."""
+        PairPrediction each. A reference already cropped (:meth:`crop`) is used as it is;
+        ``encoded``, the network's ``encode_references`` of the cropped references, spares
+        encoding them again."""
         q = self.crop(query)
         refs = [r if isinstance(r, CroppedView) else self.crop(r) for r in references]
         c = self.config
-        pred = self.net.predict_views(refs, [q], steps=c.steps, schedule=c.schedule,
-                                      order=c.order, temperature=c.temperature, seed=c.seed)
+        pred = self.net.predict_views(refs if encoded is None else encoded, [q], steps=c.steps,
+                                      schedule=c.schedule, order=c.order,
+                                      temperature=c.temperature, seed=c.seed)
         out = []
         for i, r in enumerate(refs):
             frame = RocFrame(center=np.asarray(pred.ref_center[i], np.float64),
@@ -380,7 +383,8 @@ class PoseEstimator:
             stage = make_stage()
             t1 = time.perf_counter()
             R = self.net.config.resolution
-            preds = self.predict(query, [refs.crop(view, R, c.padding) for _, _, view in stage])
+            crops = [refs.crop(view, R, c.padding) for _, _, view in stage]
+            preds = self.predict(query, crops, encoded=refs.encoded(self.net, crops))
             timing["network"] += (time.perf_counter() - t1) * 1e3
             new = []
             for (i, k, view), pred in zip(stage, preds):

@@ -3,7 +3,8 @@ once and kept between estimates.
 
 A robot estimating the same object frame after frame (tracking, looking again from another
 viewpoint, a control loop) passes the same references every time. Part of every estimate
-depends on them alone: their zoom-in crops, their fused surface with its shading-free colours
+depends on them alone: their zoom-in crops and what the network reads of them, their fused
+surface with its shading-free colours
 and the depth each of them saw past, and, with one reference, its virtual views. A
 ``ReferenceSet`` keeps all of that, so an estimate given one does the query's work only::
 
@@ -61,6 +62,7 @@ class ReferenceSet(Sequence):
         self._surfaces: dict[SelectionConfig, FusedSurface] = {}
         self._virtual: dict[tuple, list[RGBDView]] = {}
         self._crops: dict[tuple, CroppedView] = {}
+        self._encoded: dict[tuple, tuple] = {}
         self._own: dict[int, RGBDView] = {id(view): view for view in views}
 
     def __len__(self) -> int:
@@ -102,3 +104,16 @@ class ReferenceSet(Sequence):
         if key not in self._crops:
             self._crops[key] = zoom_in(view, resolution, padding)
         return self._crops[key]
+
+    def encoded(self, net, crops: list[CroppedView]):
+        """``net.encode_references(crops)`` (what the network reads of these references,
+        whatever the query), kept per network when every crop is one the set made
+        (:meth:`crop`); made anew otherwise. Kept from the network's weights as they were when
+        first asked, like everything else here."""
+        mine = set(map(id, self._crops.values()))
+        if not all(id(crop) in mine for crop in crops):
+            return net.encode_references(crops)
+        key = (id(net),) + tuple(map(id, crops))
+        if key not in self._encoded or self._encoded[key][0] is not net:
+            self._encoded[key] = (net, net.encode_references(crops))
+        return self._encoded[key][1]

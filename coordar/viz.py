@@ -263,7 +263,6 @@ def trace_generation(net, reference_crops: Sequence, query_crop, steps: int = 8,
     """
     import torch
 
-    from coordar.nn.inputs import make_inputs, stack_views
     from coordar.nn.mar import ORDERS, reveal_counts
 
     if getattr(getattr(net, "config", None), "head", None) != "tokens":
@@ -272,19 +271,13 @@ def trace_generation(net, reference_crops: Sequence, query_crop, steps: int = 8,
         raise InputError("reference_crops: expected at least one cropped reference")
     if order not in ORDERS:
         raise InputError(f"order: expected one of {ORDERS}, got {order!r}")
-    dev = net.device
-    refs = stack_views(list(reference_crops), dev)
-    qrys = stack_views([query_crop] * len(reference_crops), dev)
     dec, tok = net.decoder, net.tokenizer
     g = net.config.tokenizer.grid
     was_training = net.training
     net.eval()
     try:
         with torch.no_grad():
-            inputs = make_inputs(refs["rgb"], refs["depth"], refs["mask"], refs["K"],
-                                 qrys["rgb"], qrys["depth"], qrys["mask"], qrys["K"])
-            cond = net.encode(inputs.ref_rgb, inputs.ref_roc, inputs.qry_rgb,
-                              inputs.qry_geo)  # (B, T, C)
+            cond, _ = net.encode_views(list(reference_crops), [query_crop])  # (B, T, C)
             B = cond.shape[0]
             gen = torch.Generator(device=cond.device).manual_seed(int(seed))
             n_steps = len(reveal_counts(dec.num_tokens, steps, schedule))

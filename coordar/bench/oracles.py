@@ -45,6 +45,10 @@ class GroundTruthRocNet:
         """The query's ground-truth ``T_cam_obj`` (4x4), for every call until set again."""
         self._T_query_obj = np.asarray(T_query_obj, dtype=np.float64)
 
+    def encode_references(self, references: list) -> list:
+        """The references themselves: the ground truth needs nothing else of them."""
+        return list(references)
+
     def predict_views(self, references: list, queries: list, **_) -> RocPrediction:
         """As :meth:`coordar.nn.model.CoordARNet.predict_views` (one query per reference, or
         one for all); each reference (crop) carries its ``T_cam_obj``."""

@@ -168,6 +168,33 @@ def normalise_rgb(rgb: torch.Tensor) -> torch.Tensor:
     return (x - mean) / std
 
 
+def _view_inputs(prefix: str, rgb: torch.Tensor, depth: torch.Tensor, mask: torch.Tensor,
+                 K: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, RocFrames]:
+    """(B, 3, R, R) normalised image, (B, 4, R, R) ROC map + mask in the views' own frames, and
+    those frames, of a batch of cropped views."""
+    for name, t, nd in [("rgb", rgb, 4), ("depth", depth, 3), ("mask", mask, 3), ("K", K, 3)]:
+        _check_batch(f"{prefix}_{name}", t, nd)
+    depth, mask, K = depth.float(), mask.bool(), K.float()
+    frames = estimate_roc_frames(depth, mask, K)
+    return normalise_rgb(rgb), roc_maps(depth, mask, K, frames), frames
+
+
+def reference_inputs(rgb: torch.Tensor, depth: torch.Tensor, mask: torch.Tensor,
+                     K: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, RocFrames]:
+    """What the network reads of cropped references: ``(ref_rgb, ref_roc, ref_frames)`` of
+    :class:`NetworkInputs`, from (B, R, R, 3) uint8 ``rgb``, (B, R, R) float metres ``depth``
+    (0 invalid), (B, R, R) bool ``mask`` and (B, 3, 3) crop intrinsics ``K``."""
+    return _view_inputs("ref", rgb, depth, mask, K)
+
+
+def query_inputs(rgb: torch.Tensor, depth: torch.Tensor, mask: torch.Tensor,
+                 K: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """What the network reads of cropped queries: ``(qry_rgb, qry_geo)`` of
+    :class:`NetworkInputs` (the arrays as for :func:`reference_inputs`)."""
+    qry_rgb, qry_geo, _ = _view_inputs("qry", rgb, depth, mask, K)
+    return qry_rgb, qry_geo
+
+
 def make_inputs(ref_rgb: torch.Tensor, ref_depth: torch.Tensor, ref_mask: torch.Tensor,
                 ref_K: torch.Tensor, qry_rgb: torch.Tensor, qry_depth: torch.Tensor,
                 qry_mask: torch.Tensor, qry_K: torch.Tensor) -> NetworkInputs:
@@ -177,22 +204,10 @@ def make_inputs(ref_rgb: torch.Tensor, ref_depth: torch.Tensor, ref_mask: torch.
         ref_rgb, qry_rgb: (B, R, R, 3) uint8; *_depth: (B, R, R) float metres, 0 invalid;
         *_mask: (B, R, R) bool; *_K: (B, 3, 3) crop intrinsics.
     """
-    for name, t, nd in [("ref_rgb", ref_rgb, 4), ("qry_rgb", qry_rgb, 4), ("ref_depth", ref_depth, 3),
-                        ("qry_depth", qry_depth, 3), ("ref_mask", ref_mask, 3),
-                        ("qry_mask", qry_mask, 3), ("ref_K", ref_K, 3), ("qry_K", qry_K, 3)]:
-        _check_batch(name, t, nd)
-    ref_depth, qry_depth = ref_depth.float(), qry_depth.float()
-    ref_K, qry_K = ref_K.float(), qry_K.float()
-    ref_mask, qry_mask = ref_mask.bool(), qry_mask.bool()
-    ref_frames = estimate_roc_frames(ref_depth, ref_mask, ref_K)
-    qry_frames = estimate_roc_frames(qry_depth, qry_mask, qry_K)
-    return NetworkInputs(
-        ref_rgb=normalise_rgb(ref_rgb),
-        ref_roc=roc_maps(ref_depth, ref_mask, ref_K, ref_frames),
-        qry_rgb=normalise_rgb(qry_rgb),
-        qry_geo=roc_maps(qry_depth, qry_mask, qry_K, qry_frames),
-        ref_frames=ref_frames,
-    )
+    ref_rgb, ref_roc, ref_frames = reference_inputs(ref_rgb, ref_depth, ref_mask, ref_K)
+    qry_rgb, qry_geo = query_inputs(qry_rgb, qry_depth, qry_mask, qry_K)
+    return NetworkInputs(ref_rgb=ref_rgb, ref_roc=ref_roc, qry_rgb=qry_rgb, qry_geo=qry_geo,
+                         ref_frames=ref_frames)
 
 
 def target_roc(qry_depth: torch.Tensor, qry_mask: torch.Tensor, qry_K: torch.Tensor,

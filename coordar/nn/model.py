@@ -11,7 +11,9 @@ Pipeline (methods in this order):
    or a continuous ROC + mask map (``head="regression"``, the "w/o tokenization" ablation).
 3. :meth:`CoordARNet.predict_roc` (inference): generate the tokens with the chosen steps /
    schedule / order / sampling, decode them with the frozen tokenizer, return the ROC map in the
-   reference's normalised frame with its mask and confidences.
+   reference's normalised frame with its mask and confidences. :meth:`CoordARNet.predict_views`
+   does the same for cropped views, the references encoded apart from the queries
+   (:meth:`CoordARNet.encode_references`), so that one encoding serves many queries.
 
 Size presets are named constructors: :meth:`CoordARConfig.tiny` (tests), :meth:`CoordARConfig.small`
 (the shipped model, 8.0 M trainable parameters plus the 3.3 M-parameter tokenizer).
@@ -20,6 +22,7 @@ Size presets are named constructors: :meth:`CoordARConfig.tiny` (tests), :meth:`
 from __future__ import annotations
 
 import os
+from contextlib import contextmanager
 from dataclasses import asdict, dataclass, field, replace
 
 import numpy as np
@@ -29,7 +32,8 @@ import torch.nn as nn
 from coordar.errors import CheckpointError, InputError
 from coordar.nn.encoders import Block, ViTEncoder
 from coordar.nn.fusion import Fusion
-from coordar.nn.inputs import NetworkInputs, RocFrames, make_inputs, stack_views, to_tensor
+from coordar.nn.inputs import (NetworkInputs, RocFrames, make_inputs, query_inputs,
+                               reference_inputs, stack_views, to_tensor)
 from coordar.nn.mar import MaskedARDecoder
 from coordar.nn.tokenizer import TokenizerConfig, VQTokenizer
 
@@ -121,6 +125,36 @@ class RocPrediction:
     def mean_token_confidence(self):
         """(B,) mean token probability, a per-pair confidence in [0, 1]."""
         return self.token_confidence.reshape(self.token_confidence.shape[0], -1).mean(1)
+
+
+@dataclass
+class ReferenceFeatures:
+    """What the fusion reads of a batch of cropped references, whatever the query
+    (:meth:`CoordARNet.encode_references`): made once, it serves every query.
+
+    Attributes:
+        rgb: (B, T, C) the RGB encoder's tokens of the reference images.
+        roc: (B, T, C) the ROC encoder's tokens of their ROC maps + masks.
+        frames: their normalisation ``S`` (what a map predicted against them is in).
+    """
+
+    rgb: torch.Tensor
+    roc: torch.Tensor
+    frames: RocFrames
+
+    def __len__(self) -> int:
+        return self.rgb.shape[0]
+
+
+@contextmanager
+def _evaluating(module: nn.Module):
+    """``module`` in eval mode inside the block, its own mode restored after."""
+    was_training = module.training
+    module.eval()
+    try:
+        yield
+    finally:
+        module.train(was_training)
 
 
 class RegressionDecoder(nn.Module):
@@ -218,17 +252,46 @@ class CoordARNet(nn.Module):
             (pair ``i`` is reference ``i`` with query ``i``) or 1: one query for every
             reference, encoded once.
         """
-        B, Bq = ref_rgb.shape[0], qry_rgb.shape[0]
+        B = ref_rgb.shape[0]
+        rgb = self.rgb_encoder(torch.cat([ref_rgb, qry_rgb], dim=0))  # (B + Bq, T, C) shared
+        query = self._query_tokens(rgb[B:], qry_geo)  # (Bq, T, C)
+        return self.fuse(query, rgb[:B], self.roc_encoder(ref_roc))  # (B, T, C)
+
+    def _query_tokens(self, f_qry_rgb: torch.Tensor, qry_geo: torch.Tensor) -> torch.Tensor:
+        """(Bq, T, C) the query's tokens: its RGB tokens, merged with those of its own points
+        when ``query_geometry`` is on."""
+        if not self.config.query_geometry:
+            return f_qry_rgb
+        f_geo = self.geo_encoder(qry_geo)  # (Bq, T, C)
+        return self.query_merge(torch.cat([f_qry_rgb, f_geo], dim=-1))  # (Bq, T, C)
+
+    def fuse(self, query: torch.Tensor, f_ref_rgb: torch.Tensor, f_ref_roc: torch.Tensor
+             ) -> torch.Tensor:
+        """The fusion blocks: query tokens (Bq, T, C) with the references' RGB and ROC tokens
+        (B, T, C) each -> fused features (B, T, C); ``Bq`` is ``B`` or 1 (one query for
+        every reference)."""
+        B, Bq = f_ref_rgb.shape[0], query.shape[0]
         if Bq not in (1, B):
             raise InputError(f"qry_rgb: expected a batch of 1 or {B} queries, got {Bq}")
-        rgb = self.rgb_encoder(torch.cat([ref_rgb, qry_rgb], dim=0))  # (B + Bq, T, C) shared
-        f_ref_rgb, f_qry_rgb = rgb[:B], rgb[B:]  # (B, T, C), (Bq, T, C)
-        f_ref_roc = self.roc_encoder(ref_roc)  # (B, T, C)
-        query = f_qry_rgb
-        if self.config.query_geometry:
-            f_geo = self.geo_encoder(qry_geo)  # (Bq, T, C)
-            query = self.query_merge(torch.cat([f_qry_rgb, f_geo], dim=-1))  # (Bq, T, C)
         return self.fusion(query.expand(B, -1, -1), f_ref_rgb, f_ref_roc)  # (B, T, C)
+
+    @torch.no_grad()
+    def encode_references(self, references: list) -> ReferenceFeatures:
+        """The references' half of :meth:`encode`, for any number of queries: cropped views
+        (anything with ``rgb, depth, mask, K``, e.g. ``coordar.views.crops.CroppedView``) ->
+        their :class:`ReferenceFeatures`, on the model's device, in eval mode."""
+        r = stack_views(references, self.device)
+        self._check_crops("references", r["rgb"])
+        ref_rgb, ref_roc, frames = reference_inputs(r["rgb"], r["depth"], r["mask"], r["K"])
+        with _evaluating(self):
+            return ReferenceFeatures(self.rgb_encoder(ref_rgb), self.roc_encoder(ref_roc),
+                                     frames)
+
+    def _check_crops(self, name: str, rgb) -> None:
+        R = self.config.resolution
+        if np.shape(rgb)[1:] != (R, R, 3):
+            raise InputError(f"{name}: expected (B, {R}, {R}, 3) crops, got "
+                             f"{tuple(np.shape(rgb))}")
 
     # --- 2. training forward -----------------------------------------------------------
     def forward(self, ref_rgb: torch.Tensor, ref_roc: torch.Tensor, qry_rgb: torch.Tensor,
@@ -257,26 +320,29 @@ class CoordARNet(nn.Module):
                             schedule: str = "cosine", order: str = "random",
                             temperature: float = 0.0, seed: int = 0) -> RocPrediction:
         """:meth:`predict_roc` on prepared :class:`NetworkInputs`; returns tensors."""
-        was_training = self.training
-        self.eval()
-        try:
+        with _evaluating(self):
             cond = self.encode(inputs.ref_rgb, inputs.ref_roc, inputs.qry_rgb, inputs.qry_geo)
-            B, g = cond.shape[0], self.config.tokenizer.grid
-            R = self.config.resolution
-            if self.config.head == "regression":
-                out = self.decoder(cond)  # (B, 4, R, R)
-                roc, mask_logit = out[:, :3], out[:, 3:]
-                ids = torch.full((B, g, g), -1, dtype=torch.long, device=cond.device)
-                tok_conf = torch.ones(B, g, g, device=cond.device)
-            else:
-                gen = torch.Generator(device=cond.device).manual_seed(int(seed))
-                ids, probs = self.decoder.generate(
-                    cond, self.tokenizer.codebook, steps=steps, schedule=schedule, order=order,
-                    temperature=temperature, generator=gen)  # (B, T), (B, T)
-                roc, mask_logit = self.tokenizer.decode_ids(ids)  # (B, 3, R, R), (B, 1, R, R)
-                ids, tok_conf = ids.view(B, g, g), probs.view(B, g, g)
-        finally:
-            self.train(was_training)
+            return self._generate(cond, inputs.ref_frames, steps, schedule, order, temperature,
+                                  seed)
+
+    def _generate(self, cond: torch.Tensor, frames: RocFrames, steps: int = 1,
+                  schedule: str = "cosine", order: str = "random", temperature: float = 0.0,
+                  seed: int = 0) -> RocPrediction:
+        """Fused features (B, T, C) -> the decoded maps (tensors) in the references' ``frames``."""
+        B, g = cond.shape[0], self.config.tokenizer.grid
+        R = self.config.resolution
+        if self.config.head == "regression":
+            out = self.decoder(cond)  # (B, 4, R, R)
+            roc, mask_logit = out[:, :3], out[:, 3:]
+            ids = torch.full((B, g, g), -1, dtype=torch.long, device=cond.device)
+            tok_conf = torch.ones(B, g, g, device=cond.device)
+        else:
+            gen = torch.Generator(device=cond.device).manual_seed(int(seed))
+            ids, probs = self.decoder.generate(
+                cond, self.tokenizer.codebook, steps=steps, schedule=schedule, order=order,
+                temperature=temperature, generator=gen)  # (B, T), (B, T)
+            roc, mask_logit = self.tokenizer.decode_ids(ids)  # (B, 3, R, R), (B, 1, R, R)
+            ids, tok_conf = ids.view(B, g, g), probs.view(B, g, g)
         mask_prob = torch.sigmoid(mask_logit.float())[:, 0]  # (B, R, R)
         mask = mask_prob > 0.5
         roc = roc.float().permute(0, 2, 3, 1) * mask[..., None]  # (B, R, R, 3)
@@ -284,9 +350,8 @@ class CoordARNet(nn.Module):
         pix = tok_conf.repeat_interleave(up, 1).repeat_interleave(up, 2)  # (B, R, R)
         return RocPrediction(roc=roc, mask=mask, mask_prob=mask_prob,
                              pixel_confidence=pix * mask_prob, token_ids=ids,
-                             token_confidence=tok_conf.float(),
-                             ref_center=inputs.ref_frames.center,
-                             ref_diameter=inputs.ref_frames.diameter)
+                             token_confidence=tok_conf.float(), ref_center=frames.center,
+                             ref_diameter=frames.diameter)
 
     @torch.no_grad()
     def predict_roc(self, ref_rgb, ref_depth, ref_mask, ref_K, qry_rgb, qry_depth, qry_mask,
@@ -312,10 +377,8 @@ class CoordARNet(nn.Module):
         """
         arrays = [ref_rgb, ref_depth, ref_mask, ref_K, qry_rgb, qry_depth, qry_mask, qry_K]
         as_numpy = not isinstance(ref_rgb, torch.Tensor)
-        R = self.config.resolution
-        if np.shape(ref_rgb)[1:] != (R, R, 3) or np.shape(qry_rgb)[1:] != (R, R, 3):
-            raise InputError(f"ref_rgb, qry_rgb: expected (B, {R}, {R}, 3) crops, got "
-                             f"{tuple(np.shape(ref_rgb))} and {tuple(np.shape(qry_rgb))}")
+        self._check_crops("ref_rgb", ref_rgb)
+        self._check_crops("qry_rgb", qry_rgb)
         dev = self.device if as_numpy else ref_rgb.device
         t = [to_tensor(a if not as_numpy else np.asarray(a), dev) for a in arrays]
         inputs = make_inputs(*t)
@@ -326,17 +389,43 @@ class CoordARNet(nn.Module):
                 setattr(pred, k, v.detach().cpu().numpy())
         return pred
 
-    def predict_views(self, references: list, queries: list, **kwargs) -> RocPrediction:
-        """:meth:`predict_roc` on lists of cropped views (e.g. ``coordar.views.crops.CroppedView``,
-        anything with ``rgb, depth, mask, K``), pair ``i`` = ``(references[i], queries[i])``, or
-        one query for every reference (``queries`` of length 1, encoded once); numpy outputs."""
-        if len(queries) not in (1, len(references)):
-            raise InputError(f"references, queries: {len(references)} vs {len(queries)} views "
+    @torch.no_grad()
+    def encode_views(self, references: list | ReferenceFeatures, queries: list
+                     ) -> tuple[torch.Tensor, RocFrames]:
+        """:meth:`encode` for cropped views, in eval mode: fused features (B, T, C) of the pairs
+        of :meth:`predict_views` and the references' frames ``S``."""
+        refs = (references if isinstance(references, ReferenceFeatures)
+                else self.encode_references(references))
+        if len(queries) not in (1, len(refs)):
+            raise InputError(f"references, queries: {len(refs)} vs {len(queries)} views "
                              "(one query per reference, or one for all)")
-        r, q = stack_views(references), stack_views(queries)
-        return self.predict_roc(r["rgb"].numpy(), r["depth"].numpy(), r["mask"].numpy(),
-                                r["K"].numpy(), q["rgb"].numpy(), q["depth"].numpy(),
-                                q["mask"].numpy(), q["K"].numpy(), **kwargs)
+        q = stack_views(queries, self.device)
+        self._check_crops("queries", q["rgb"])
+        qry_rgb, qry_geo = query_inputs(q["rgb"], q["depth"], q["mask"], q["K"])
+        with _evaluating(self):
+            query = self._query_tokens(self.rgb_encoder(qry_rgb), qry_geo)  # (Bq, T, C)
+            return self.fuse(query, refs.rgb, refs.roc), refs.frames
+
+    @torch.no_grad()
+    def predict_views(self, references: list | ReferenceFeatures, queries: list,
+                      **kwargs) -> RocPrediction:
+        """The ROC maps of cropped views (e.g. ``coordar.views.crops.CroppedView``, anything
+        with ``rgb, depth, mask, K``), pair ``i`` = ``(references[i], queries[i])``, or one
+        query for every reference (``queries`` of length 1, encoded once); numpy outputs.
+
+        Args:
+            references: the cropped references, or their :meth:`encode_references` (the same
+                maps, without encoding them again).
+            queries: the cropped queries.
+            kwargs: ``steps``, ``schedule``, ``order``, ``temperature``, ``seed`` as for
+                :meth:`predict_roc`.
+        """
+        cond, frames = self.encode_views(references, queries)
+        with _evaluating(self):
+            pred = self._generate(cond, frames, **kwargs)
+        for k, v in vars(pred).items():
+            setattr(pred, k, v.detach().cpu().numpy())
+        return pred
 
     # --- checkpoints -------------------------------------------------------------------
     def checkpoint(self) -> tuple[dict[str, torch.Tensor], dict]:

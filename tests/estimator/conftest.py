@@ -22,5 +22,5 @@ def served():
     at a time, cropped)."""
     def make(preds, refs):
         by_pose = {r.T_cam_obj.tobytes(): p for r, p in zip(refs, preds)}
-        return lambda query, views: [by_pose[v.T_cam_obj.tobytes()] for v in views]
+        return lambda query, views, **_: [by_pose[v.T_cam_obj.tobytes()] for v in views]
     return make

@@ -39,10 +39,15 @@ def test_estimates_with_a_set_are_those_with_the_list(views, n_refs, monkeypatch
     zoom_in = coordar.references.zoom_in
     monkeypatch.setattr(coordar.references, "zoom_in",
                         lambda *a, **k: crops.append(a[0]) or zoom_in(*a, **k))
+    encoded = []
+    encode = net.encode_references
+    monkeypatch.setattr(net, "encode_references", lambda v: encoded.append(len(v)) or encode(v))
     prepared = ReferenceSet(refs[:n_refs])
     for (q, T), e in list(zip(queries, expected)) * 2:  # each query twice with the set
         net.set_ground_truth(T)
         _same(est.estimate(q, prepared), e)
+    # what the network reads of the references made once (one batch: the search is not staged)
+    assert encoded == [n_refs + (2 if n_refs == 1 else 0)]
     c = est.config
     turned = prepared.virtual(0, 2, c.virtual_angle_deg, c.virtual_roll_deg) if n_refs == 1 else []
     # each reference view and virtual view cropped once for the four estimates
@@ -50,6 +55,9 @@ def test_estimates_with_a_set_are_those_with_the_list(views, n_refs, monkeypatch
     assert n_refs > 1 or (len(turned) == 2 and all(any(v is t for v in crops) for t in turned))
     assert prepared.surface(c.selection) is prepared.surface(c.selection)
     assert n_refs > 1 or turned is prepared.virtual(0, 2, c.virtual_angle_deg, c.virtual_roll_deg)
+    net.set_ground_truth(T_gt)
+    est.estimate(query, refs[:n_refs])  # a list: made for the estimate
+    assert len(encoded) == 2
 
 
 def test_what_a_set_keeps_is_kept_per_setting(views):

@@ -171,6 +171,37 @@ def test_predict_views_takes_one_query_for_all_references(net):
     with pytest.raises(InputError, match="one query per reference"):
         net.predict_views(refs + [V("ref", 0)], [V("qry", 0), V("qry", 1)])
 
+
+def test_encoded_references_serve_any_query_with_the_same_maps(net):
+    class V:
+        def __init__(self, side, i):
+            self.rgb, self.depth = PAIRS[f"{side}_rgb"][i], PAIRS[f"{side}_depth"][i]
+            self.mask, self.K = PAIRS[f"{side}_mask"][i], PAIRS[f"{side}_K"][i]
+    refs = [V("ref", 0), V("ref", 1)]
+    encoded = net.encode_references(refs)
+    assert len(encoded) == 2
+    assert encoded.rgb.shape == encoded.roc.shape == (2, 64, net.config.width)
+    for i in (0, 1):  # two queries from one encoding: the maps of the views themselves
+        a = net.predict_views(refs, [V("qry", i)], steps=2, seed=1)
+        b = net.predict_views(encoded, [V("qry", i)], steps=2, seed=1)
+        for k in vars(a):
+            np.testing.assert_array_equal(getattr(a, k), getattr(b, k))
+    # and, up to the float rounding of another batch size, the features of the paired forward
+    x = _inputs()
+    with torch.no_grad():
+        paired = net.encode(x.ref_rgb, x.ref_roc, x.qry_rgb, x.qry_geo)
+    cond, frames = net.encode_views(encoded, [V("qry", 0), V("qry", 1)])
+    torch.testing.assert_close(cond, paired, rtol=1e-4, atol=3e-5)
+    torch.testing.assert_close(frames.center, x.ref_frames.center)
+
+    class Small(V):  # a crop of the wrong size
+        def __init__(self):
+            super().__init__("ref", 0)
+            self.rgb, self.depth, self.mask = self.rgb[:64], self.depth[:64], self.mask[:64]
+    with pytest.raises(InputError, match="references: expected"):
+        net.encode_references([Small()])
+
+
 def test_checkpoint_round_trip(tmp_path, net):
     net.save(tmp_path / "m", half=False)
     back = CoordARNet.from_checkpoint(tmp_path / "m")
