@@ -100,7 +100,8 @@ def plot(curves: dict, path: Path) -> None:
 
     fig, ax = plt.subplots(figsize=(6.4, 4.0), dpi=110)
     sets = sorted({s for run in curves["runs"] for s in run["curves"]})
-    styles = [("o", "-"), ("s", "--"), ("^", ":"), ("d", "-."), ("v", "-"), ("x", "--")]
+    styles = [("o", "-"), ("s", "--"), ("^", ":"), ("d", "-."), ("v", "-"), ("x", "--"),
+              ("P", ":"), ("*", "-.")]
     for i, run in enumerate(curves["runs"]):
         marker, line = styles[i % len(styles)]
         for objects, pts in run["curves"].items():
