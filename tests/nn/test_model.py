@@ -18,6 +18,15 @@ KEYS = ["ref_rgb", "ref_depth", "ref_mask", "ref_K", "qry_rgb", "qry_depth", "qr
 ARGS = [PAIRS[k] for k in KEYS]
 
 
+class V:
+    """View ``i`` of the ``side`` ("ref" or "qry") of PAIRS: anything with rgb, depth, mask, K
+    (as a CroppedView) will do."""
+
+    def __init__(self, side, i):
+        self.rgb, self.depth = PAIRS[f"{side}_rgb"][i], PAIRS[f"{side}_depth"][i]
+        self.mask, self.K = PAIRS[f"{side}_mask"][i], PAIRS[f"{side}_K"][i]
+
+
 def _inputs():
     return make_inputs(*[torch.from_numpy(a) for a in ARGS])
 
@@ -125,10 +134,6 @@ def test_predict_roc_deterministic_under_seed(net):
 
 
 def test_predict_views_and_bad_shapes(net):
-    class V:  # anything with rgb, depth, mask, K (e.g. CroppedView)
-        def __init__(self, side, i):
-            self.rgb, self.depth = PAIRS[f"{side}_rgb"][i], PAIRS[f"{side}_depth"][i]
-            self.mask, self.K = PAIRS[f"{side}_mask"][i], PAIRS[f"{side}_K"][i]
     pred = net.predict_views([V("ref", 0)], [V("qry", 0)])
     assert pred.roc.shape == (1, 128, 128, 3)
     with pytest.raises(InputError, match="ref_rgb"):
@@ -158,10 +163,6 @@ def test_one_query_for_every_reference_is_encoded_once_with_the_same_features(qu
 
 
 def test_predict_views_takes_one_query_for_all_references(net):
-    class V:
-        def __init__(self, side, i):
-            self.rgb, self.depth = PAIRS[f"{side}_rgb"][i], PAIRS[f"{side}_depth"][i]
-            self.mask, self.K = PAIRS[f"{side}_mask"][i], PAIRS[f"{side}_K"][i]
     refs = [V("ref", 0), V("ref", 1)]
     shared = net.predict_views(refs, [V("qry", 0)])
     paired = net.predict_views(refs, [V("qry", 0), V("qry", 0)])
@@ -173,10 +174,6 @@ def test_predict_views_takes_one_query_for_all_references(net):
 
 
 def test_encoded_references_serve_any_query_with_the_same_maps(net):
-    class V:
-        def __init__(self, side, i):
-            self.rgb, self.depth = PAIRS[f"{side}_rgb"][i], PAIRS[f"{side}_depth"][i]
-            self.mask, self.K = PAIRS[f"{side}_mask"][i], PAIRS[f"{side}_K"][i]
     refs = [V("ref", 0), V("ref", 1)]
     encoded = net.encode_references(refs)
     assert len(encoded) == 2
