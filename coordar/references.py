@@ -4,9 +4,9 @@ once and kept between estimates.
 A robot estimating the same object frame after frame (tracking, looking again from another
 viewpoint, a control loop) passes the same references every time. Part of every estimate
 depends on them alone: their zoom-in crops and what the network reads of them, their fused
-surface with its shading-free colours
-and the depth each of them saw past, and, with one reference, its virtual views. A
-``ReferenceSet`` keeps all of that, so an estimate given one does the query's work only::
+surface with its shading-free colours and the depth each of them saw past, and, with one
+reference, its virtual views. A ``ReferenceSet`` keeps all of that, so an estimate given one
+does the query's work only::
 
     references = ReferenceSet(views)            # cheap: the work is done on first use
     for query in frames:
