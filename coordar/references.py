@@ -63,6 +63,7 @@ class ReferenceSet(Sequence):
         self._virtual: dict[tuple, list[RGBDView]] = {}
         self._crops: dict[tuple, CroppedView] = {}
         self._encoded: dict[tuple, tuple] = {}
+        self._own_crops: dict[int, CroppedView] = {}
         self._own: dict[int, RGBDView] = {id(view): view for view in views}
 
     def __len__(self) -> int:
@@ -102,7 +103,8 @@ class ReferenceSet(Sequence):
             return zoom_in(view, resolution, padding)
         key = (id(view), int(resolution), float(padding))
         if key not in self._crops:
-            self._crops[key] = zoom_in(view, resolution, padding)
+            self._crops[key] = crop = zoom_in(view, resolution, padding)
+            self._own_crops[id(crop)] = crop
         return self._crops[key]
 
     def encoded(self, net, crops: list[CroppedView]):
@@ -110,8 +112,7 @@ class ReferenceSet(Sequence):
         whatever the query), kept per network when every crop is one the set made
         (:meth:`crop`); made anew otherwise. Kept from the network's weights as they were when
         first asked, like everything else here."""
-        mine = set(map(id, self._crops.values()))
-        if not all(id(crop) in mine for crop in crops):
+        if not all(self._own_crops.get(id(crop)) is crop for crop in crops):
             return net.encode_references(crops)
         key = (id(net),) + tuple(map(id, crops))
         if key not in self._encoded or self._encoded[key][0] is not net:
