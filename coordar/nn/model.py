@@ -453,6 +453,27 @@ class CoordARNet(nn.Module):
             k.startswith(dropped) for k in unexpected), (missing, unexpected)
         return net.to(self.device)
 
+    def with_fusion_depth(self, depth: int) -> "CoordARNet":
+        """A copy with ``depth`` fusion blocks (at least this model's): the blocks it has keep
+        their weights and the added ones follow them as identities (their attention and MLP
+        output projections zero), so the copy computes what this model does until training
+        moves them. Gives a trained model more capacity without starting over."""
+        have = self.config.fusion_depth
+        if depth < have:
+            raise InputError(f"depth: expected at least the model's {have} fusion blocks, "
+                             f"got {depth}")
+        if depth == have:
+            return self
+        net = CoordARNet(replace(self.config, fusion_depth=depth))
+        missing, unexpected = net.load_state_dict(self.state_dict(), strict=False)
+        added = tuple(f"fusion.blocks.{i}." for i in range(have, depth))
+        assert not unexpected and all(k.startswith(added) for k in missing), (missing, unexpected)
+        for blk in net.fusion.blocks[have:]:
+            for out in (blk.self_attn.proj, blk.cross_attn.proj, blk.mlp.fc2):
+                nn.init.zeros_(out.weight)
+                nn.init.zeros_(out.bias)
+        return net.to(self.device)
+
     def save(self, path: str | os.PathLike, half: bool = True, meta: dict | None = None) -> None:
         """Write ``path.safetensors`` + ``path.json`` (fp16 weights by default)."""
         from coordar.checkpoint import save_checkpoint

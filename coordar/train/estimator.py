@@ -117,12 +117,13 @@ def build_estimator(cfg: EstimatorTrainConfig, tokenizer_path: str | None, init:
     From ``init``: a given ``tokenizer_path`` replaces its tokenizer (one fine-tuned on new
     data, say); a ``cfg.head`` other than the checkpoint's gets a fresh decoder on the trained
     encoders; a ``cfg.query_geometry`` other than the checkpoint's adds or drops the
-    query-geometry encoder."""
+    query-geometry encoder; a ``cfg.fusion_depth`` deepens its fusion."""
     if init:
         net = CoordARNet.from_checkpoint(init)
         if tokenizer_path:
             net.set_tokenizer(load_tokenizer(tokenizer_path))
-        return net.with_head(cfg.head or net.config.head, cfg.query_geometry)
+        net = net.with_head(cfg.head or net.config.head, cfg.query_geometry)
+        return net.with_fusion_depth(cfg.fusion_depth) if cfg.fusion_depth else net
     if not tokenizer_path:
         raise CheckpointError("tokenizer: a trained tokenizer checkpoint is required "
                               "(or --init a CoordAR checkpoint)")

@@ -111,6 +111,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     est.add_argument("--rot-max-deg", type=float, default=d.rot_max_deg,
                      help="train on the pairs whose reference-to-query rotation is at most this "
                           f"many degrees (default {d.rot_max_deg:g}: all); widen it gradually")
+    est.add_argument("--fusion-depth", type=int, default=d.fusion_depth,
+                     help="with --init: deepen its fusion to this many blocks, the added ones "
+                          "starting as identities (default: its depth)")
     est.add_argument("--rgb-pretrained", default=d.rgb_pretrained,
                      help="LOCAL safetensors of ViT weights for the RGB encoder (never downloaded)")
 
@@ -135,7 +138,7 @@ def run(args: argparse.Namespace) -> int:
         cfg = replace(base, loop=_loop_from(args, base.loop), augment=augment, model=args.model,
                       query_geometry=args.query_geometry, head=args.head,
                       mask_ratio_min=args.mask_ratio_min, full_mask_prob=args.full_mask_prob,
-                      rgb_pretrained=args.rgb_pretrained,
+                      rgb_pretrained=args.rgb_pretrained, fusion_depth=args.fusion_depth,
                       rot_max_deg=args.rot_max_deg)
         metrics = train_estimator(arrays, args.out, args.tokenizer or None, cfg, resume=args.resume,
                                   init=args.init or None, val_count=args.val_count)

@@ -100,6 +100,28 @@ def test_with_head_drops_or_adds_the_query_geometry_encoder(net):
     assert all(torch.equal(back.state_dict()[k], new[k]) for k in new)
 
 
+def test_with_fusion_depth_adds_identity_blocks_that_train(net):
+    deep = net.with_fusion_depth(3)
+    assert deep.config.fusion_depth == 3 and len(deep.fusion.blocks) == 3
+    assert net.with_fusion_depth(1) is net
+    with pytest.raises(InputError, match="at least"):
+        deep.with_fusion_depth(2)
+    old = net.state_dict()
+    assert all(torch.equal(v, old[k]) for k, v in deep.state_dict().items() if k in old)
+    inp = _inputs()
+    ids = torch.randint(0, net.config.tokenizer.codebook_size, (2, 64))
+    masked = torch.ones(2, 64, dtype=torch.bool)
+    with torch.no_grad():  # the added blocks are identities: the same logits
+        torch.testing.assert_close(deep.eval().forward_inputs(inp, ids, masked),
+                                   net.forward_inputs(inp, ids, masked))
+    deep.train()
+    torch.nn.functional.cross_entropy(deep.forward_inputs(inp, ids, masked).flatten(0, 1),
+                                      ids.flatten()).backward()
+    for blk in deep.fusion.blocks[1:]:  # their output projections learn from the first step
+        assert blk.cross_attn.proj.weight.grad.abs().sum() > 0
+        assert blk.mlp.fc2.weight.grad.abs().sum() > 0
+
+
 def test_tokenizer_frozen_and_stays_in_eval(net):
     assert not any(p.requires_grad for p in net.tokenizer.parameters())
     net.train()

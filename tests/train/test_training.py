@@ -114,6 +114,13 @@ def test_cli_tokenizer_then_estimator_then_init_and_regression(tmp_path):
     # fine-tune from the shipped-style checkpoint, no tokenizer needed
     assert cli_main(["train", "estimator", "--data", str(data), "--init",
                      str(tmp_path / "e" / "model"), "--out", str(tmp_path / "f"), *common]) == 0
+    # ... with its fusion deepened, which a resume keeps
+    deep = ["train", "estimator", "--data", str(data), "--init", str(tmp_path / "e" / "model"),
+            "--fusion-depth", "3", "--out", str(tmp_path / "d")]
+    assert cli_main([*deep, *common]) == 0
+    assert cli_main([*deep, *resumed, "--resume"]) == 0
+    assert json.loads((tmp_path / "d" / "state.json").read_text())["meta"]["step"] == 4
+    assert CoordARNet.from_checkpoint(tmp_path / "d" / "model").config.fusion_depth == 3
     # ... and with a replacement tokenizer (fine-tuned on new data): its weights are the ones used
     assert cli_main(["train", "tokenizer", "--data", str(data), str(data), "--init",
                      str(tmp_path / "e" / "model"), "--out", str(tmp_path / "t2"), *common,
