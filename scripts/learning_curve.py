@@ -111,18 +111,17 @@ def plot(curves: dict, path: Path) -> None:
     ax.set_ylabel("network alone: ADD(-S) @ 0.1 d (%)")
     ax.set_ylim(0, 100)
     ax.grid(True, alpha=0.3)
-    # two legends in the empty lower part: the line style names the run, the colour the set
+    # the line style names the run (below the axes: the labels are long), the colour the set
     runs = ax.legend([Line2D([], [], color="0.35", marker=m, linestyle=ls, markersize=4)
                       for m, ls in (styles[i % len(styles)] for i in range(len(curves["runs"])))],
                      [run["label"] for run in curves["runs"]], title="run", fontsize=7,
-                     title_fontsize=7, loc="lower left")
+                     title_fontsize=7, loc="upper left", bbox_to_anchor=(0.0, -0.14))
     ax.add_artist(runs)
     ax.legend([Line2D([], [], color=f"C{j}", linewidth=2) for j in range(len(sets))], sets,
               title="development set (train-split objects)", fontsize=7, title_fontsize=7,
               loc="lower right")
-    fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path)
+    fig.savefig(path, bbox_inches="tight", bbox_extra_artists=[runs])
     plt.close(fig)
 
 
