@@ -79,18 +79,14 @@ class EstimatorConfig:
         virtual_angle_deg: how far the virtual views are turned from their reference.
         virtual_roll_deg: with a single usable reference (and ``virtual_views`` > 0), two more
             virtual views of it rolled by +/- this angle about its viewing direction; 0 = off.
-        symmetry_flips: with a selector of ``FLIP_SELECTORS``, the best distinct hypotheses
-            (``flip_top``) also go to the selector turned half-way round axes through the
-            references' surface and ICP-refined (``coordar.pose.flips``): near-symmetric objects
-            are often predicted the wrong way round, and the colour-aware selector sees which
-            side faces the camera.
+        symmetry_flips: with a selector of ``FLIP_SELECTORS``, every distinct hypothesis also
+            goes to the selector turned half-way round axes through the references' surface and
+            ICP-refined (``coordar.pose.flips``): near-symmetric objects are often predicted the
+            wrong way round, and the colour-aware selector sees which side faces the camera.
         flip_axes: the axes of those half turns, a name of ``coordar.pose.flips.FLIP_AXES``:
             ``cube`` (13: the principal axes of the references' surface and the ten diagonals
             of a cube aligned with them) or ``principal`` (those 3 alone: a quarter of the
             turned poses to fit and score, a few cases less accurate).
-        flip_top: a staged search: the hypotheses are scored by the selector first and only
-            the ``flip_top`` best distinct ones are turned (then scored too); 0 = every
-            distinct hypothesis.
         early_stop_score: with the ``fused+color`` selector, the search stops at the first
             stage whose best hypothesis scores at least this: the references alone (network,
             robust fit, gated ICP), then with the virtual views, then the flips. About half the
@@ -111,10 +107,9 @@ class EstimatorConfig:
     selection: SelectionConfig = field(default_factory=SelectionConfig)
     virtual_views: int = 4
     virtual_angle_deg: float = 75.0
-    virtual_roll_deg: float = 0.0
+    virtual_roll_deg: float = 90.0
     symmetry_flips: bool = True
     flip_axes: str = "cube"
-    flip_top: int = 2
     early_stop_score: float = 0.55
 
     def __post_init__(self) -> None:
@@ -123,9 +118,6 @@ class EstimatorConfig:
                 and 0.0 <= self.early_stop_score <= 1.0):
             raise InputError(
                 f"early_stop_score: expected a value in [0, 1], got {self.early_stop_score!r}")
-        if isinstance(self.flip_top, bool) or not isinstance(self.flip_top, int) \
-                or self.flip_top < 0:
-            raise InputError(f"flip_top: expected an integer >= 0, got {self.flip_top!r}")
 
 
 #: Named settings, shared by ``PoseEstimator.from_pretrained(preset=...)``, the command lines'
@@ -133,15 +125,13 @@ class EstimatorConfig:
 #:
 #: - ``fast``: the network, the robust fit and the gated ICP (no virtual views, no flips);
 #: - ``default``: ``EstimatorConfig()``, what ``estimate()`` does with no arguments: the
-#:   virtual views and the flips of the best two hypotheses, each stage only when the one
-#:   before found no clearly right pose (``early_stop_score``);
-#: - ``thorough``: the widest search, every stage always (every distinct hypothesis turned
-#:   about 13 axes).
+#:   virtual views (four turned, two rolled) and every distinct hypothesis turned about 13 axes,
+#:   each stage only when the one before found no clearly right pose (``early_stop_score``);
+#: - ``thorough``: the same search with every stage always.
 PRESETS: dict[str, EstimatorConfig] = {
     "fast": EstimatorConfig(virtual_views=0, symmetry_flips=False),
     "default": EstimatorConfig(),
-    "thorough": EstimatorConfig(virtual_views=4, virtual_roll_deg=90.0, symmetry_flips=True,
-                                flip_axes="cube", flip_top=0, early_stop_score=0.0),
+    "thorough": EstimatorConfig(early_stop_score=0.0),
 }
 
 
@@ -309,17 +299,14 @@ class PoseEstimator:
             if scores[len(hypotheses) + j] > scores[j]:
                 h.T_cam_obj = refined[j]
 
-    def _flips(self, hypotheses: list[Hypothesis], fit: "_QueryFit", top: int = 0
-               ) -> list[Hypothesis]:
-        """Each distinct hypothesis (the first ``top`` distinct ones, 0 = all) turned about the
-        ``config.flip_axes`` of the references' fused surface and ICP-refined on the query's
-        points (``coordar.pose.flips``)."""
+    def _flips(self, hypotheses: list[Hypothesis], fit: "_QueryFit") -> list[Hypothesis]:
+        """Each distinct hypothesis turned about the ``config.flip_axes`` of the references'
+        fused surface and ICP-refined on the query's points (``coordar.pose.flips``)."""
         if not fit.usable:
             return []
         flips = principal_flips(fit.cloud, self.config.flip_axes)
         chosen = [hypotheses[i] for i in
                   distinct_poses([h.T_cam_obj for h in hypotheses], fit.diameter)]
-        chosen = chosen[:top] if top else chosen
         poses = flipped_poses(np.array([h.T_cam_obj for h in chosen]), fit.cloud, fit.points,
                               fit.diameter, fit.normals, flips, fit.grid)
         return [replace(h, T_cam_obj=poses[i * len(flips) + k], flip=k + 1, score=float("nan"))
@@ -411,13 +398,7 @@ class PoseEstimator:
         if not hypotheses:
             raise EstimationError(f"no reference gave a pose hypothesis: {skipped}")
         if flip and not stopped:
-            if c.flip_top and len(hypotheses) > 1:
-                # staged: score the network's hypotheses, turn only the best few
-                score_new()
-                ranked = sorted(hypotheses, key=lambda h: -h.score)
-                hypotheses += self._flips(ranked, fit, c.flip_top)
-            else:
-                hypotheses += self._flips(hypotheses, fit)
+            hypotheses += self._flips(hypotheses, fit)
         timing["pose"] = (time.perf_counter() - t0) * 1e3 - timing["network"]
         t2 = time.perf_counter()
         if len(hypotheses) == 1 and not scored:

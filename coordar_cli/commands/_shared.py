@@ -52,7 +52,7 @@ def roll_angle(text: str) -> float:
 
 def add_estimator_arguments(parser: argparse.ArgumentParser) -> None:
     """``--checkpoint``, ``--preset``, ``--steps``, ``--virtual-views``, ``--virtual-roll-deg``,
-    ``--flip-top``, ``--no-symmetry-flips``, ``--flip-axes`` and ``--early-stop-score``, as every
+    ``--no-symmetry-flips``, ``--flip-axes`` and ``--early-stop-score``, as every
     command that runs the estimator takes them; :func:`estimator_overrides` turns them into
     ``PoseEstimator.from_pretrained`` arguments."""
     parser.add_argument("--checkpoint", default=None,
@@ -62,7 +62,7 @@ def add_estimator_arguments(parser: argparse.ArgumentParser) -> None:
 
     parser.add_argument("--preset", choices=tuple(PRESETS), default=None,
                         help="named estimator settings (default: default): fast (network, "
-                             "robust fit, gated ICP), default, thorough (the widest search); "
+                             "robust fit, gated ICP), default, thorough (every stage always); "
                              "the options below override them")
     parser.add_argument("--steps", type=positive_int, default=None,
                         help="generation steps (default: the estimator's, 1)")
@@ -71,11 +71,7 @@ def add_estimator_arguments(parser: argparse.ArgumentParser) -> None:
                              "(default: the estimator's; 0 = off)")
     parser.add_argument("--virtual-roll-deg", type=roll_angle, default=None,
                         help="with a single reference, two more virtual views rolled by +/- this "
-                             "angle about its viewing direction (default: the preset's; 0 = off, "
-                             "thorough: 90)")
-    parser.add_argument("--flip-top", type=int_at_least(0), default=None,
-                        help="staged search: turn only the N best distinct hypotheses about the "
-                             "flip axes (default: the preset's; 0 = every one, as thorough)")
+                             "angle about its viewing direction (default: 90; 0 = off)")
     parser.add_argument("--no-symmetry-flips", dest="symmetry_flips", action="store_false",
                         default=None,
                         help="do not add the half-turned hypotheses (faster, less accurate)")
@@ -95,7 +91,7 @@ def estimator_overrides(args: argparse.Namespace) -> dict:
     the ``EstimatorConfig`` overrides (none for defaults)."""
     names = {"preset": args.preset, "steps": args.steps, "virtual_views": args.virtual_views,
              "virtual_roll_deg": args.virtual_roll_deg, "symmetry_flips": args.symmetry_flips,
-             "flip_top": args.flip_top, "flip_axes": args.flip_axes,
+             "flip_axes": args.flip_axes,
              "early_stop_score": args.early_stop_score}
     return {k: v for k, v in names.items() if v is not None}
 

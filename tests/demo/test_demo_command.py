@@ -193,8 +193,8 @@ def test_estimator_flags_map_onto_config_overrides():
         "virtual_roll_deg": 0.0}
     assert estimator_overrides(parser.parse_args(["--flip-axes", "principal"])) == {
         "flip_axes": "principal"}
-    assert estimator_overrides(parser.parse_args(["--preset", "thorough", "--flip-top", "0"])) == {
-        "preset": "thorough", "flip_top": 0}
+    assert estimator_overrides(parser.parse_args(["--preset", "thorough"])) == {
+        "preset": "thorough"}
     assert estimator_overrides(parser.parse_args(["--early-stop-score", "0"])) == {
         "early_stop_score": 0.0}
     with pytest.raises(SystemExit):

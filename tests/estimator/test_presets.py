@@ -21,14 +21,15 @@ def test_the_default_preset_is_what_estimate_does_with_no_arguments():
     fast = PRESETS["fast"]
     assert fast.virtual_views == 0 and not fast.symmetry_flips and fast.refine_icp
     thorough = PRESETS["thorough"]
-    assert thorough.symmetry_flips and thorough.flip_top == 0 and thorough.flip_axes == "cube"
+    # thorough is the default's search with every stage always
+    assert thorough == EstimatorConfig(early_stop_score=0.0)
+    assert thorough.symmetry_flips and thorough.flip_axes == "cube"
+    assert thorough.virtual_views == 4 and thorough.virtual_roll_deg == 90.0
     assert thorough.early_stop_score == 0.0 < PRESETS["default"].early_stop_score
     assert preset_config("fast", steps=4) == EstimatorConfig(virtual_views=0,
                                                               symmetry_flips=False, steps=4)
     with pytest.raises(InputError, match="preset"):
         preset_config("quick")
-    with pytest.raises(InputError, match="flip_top"):
-        EstimatorConfig(flip_top=-1)
     with pytest.raises(InputError, match="early_stop_score"):
         EstimatorConfig(early_stop_score=1.5)
 
@@ -47,38 +48,28 @@ def _net(T_gt):
     return net
 
 
-def test_staged_search_turns_only_the_best_hypotheses(views):
-    refs, query, T_gt = views
-    net = _net(T_gt)
-    cfg = dict(refine_icp=False, flip_axes="principal", early_stop_score=0.0)
-    every = PoseEstimator(net, EstimatorConfig(**cfg, flip_top=0)).estimate(query, refs)
-    staged = PoseEstimator(net, EstimatorConfig(**cfg, flip_top=1)).estimate(query, refs)
-    # three exact hypotheses, one distinct answer: both turn it about the 3 principal axes
-    assert len(every.hypotheses) == len(staged.hypotheses) == 3 + 3
-    for est in (every, staged):
-        assert np.rad2deg(rotation_angle(est.T_cam_obj, T_gt)) < 0.5
-        assert all(np.isfinite(h.score) for h in est.hypotheses)
-    # the same hypotheses, scored in two stages or at once, get the same scores
-    assert np.allclose([h.score for h in every.hypotheses], [h.score for h in staged.hypotheses])
-
-
-def test_staged_search_turns_the_best_scored_hypothesis_first(views, served):
+def test_the_flips_turn_each_distinct_hypothesis_once(views, served):
     refs, query, T_gt = views
     net = _net(T_gt)
     est = PoseEstimator(net, EstimatorConfig(refine_icp=False, flip_axes="principal",
-                                             flip_top=1, early_stop_score=0.0))
-    preds = est.predict(query, refs)
+                                             early_stop_score=0.0))
+    # three exact hypotheses, one distinct answer: it is turned about the 3 principal axes once
+    same = est.estimate(query, refs)
+    assert len(same.hypotheses) == 3 + 3
+    assert np.rad2deg(rotation_angle(same.T_cam_obj, T_gt)) < 0.5
+    assert all(np.isfinite(h.score) for h in same.hypotheses)
     # references 0 and 1 predict maps turned 40 and 70 degrees off: three distinct answers,
-    # of which only the third (exact) one should be turned
+    # each turned about the 3 axes
+    preds = est.predict(query, refs)
     for pred, deg in zip(preds[:2], (40.0, 70.0)):
         R = axis_angle_to_matrix(np.array([0.2, 1.0, 0.1]), np.deg2rad(deg))
         pred.roc = (pred.roc - 0.5) @ R.T + 0.5
     est.predict = served(preds, refs)
     out = est.estimate(query, refs)
     flipped = [h for h in out.hypotheses if h.flip]
-    assert len(out.hypotheses) == 3 + 3 and len(flipped) == 3
-    assert {h.reference_index for h in flipped} == {2}
-    assert out.reference_index == 2 and np.rad2deg(rotation_angle(out.T_cam_obj, T_gt)) < 0.5
+    assert len(out.hypotheses) == 3 + 9 and len(flipped) == 9
+    assert sorted(h.reference_index for h in flipped) == [0, 0, 0, 1, 1, 1, 2, 2, 2]
+    assert np.rad2deg(rotation_angle(out.T_cam_obj, T_gt)) < 0.5
 
 
 def test_a_clearly_right_first_stage_ends_the_search(views):
