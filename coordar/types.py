@@ -154,18 +154,15 @@ class LookAgainPolicy:
     measured rule for the number of references used:
 
     - one reference (:data:`LOOK_AGAIN_ONE_REFERENCE`): ``confidence x margin >= 0.36``. With
-      one view neither score alone tells right from wrong well enough (AUROC 0.78 and 0.82)
-      and their product does (0.86);
-    - several references (:data:`LOOK_AGAIN_SEVERAL_REFERENCES`): ``confidence >= 0.49``
-      (AUROC 0.95; the margin's is 0.70).
+      one view neither score alone tells right from wrong well enough, and their product does;
+    - several references (:data:`LOOK_AGAIN_SEVERAL_REFERENCES`): ``confidence >= 0.49``.
 
     Measured with the ``default`` preset on development sets (200 estimates per row: 100
     training objects and 100 procedural training shapes, never the test split; right =
-    ADD(-S) < 0.1 d), each threshold the lowest whose accepted estimates are right at least
-    95 % of the time by the one-sided 95 % Wilson lower bound, in steps of 0.01: one reference,
-    99.1 % right among the 54.5 % accepted (86.0 % right in all); eight references, 98.8 %
-    right among the 85 % accepted (93.5 % in all). Held-out objects score lower, so the rule
-    refuses more of their right estimates.
+    ADD(-S) < 0.1 d), each threshold about the lowest whose accepted estimates are right at
+    least 95 % of the time by the one-sided 95 % Wilson lower bound, in steps of 0.01; the
+    AUROCs, precisions and coverages are in docs/results.md ("Confidence calibration").
+    Held-out objects score lower, so the rule refuses more of their right estimates.
 
     Re-derive them after a change to the estimator: run ``coordar bench --dev`` on the
     development sets and ``scripts/calibrate_confidence.py ... --bound`` on its output folders
