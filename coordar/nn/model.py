@@ -442,16 +442,11 @@ class CoordARNet(nn.Module):
         qg = self.config.query_geometry if query_geometry is None else bool(query_geometry)
         if head == self.config.head and qg == self.config.query_geometry:
             return self
-        net = CoordARNet(replace(self.config, head=head, query_geometry=qg))
         fresh = ("decoder.",) if head != self.config.head else ()
         geo = ("geo_encoder.", "query_merge.")
-        kept = {k: v for k, v in self.state_dict().items() if not k.startswith(fresh)}
-        missing, unexpected = net.load_state_dict(kept, strict=False)
-        added = fresh + (geo if qg and not self.config.query_geometry else ())
-        dropped = geo if self.config.query_geometry and not qg else ()
-        assert all(k.startswith(added) for k in missing) and all(
-            k.startswith(dropped) for k in unexpected), (missing, unexpected)
-        return net.to(self.device)
+        return self._rebuilt(replace(self.config, head=head, query_geometry=qg), fresh=fresh,
+                             added=fresh + (geo if qg and not self.config.query_geometry else ()),
+                             dropped=geo if self.config.query_geometry and not qg else ())
 
     def with_fusion_depth(self, depth: int) -> "CoordARNet":
         """A copy with ``depth`` fusion blocks (at least this model's): the blocks it has keep
@@ -464,14 +459,24 @@ class CoordARNet(nn.Module):
                              f"got {depth}")
         if depth == have:
             return self
-        net = CoordARNet(replace(self.config, fusion_depth=depth))
-        missing, unexpected = net.load_state_dict(self.state_dict(), strict=False)
-        added = tuple(f"fusion.blocks.{i}." for i in range(have, depth))
-        assert not unexpected and all(k.startswith(added) for k in missing), (missing, unexpected)
+        net = self._rebuilt(replace(self.config, fusion_depth=depth),
+                            added=tuple(f"fusion.blocks.{i}." for i in range(have, depth)))
         for blk in net.fusion.blocks[have:]:
             for out in (blk.self_attn.proj, blk.cross_attn.proj, blk.mlp.fc2):
                 nn.init.zeros_(out.weight)
                 nn.init.zeros_(out.bias)
+        return net
+
+    def _rebuilt(self, config: CoordARConfig, fresh: tuple[str, ...] = (),
+                 added: tuple[str, ...] = (), dropped: tuple[str, ...] = ()) -> "CoordARNet":
+        """A model of ``config`` holding this one's weights, except those of the modules named
+        (by key prefix) in ``fresh``; only ``added`` modules may lack weights and only
+        ``dropped`` ones may be left over."""
+        net = CoordARNet(config)
+        kept = {k: v for k, v in self.state_dict().items() if not k.startswith(fresh)}
+        missing, unexpected = net.load_state_dict(kept, strict=False)
+        assert all(k.startswith(added) for k in missing) and all(
+            k.startswith(dropped) for k in unexpected), (missing, unexpected)
         return net.to(self.device)
 
     def save(self, path: str | os.PathLike, half: bool = True, meta: dict | None = None) -> None:

@@ -105,8 +105,8 @@ class EstimatorTrainConfig:
     # Fine-tuning the 0-90 degree network on pairs up to 180 degrees undoes its small-rotation
     # skill within a hundred steps (docs/experiments.md): widen the range gradually.
     rot_max_deg: float = 180.0
-    # fine-tuning only: deepen the init checkpoint's fusion to this many blocks, the added ones
-    # starting as identities (0: keep its depth)
+    # fusion blocks: fine-tuning deepens the init checkpoint's fusion to this many, the added
+    # ones starting as identities; from scratch, the preset's depth in its place (0: as is)
     fusion_depth: int = 0
     rgb_pretrained: str = ""  # local safetensors of a ViT for the RGB encoder (never downloaded)
 

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import json
 import threading
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -117,7 +118,8 @@ def build_estimator(cfg: EstimatorTrainConfig, tokenizer_path: str | None, init:
     From ``init``: a given ``tokenizer_path`` replaces its tokenizer (one fine-tuned on new
     data, say); a ``cfg.head`` other than the checkpoint's gets a fresh decoder on the trained
     encoders; a ``cfg.query_geometry`` other than the checkpoint's adds or drops the
-    query-geometry encoder; a ``cfg.fusion_depth`` deepens its fusion."""
+    query-geometry encoder; a ``cfg.fusion_depth`` deepens its fusion (from scratch: the
+    preset's fusion depth in its place)."""
     if init:
         net = CoordARNet.from_checkpoint(init)
         if tokenizer_path:
@@ -134,7 +136,7 @@ def build_estimator(cfg: EstimatorTrainConfig, tokenizer_path: str | None, init:
     mcfg = PRESETS[cfg.model](tokenizer=tok.config,
                               query_geometry=cfg.query_geometry is not False,
                               head=cfg.head or HEADS[0])
-    net = CoordARNet(mcfg)
+    net = CoordARNet(replace(mcfg, fusion_depth=cfg.fusion_depth or mcfg.fusion_depth))
     net.set_tokenizer(tok)
     if cfg.rgb_pretrained:
         net.rgb_encoder.load_local_weights(cfg.rgb_pretrained)

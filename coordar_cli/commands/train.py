@@ -112,8 +112,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                      help="train on the pairs whose reference-to-query rotation is at most this "
                           f"many degrees (default {d.rot_max_deg:g}: all); widen it gradually")
     est.add_argument("--fusion-depth", type=int, default=d.fusion_depth,
-                     help="with --init: deepen its fusion to this many blocks, the added ones "
-                          "starting as identities (default: its depth)")
+                     help="fusion blocks: with --init, deepen its fusion to this many, the added "
+                          "ones starting as identities; from scratch, the model preset's depth "
+                          "in its place (default: as the checkpoint or preset has it)")
     est.add_argument("--rgb-pretrained", default=d.rgb_pretrained,
                      help="LOCAL safetensors of ViT weights for the RGB encoder (never downloaded)")
 

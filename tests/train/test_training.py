@@ -121,6 +121,11 @@ def test_cli_tokenizer_then_estimator_then_init_and_regression(tmp_path):
     assert cli_main([*deep, *resumed, "--resume"]) == 0
     assert json.loads((tmp_path / "d" / "state.json").read_text())["meta"]["step"] == 4
     assert CoordARNet.from_checkpoint(tmp_path / "d" / "model").config.fusion_depth == 3
+    # from scratch it sets the preset's depth
+    assert cli_main(["train", "estimator", "--data", str(data), "--tokenizer",
+                     str(tmp_path / "t" / "model"), "--fusion-depth", "2",
+                     "--out", str(tmp_path / "d2"), *common]) == 0
+    assert CoordARNet.from_checkpoint(tmp_path / "d2" / "model").config.fusion_depth == 2
     # ... and with a replacement tokenizer (fine-tuned on new data): its weights are the ones used
     assert cli_main(["train", "tokenizer", "--data", str(data), str(data), "--init",
                      str(tmp_path / "e" / "model"), "--out", str(tmp_path / "t2"), *common,
