@@ -4,6 +4,8 @@ Layout of a dataset folder ``DIR``::
 
     DIR/manifest.json     format version, generation config, object table, complete shards
     DIR/shard_00000.npz   arrays over the N pairs of that shard (R = crop size, default 128)
+    DIR/stacked/KEY.npy   optional: every shard's KEY stacked, for memory-mapped reading
+                          (:meth:`PairDataset.stacked`; written on first use, a cache)
 
 Shard arrays (one row per pair; ``ref_*`` is the reference view, ``qry_*`` the query view)::
 
@@ -27,6 +29,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 from dataclasses import dataclass, fields
 
 import numpy as np
@@ -231,6 +234,14 @@ class ShardWriter:
             self.close()
 
 
+def _read_json(path: str):
+    try:
+        with open(path) as f:
+            return json.load(f)
+    except (OSError, ValueError):
+        return None
+
+
 class PairDataset:
     """Read a pair dataset folder (only the shards its manifest lists).
 
@@ -313,3 +324,50 @@ class PairDataset:
             total += take
         self._cache = None
         return {k: (np.concatenate(v) if v else np.zeros((0,))) for k, v in parts.items()}
+
+    def stacked(self, keys: tuple[str, ...] | None = None) -> dict[str, np.ndarray]:
+        """Every pair's arrays stacked, read-only and memory-mapped from ``DIR/stacked/``
+        (depth in the shards' raw uint16 units).
+
+        The first call writes the stack from the shards (a few minutes for 12,000 pairs, as
+        much disk as the arrays take in memory), into a temporary folder renamed into place,
+        so a crash leaves no half stack. Later calls, in any process, map the same files:
+        processes training on the same data share one copy in the page cache, and a start
+        decompresses nothing. A stack written for other shards is replaced.
+        """
+        keys = tuple(SHARD_ARRAYS) if keys is None else tuple(keys)
+        unknown = set(keys) - set(SHARD_ARRAYS)
+        if unknown:
+            raise InputError(f"keys: unknown arrays {sorted(unknown)}")
+        folder = os.path.join(self.directory, "stacked")
+        stamp = {"pairs": len(self), "shards": [s["file"] for s in self.shards]}
+        index = os.path.join(folder, "stacked.json")
+        if not (os.path.exists(index) and _read_json(index) == stamp):
+            self._write_stack(folder, stamp)
+        return {k: np.load(os.path.join(folder, f"{k}.npy"), mmap_mode="r") for k in keys}
+
+    def _write_stack(self, folder: str, stamp: dict) -> None:
+        tmp = f"{folder}.partial-{os.getpid()}"
+        os.makedirs(tmp, exist_ok=True)
+        out = {}
+        for k, a in enumerate(self.iter_shards(depth_in_metres=False)):
+            lo, hi = int(self._starts[k]), int(self._starts[k + 1])
+            for key in SHARD_ARRAYS:
+                if key not in out:
+                    out[key] = np.lib.format.open_memmap(
+                        os.path.join(tmp, f"{key}.npy"), mode="w+", dtype=a[key].dtype,
+                        shape=(len(self),) + a[key].shape[1:])
+                out[key][lo:hi] = a[key]
+        for m in out.values():
+            m.flush()
+        self._cache = None
+        _write_json_atomic(os.path.join(tmp, "stacked.json"), stamp)
+        old = f"{folder}.old-{os.getpid()}"
+        if os.path.exists(folder):
+            os.replace(folder, old)  # a stale stack (other shards)
+        try:
+            os.replace(tmp, folder)
+        except OSError:  # another process put its stack in place first: the same arrays
+            shutil.rmtree(tmp, ignore_errors=True)
+        if os.path.exists(old):
+            shutil.rmtree(old, ignore_errors=True)

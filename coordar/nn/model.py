@@ -148,7 +148,12 @@ class ReferenceFeatures:
 
 @contextmanager
 def _evaluating(module: nn.Module):
-    """``module`` in eval mode inside the block, its own mode restored after."""
+    """``module`` in eval mode inside the block, its own mode restored after. A module already
+    in eval mode is left alone: switching walks every submodule (about a millisecond a time,
+    several times an estimate)."""
+    if not any(m.training for m in module.modules()):
+        yield
+        return
     was_training = module.training
     module.eval()
     try:

@@ -1,4 +1,5 @@
-"""Pair data for training: stacked arrays in memory, random batches as tensors.
+"""Pair data for training: stacked arrays (memory-mapped from dataset folders), random batches
+as tensors.
 
 Sources: a ``coordar.data.pairs.PairDataset`` directory, or one ``.npz`` of stacked arrays with the
 same keys (what :mod:`coordar.train.synthetic` writes). Keys used: ``ref_rgb, qry_rgb`` (N,R,R,3)
@@ -21,13 +22,16 @@ REQUIRED_KEYS = ("ref_rgb", "qry_rgb", "ref_depth", "qry_depth", "ref_mask", "qr
 
 
 def load_pair_arrays(path: str | os.PathLike | list) -> dict[str, np.ndarray]:
-    """All pairs of a dataset as stacked numpy arrays (see the module docstring for keys).
+    """All pairs of a dataset as stacked arrays (see the module docstring for keys).
 
     ``path`` may also be a list of sources: their pairs are concatenated in order (their depth
     units must agree), e.g. a 0-90 degree set and a 0-180 degree set trained on together.
 
-    From a dataset folder the depths stay in the shards' uint16 units, with their unit in metres
-    under ``depth_unit_m``; :class:`PairTensors` converts batches to float32 metres.
+    From a dataset folder the arrays are memory-mapped (:meth:`PairDataset.stacked`, written on
+    the first use of the folder), the depths in the shards' uint16 units with their unit in
+    metres under ``depth_unit_m``; :class:`PairTensors` reads each batch from them, converting
+    depth to float32 metres. Several sources' images stay apart (:class:`ConcatenatedRows`), so
+    nothing but the batches is copied into memory.
     """
     if isinstance(path, (list, tuple)):
         return _concat_pair_arrays([load_pair_arrays(p) for p in path], [str(p) for p in path])
@@ -36,13 +40,9 @@ def load_pair_arrays(path: str | os.PathLike | list) -> dict[str, np.ndarray]:
         with np.load(path, allow_pickle=False) as data:
             arrays = {k: data[k] for k in data.files}
     elif path.is_dir():
-        from coordar.data.pairs import PairDataset
+        from coordar.data.pairs import DEPTH_UNIT_M, PairDataset
 
-        from coordar.data.pairs import DEPTH_UNIT_M
-
-        ds = PairDataset(path)
-        # raw uint16 depth (half the memory); PairTensors converts each batch to metres
-        arrays = dict(ds.arrays(keys=REQUIRED_KEYS, depth_in_metres=False))
+        arrays = dict(PairDataset(path).stacked(REQUIRED_KEYS))
         arrays["depth_unit_m"] = np.array(DEPTH_UNIT_M, dtype=np.float64)
     else:
         raise InputError(f"data: {path} is neither a pair dataset folder nor an .npz file")
@@ -53,6 +53,42 @@ def load_pair_arrays(path: str | os.PathLike | list) -> dict[str, np.ndarray]:
     if n == 0:
         raise InputError(f"data: {path} holds no pairs")
     return arrays
+
+
+#: the per-pixel arrays, read a batch at a time; the rest are small and held as tensors
+IMAGE_KEYS = ("ref_rgb", "qry_rgb", "ref_depth", "qry_depth", "ref_mask", "qry_mask")
+
+
+class ConcatenatedRows:
+    """Arrays of the same row shape read as one along their first axis, without copying them.
+
+    ``rows[i]`` for an int64 index array ``i`` (N,) gathers those rows from the parts;
+    ``np.asarray(rows)`` concatenates everything (for the small arrays, or tests).
+    """
+
+    def __init__(self, parts: list):
+        self.parts = list(parts)
+        self.offsets = np.cumsum([0] + [len(p) for p in self.parts])
+        self.shape = (int(self.offsets[-1]),) + tuple(self.parts[0].shape[1:])
+        self.dtype = self.parts[0].dtype
+
+    def __len__(self) -> int:
+        return self.shape[0]
+
+    def __getitem__(self, index):
+        if isinstance(index, slice):
+            index = np.arange(len(self))[index]
+        index = np.asarray(index, dtype=np.int64)
+        out = np.empty((len(index),) + self.shape[1:], self.dtype)
+        part = np.searchsorted(self.offsets, index, side="right") - 1
+        for k in np.unique(part):
+            sel = part == k
+            out[sel] = self.parts[k][index[sel] - self.offsets[k]]
+        return out
+
+    def __array__(self, dtype=None, copy=None):
+        out = np.concatenate([np.asarray(p) for p in self.parts])
+        return out if dtype is None else out.astype(dtype)
 
 
 def _concat_pair_arrays(parts: list[dict[str, np.ndarray]], names: list[str]
@@ -67,49 +103,52 @@ def _concat_pair_arrays(parts: list[dict[str, np.ndarray]], names: list[str]
         raise InputError(f"data: {names} have different crop sizes {sorted(shapes)}")
     out = {}
     for k in REQUIRED_KEYS:
-        out[k] = np.concatenate([p.pop(k) for p in parts])  # pop: free each part as we go
+        out[k] = (ConcatenatedRows([p[k] for p in parts]) if k in IMAGE_KEYS
+                  else np.concatenate([p[k] for p in parts]))
     if "depth_unit_m" in parts[0]:
         out["depth_unit_m"] = parts[0]["depth_unit_m"]
     return out
 
 
 class PairTensors:
-    """Stacked pair arrays as CPU tensors; :meth:`batch` gathers a random batch.
+    """Stacked pair arrays; :meth:`batch` gathers a random batch as tensors.
 
-    ``T_ref_query = ref_T_cam_obj @ inv(qry_T_cam_obj)`` is precomputed per pair.
+    The per-pixel arrays stay as given (in memory, memory-mapped or
+    :class:`ConcatenatedRows`) and are read a batch at a time; intrinsics and poses are held as
+    tensors, with ``T_ref_query = ref_T_cam_obj @ inv(qry_T_cam_obj)`` precomputed per pair.
     """
 
     def __init__(self, arrays: dict[str, np.ndarray]):
         self.n = len(arrays["ref_rgb"])
-        t = {k: torch.from_numpy(np.ascontiguousarray(arrays[k])) for k in REQUIRED_KEYS}
         self.depth_unit_m = float(arrays["depth_unit_m"]) if "depth_unit_m" in arrays else None
-        for side in ("ref", "qry"):
-            t[f"{side}_rgb"] = t[f"{side}_rgb"].to(torch.uint8)
-            if self.depth_unit_m is None:
-                t[f"{side}_depth"] = t[f"{side}_depth"].float()
-            else:  # uint16 units, kept as the same bits in int16 (torch indexes int16)
-                raw = np.ascontiguousarray(arrays[f"{side}_depth"]).astype(np.uint16, copy=False)
-                t[f"{side}_depth"] = torch.from_numpy(raw.view(np.int16))
-            t[f"{side}_mask"] = t[f"{side}_mask"].bool()
-            t[f"{side}_K"] = t[f"{side}_K"].float()
+        self.images = {k: arrays[k] for k in IMAGE_KEYS}
+        t = {f"{side}_K": torch.from_numpy(np.asarray(arrays[f"{side}_K"], dtype=np.float32))
+             for side in ("ref", "qry")}
         T_ref = torch.from_numpy(np.asarray(arrays["ref_T_cam_obj"], dtype=np.float64))
         T_qry = torch.from_numpy(np.asarray(arrays["qry_T_cam_obj"], dtype=np.float64))
         t["T_ref_query"] = (T_ref @ torch.linalg.inv(T_qry)).float()  # (N, 4, 4)
-        del t["ref_T_cam_obj"], t["qry_T_cam_obj"]
         self.tensors = t
-        self.resolution = int(t["ref_rgb"].shape[1])
+        self.resolution = int(arrays["ref_rgb"].shape[1])
 
     def __len__(self) -> int:
         return self.n
 
     def batch(self, indices: torch.Tensor, device: torch.device | str = "cpu"
               ) -> dict[str, torch.Tensor]:
-        """Gather pairs ``indices`` (B,) onto ``device`` (depth as float32 metres)."""
+        """Gather pairs ``indices`` (B,) onto ``device``: rgb uint8, depth float32 metres,
+        mask bool, K float32, ``T_ref_query`` float32."""
+        idx = indices.cpu().numpy().astype(np.int64)
         out = {k: v[indices].to(device, non_blocking=True) for k, v in self.tensors.items()}
-        if self.depth_unit_m is not None:
-            for key in ("ref_depth", "qry_depth"):
-                units = out[key].to(torch.int32) & 0xFFFF  # undo the int16 view of uint16
-                out[key] = units.float() * self.depth_unit_m
+        for k, arr in self.images.items():
+            rows = np.ascontiguousarray(arr[idx])
+            if k.endswith("_depth") and self.depth_unit_m is not None:  # uint16 units
+                t = torch.from_numpy(rows.astype(np.int32)).float() * self.depth_unit_m
+            elif k.endswith("_depth"):
+                t = torch.from_numpy(rows.astype(np.float32, copy=False))
+            else:  # rgb uint8, mask bool
+                t = torch.from_numpy(rows.astype(np.uint8 if k.endswith("_rgb") else bool,
+                                                 copy=False))
+            out[k] = t.to(device)
         return out
 
 

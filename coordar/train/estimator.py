@@ -23,7 +23,7 @@ import torch
 import torch.nn as nn
 import torch.nn.functional as F
 
-from coordar.errors import CheckpointError
+from coordar.errors import CheckpointError, InputError
 from coordar.nn.inputs import xyz_map
 from coordar.nn.mar import MaskedARDecoder
 from coordar.nn.model import HEADS, MODEL_KIND, PRESETS, CoordARConfig, CoordARNet
@@ -34,6 +34,23 @@ from coordar.train.data import PairTensors, split_indices, within_rotation
 from coordar.train.loop import (
     Prefetcher, Trainer, batch_generator, locked_hooks, start_process,
 )
+
+
+SEEN_TOL = 0.05  # of the reference diameter: a target point this close to the reference's is seen
+
+
+def token_weights(target: torch.Tensor, seen: torch.Tensor, unseen_weight: float, grid: int
+                  ) -> torch.Tensor:
+    """(B, T) token-loss weights: the mean over each token's pixels of 1 (background, or
+    surface the reference saw) or ``unseen_weight`` (surface it did not see).
+
+    Args:
+        target: (B, 4, R, R) ``X_Q`` + mask. seen: (B, R, R) bool. grid: tokens per side.
+    """
+    unseen = (target[:, 3] > 0.5) & ~seen  # (B, R, R)
+    w = torch.where(unseen, torch.full_like(target[:, 3], unseen_weight),
+                    torch.ones_like(target[:, 3]))
+    return F.adaptive_avg_pool2d(w.unsqueeze(1), grid).flatten(1)  # (B, T) row-major
 
 
 def regression_loss(out: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
@@ -160,6 +177,8 @@ def train_estimator(arrays: dict, run_dir: str | Path, tokenizer_path: str | Non
         model_config: build exactly this model instead (its tokenizer is still loaded from
             ``tokenizer_path``).
     """
+    if cfg.unseen_weight < 0:
+        raise InputError(f"unseen_weight: must be >= 0, got {cfg.unseen_weight}")
     loop = cfg.loop
     run_dir = Path(run_dir)
     device, dist_info = start_process(loop)
@@ -190,27 +209,31 @@ def train_estimator(arrays: dict, run_dir: str | Path, tokenizer_path: str | Non
     def make_batch():
         """Every random draw of a step: pairs, augmentation, target tokens, token mask."""
         pick = train_idx[torch.randint(0, len(train_idx), (loop.batch_size,), generator=gen)]
-        inputs, target = prepare_batch(pairs.batch(pick, device), cfg.augment, gen)
+        weigh = head == "tokens" and cfg.unseen_weight != 1.0
+        inputs, target, *seen = prepare_batch(pairs.batch(pick, device), cfg.augment, gen,
+                                              seen_tol=SEEN_TOL if weigh else None)
         if head == "regression":
-            return inputs, target, None, None
+            return inputs, target, None, None, None
         with torch.no_grad():
             ids = net.tokenizer.tokenize(target)  # (B, T) frozen tokenizer
         masked = net.decoder.sample_mask(len(pick), gen, cfg.mask_ratio_min, cfg.mask_ratio_std,
                                          device, cfg.full_mask_prob)  # (B, T)
-        return inputs, target, ids, masked
+        weight = (token_weights(target, seen[0], cfg.unseen_weight, net.tokenizer.config.grid)
+                  if weigh else None)
+        return inputs, target, ids, masked, weight
 
     batches: list[Prefetcher] = []  # started at the first step, after a resume set the generator
 
     def step_fn(module: nn.Module, step: int):
         if not batches:
             batches.append(Prefetcher(make_batch, loop.prefetch, gen_lock))
-        inputs, target, ids, masked = batches[0].next()
+        inputs, target, ids, masked, weight = batches[0].next()
         args = (inputs.ref_rgb, inputs.ref_roc, inputs.qry_rgb, inputs.qry_geo)
         if head == "regression":
             out = module(*args)
             return regression_loss(out, target), {}
         logits = module(*args, ids, masked)  # (B, T, K)
-        loss, acc = MaskedARDecoder.loss(logits, ids, masked)
+        loss, acc = MaskedARDecoder.loss(logits, ids, masked, weight)
         return loss, {"token_acc": acc.item(), "mask_ratio": masked.float().mean().item()}
 
     run_config = {"train": config_to_dict(cfg), "model": net.config.to_dict(),

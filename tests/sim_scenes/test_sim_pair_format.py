@@ -99,3 +99,30 @@ def test_missing_fields_and_foreign_manifest(tmp_path):
         PairDataset(tmp_path / "b")
     with pytest.raises(ValueError, match="no manifest"):
         PairDataset(tmp_path / "c")
+
+
+def test_stacked_arrays_are_memory_mapped_written_once_and_renewed_with_the_shards(tmp_path):
+    with ShardWriter(tmp_path, {"seed": 1}, [{"object_id": 0, "name": "a"}], shard_size=3) as w:
+        for i in range(5):
+            w.add(_pair(i))
+    ds = PairDataset(tmp_path)
+    stacked = ds.stacked()
+    raw = ds.arrays(depth_in_metres=False)
+    assert set(stacked) == set(SHARD_ARRAYS)
+    for key in SHARD_ARRAYS:
+        assert isinstance(stacked[key], np.memmap) and stacked[key].dtype == raw[key].dtype
+        assert np.array_equal(stacked[key], raw[key]), key
+    index = tmp_path / "stacked" / "stacked.json"
+    written = index.stat().st_mtime_ns
+    assert np.array_equal(PairDataset(tmp_path).stacked(("qry_depth",))["qry_depth"],
+                          raw["qry_depth"])
+    assert index.stat().st_mtime_ns == written  # mapped again, not rewritten
+    assert not [p for p in os.listdir(tmp_path) if ".partial" in p or ".old" in p]
+    # a dataset grown since (a resumed generation) gets a new stack
+    with ShardWriter(tmp_path, {"seed": 1}, [{"object_id": 0, "name": "a"}], shard_size=3,
+                     resume=True) as w:
+        w.add(_pair(5))
+    grown = PairDataset(tmp_path).stacked(("rot_deg",))["rot_deg"]
+    assert len(grown) == 6 and grown[5] == pytest.approx(50.0)
+    with pytest.raises(Exception, match="unknown arrays"):
+        ds.stacked(("nope",))
