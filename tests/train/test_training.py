@@ -365,6 +365,17 @@ def test_rotation_filter_keeps_the_pairs_within_the_angle():
     idx = torch.arange(4)
     assert within_rotation(pairs, idx, 90.0).tolist() == [0, 1]
     assert within_rotation(pairs, idx, 180.0).tolist() == [0, 1, 2, 3]
+    assert within_rotation(pairs, idx, 90.0, wide_share=1.0).tolist() == [0, 1, 2, 3]
+    # a share keeps every pair within the angle and a seeded subset of those beyond it
+    wide = torch.arange(400)
+    big = PairTensors({k: np.repeat(v, 100, axis=0) for k, v in arrays.items()})
+    some = within_rotation(big, wide, 90.0, wide_share=0.25, seed=7)
+    assert set(within_rotation(big, wide, 90.0).tolist()) <= set(some.tolist())
+    assert 30 <= len(some) - 200 <= 70  # about a quarter of the 200 wide pairs
+    assert torch.equal(some, within_rotation(big, wide, 90.0, wide_share=0.25, seed=7))
+    assert not torch.equal(some, within_rotation(big, wide, 90.0, wide_share=0.25, seed=8))
+    with pytest.raises(InputError, match="wide_share"):
+        within_rotation(pairs, idx, 90.0, wide_share=1.5)
     with pytest.raises(InputError, match="rot_max_deg"):
         within_rotation(pairs, idx, 5.0)
     with pytest.raises(InputError, match="rot_max_deg"):
