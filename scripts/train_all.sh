@@ -16,9 +16,7 @@
 #            noise of the train split (0-180 degrees, and DATA3 within 90) and of the procedural
 #            train families (0-180), of which it trains on those within ROT_MAX degrees
 #            (default 90: 0-180 at once undoes the network's small-rotation skill, and 135
-#            at peak lr 4e-5 cost as much; docs/experiments.md) and, WIDE_SHARE (0) of the
-#            pairs beyond it, a seeded share, drawn in proportion to their angle to the power
-#            ANGLE_POWER (0: uniformly),
+#            at peak lr 4e-5 cost as much; docs/experiments.md),
 #            half the batches with every token masked (FULL_MASK, the one-step sampler's
 #            condition), FUSION_DEPTH fusion blocks (0: INIT's; more: the added ones start
 #            as identities), UNSEEN_WEIGHT the token loss's weight on query surface the
@@ -62,8 +60,6 @@ ROT_MAX=${ROT_MAX:-90}
 FULL_MASK=${FULL_MASK:-0.5}
 FUSION_DEPTH=${FUSION_DEPTH:-0}
 UNSEEN_WEIGHT=${UNSEEN_WEIGHT:-1}
-WIDE_SHARE=${WIDE_SHARE:-0}
-ANGLE_POWER=${ANGLE_POWER:-0}
 DATAP=${DATAP:-data/proc180}
 DATA3=${DATA3:-data/train90n}
 DATAV=${DATAV:-data/virt180}
@@ -159,7 +155,7 @@ if [[ " $STAGES " == *" campaign "* ]]; then
   virtual=$(virtual_sources)
   $C train estimator --data "$DATA2" "$DATAP" "$DATA3" $virtual --init "$INIT" --out "$RUNS/campaign" \
      --minutes "$CAMPAIGN_MIN" --plan-minutes "$PLAN_MIN" --lr "$CAMPAIGN_LR" --warmup-steps 200 \
-     --rot-max-deg "$ROT_MAX" --wide-share "$WIDE_SHARE" --angle-power "$ANGLE_POWER" --full-mask-prob "$FULL_MASK" --fusion-depth "$FUSION_DEPTH" \
+     --rot-max-deg "$ROT_MAX" --full-mask-prob "$FULL_MASK" --fusion-depth "$FUSION_DEPTH" \
      --unseen-weight "$UNSEEN_WEIGHT" --threads "${THREADS:-1}" --checkpoint-minutes 10 --snapshot-minutes 15 \
      $(resume_flag "$RUNS/campaign")
   echo "trained: $RUNS/campaign/model (learning curve: python scripts/learning_curve.py $RUNS/campaign)"

@@ -105,12 +105,6 @@ class EstimatorTrainConfig:
     # Fine-tuning the 0-90 degree network on pairs up to 180 degrees undoes its small-rotation
     # skill within a hundred steps (docs/experiments.md): widen the range gradually.
     rot_max_deg: float = 180.0
-    # the share of the pairs beyond rot_max_deg trained on all the same (0: none; the held-out
-    # pairs stay within rot_max_deg)
-    wide_share: float = 0.0
-    # draw a pair with probability proportional to max(its rotation, 5 deg) ** angle_power
-    # (0: uniformly); a positive power counters the pull towards small turns
-    angle_power: float = 0.0
     # the token loss's weight on the query's surface that the reference never saw (pixels
     # weighted, tokens by their pixels' mean; background and seen surface weigh 1): such
     # tokens cannot be inferred from the reference, and beyond 90 degrees they are most of

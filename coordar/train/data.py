@@ -180,32 +180,14 @@ def rotation_deg(T_ref_query: torch.Tensor) -> torch.Tensor:
     return torch.rad2deg(torch.arccos(cos))
 
 
-def angle_weights(pairs: "PairTensors", indices: torch.Tensor, power: float) -> torch.Tensor | None:
-    """(N,) float64 sampling weights of the ``indices``' pairs, ``max(angle, 5 deg) ** power``
-    (the relative rotation's angle; None for ``power`` 0: every pair alike). A positive power
-    draws the widely turned pairs more often; 5 degrees keeps the nearly unturned ones drawn."""
-    if power < 0:
-        raise InputError(f"angle_power: must be >= 0, got {power}")
-    if power == 0:
-        return None
-    return rotation_deg(pairs.tensors["T_ref_query"][indices]).clamp(min=5.0) ** power
-
-
-def within_rotation(pairs: "PairTensors", indices: torch.Tensor, rot_max_deg: float,
-                    wide_share: float = 0.0, seed: int = 0) -> torch.Tensor:
-    """The ``indices`` (sorted, int64) of pairs whose relative rotation is <= ``rot_max_deg``,
-    and of the pairs beyond it a random ``wide_share`` (in [0, 1]; the same subset for the
-    same ``seed`` and ``indices``)."""
+def within_rotation(pairs: "PairTensors", indices: torch.Tensor, rot_max_deg: float
+                    ) -> torch.Tensor:
+    """The ``indices`` (sorted, int64) of pairs whose relative rotation is <= ``rot_max_deg``."""
     if not 0 < rot_max_deg <= 180:
         raise InputError(f"rot_max_deg: must be in (0, 180], got {rot_max_deg}")
-    if not 0 <= wide_share <= 1:
-        raise InputError(f"wide_share: must be in [0, 1], got {wide_share}")
     if rot_max_deg >= 180:
         return indices
     keep = rotation_deg(pairs.tensors["T_ref_query"][indices]) <= rot_max_deg
-    if wide_share > 0:
-        draw = torch.rand(len(indices), generator=torch.Generator().manual_seed(seed))
-        keep |= draw < wide_share
     if not bool(keep.any()):
         raise InputError(f"rot_max_deg: no pair within {rot_max_deg} degrees")
     return indices[keep]

@@ -30,7 +30,7 @@ from coordar.nn.model import HEADS, MODEL_KIND, PRESETS, CoordARConfig, CoordARN
 from coordar.nn.tokenizer import load_tokenizer
 from coordar.train.augment import prepare_batch
 from coordar.train.config import AugmentConfig, EstimatorTrainConfig, config_to_dict
-from coordar.train.data import PairTensors, angle_weights, split_indices, within_rotation
+from coordar.train.data import PairTensors, split_indices, within_rotation
 from coordar.train.loop import (
     Prefetcher, Trainer, batch_generator, locked_hooks, start_process,
 )
@@ -200,20 +200,15 @@ def train_estimator(arrays: dict, run_dir: str | Path, tokenizer_path: str | Non
     # on a resume add training pairs only
     split_pairs = int(saved.get("split_pairs", len(pairs))) if saved else len(pairs)
     train_idx, val_idx = split_indices(len(pairs), val_count, seed=loop.seed, pool=split_pairs)
-    train_idx = within_rotation(pairs, train_idx, cfg.rot_max_deg, cfg.wide_share, loop.seed)
+    train_idx = within_rotation(pairs, train_idx, cfg.rot_max_deg)
     val_idx = within_rotation(pairs, val_idx, cfg.rot_max_deg) if len(val_idx) else val_idx
-    draw = angle_weights(pairs, train_idx, cfg.angle_power)
     gen, gen_hooks = batch_generator(loop, dist_info)
     gen_lock = threading.Lock()
     gen_hooks = locked_hooks(gen_hooks, gen_lock)
 
     def make_batch():
         """Every random draw of a step: pairs, augmentation, target tokens, token mask."""
-        if draw is None:
-            pick = train_idx[torch.randint(0, len(train_idx), (loop.batch_size,), generator=gen)]
-        else:
-            pick = train_idx[torch.multinomial(draw, loop.batch_size, replacement=True,
-                                               generator=gen)]
+        pick = train_idx[torch.randint(0, len(train_idx), (loop.batch_size,), generator=gen)]
         weigh = head == "tokens" and cfg.unseen_weight != 1.0
         inputs, target, *seen = prepare_batch(pairs.batch(pick, device), cfg.augment, gen,
                                               seen_tol=SEEN_TOL if weigh else None)

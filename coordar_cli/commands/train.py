@@ -111,12 +111,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     est.add_argument("--rot-max-deg", type=float, default=d.rot_max_deg,
                      help="train on the pairs whose reference-to-query rotation is at most this "
                           f"many degrees (default {d.rot_max_deg:g}: all); widen it gradually")
-    est.add_argument("--wide-share", type=float, default=d.wide_share,
-                     help="share of the pairs beyond --rot-max-deg trained on all the same "
-                          f"(default {d.wide_share:g}: none)")
-    est.add_argument("--angle-power", type=float, default=d.angle_power,
-                     help="draw training pairs with probability proportional to their rotation "
-                          f"angle to this power (default {d.angle_power:g}: uniformly)")
     est.add_argument("--unseen-weight", type=float, default=d.unseen_weight,
                      help="token-loss weight of the query surface the reference never saw "
                           f"(default {d.unseen_weight:g}: every token alike)")
@@ -149,9 +143,7 @@ def run(args: argparse.Namespace) -> int:
                       query_geometry=args.query_geometry, head=args.head,
                       mask_ratio_min=args.mask_ratio_min, full_mask_prob=args.full_mask_prob,
                       rgb_pretrained=args.rgb_pretrained, fusion_depth=args.fusion_depth,
-                      rot_max_deg=args.rot_max_deg, wide_share=args.wide_share,
-                      angle_power=args.angle_power,
-                      unseen_weight=args.unseen_weight)
+                      rot_max_deg=args.rot_max_deg, unseen_weight=args.unseen_weight)
         metrics = train_estimator(arrays, args.out, args.tokenizer or None, cfg, resume=args.resume,
                                   init=args.init or None, val_count=args.val_count)
     if int(os.environ.get("RANK", "0")) == 0:

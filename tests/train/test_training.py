@@ -116,15 +116,13 @@ def test_cli_tokenizer_then_estimator_then_init_and_regression(tmp_path):
                      str(tmp_path / "e" / "model"), "--out", str(tmp_path / "f"), *common]) == 0
     # ... with its fusion deepened, which a resume keeps
     deep = ["train", "estimator", "--data", str(data), "--init", str(tmp_path / "e" / "model"),
-            "--fusion-depth", "3", "--unseen-weight", "0.1", "--angle-power", "1",
-            "--rot-max-deg", "90", "--wide-share", "0.5", "--out", str(tmp_path / "d")]
+            "--fusion-depth", "3", "--unseen-weight", "0.1", "--out", str(tmp_path / "d")]
     assert cli_main([*deep, *common]) == 0
     assert cli_main([*deep, *resumed, "--resume"]) == 0
     assert json.loads((tmp_path / "d" / "state.json").read_text())["meta"]["step"] == 4
     assert CoordARNet.from_checkpoint(tmp_path / "d" / "model").config.fusion_depth == 3
     saved = json.loads((tmp_path / "d" / "config.json").read_text())
     assert saved["train"]["unseen_weight"] == 0.1
-    assert (saved["train"]["angle_power"], saved["train"]["wide_share"]) == (1.0, 0.5)
     # from scratch it sets the preset's depth
     assert cli_main(["train", "estimator", "--data", str(data), "--tokenizer",
                      str(tmp_path / "t" / "model"), "--fusion-depth", "2",
@@ -367,25 +365,6 @@ def test_rotation_filter_keeps_the_pairs_within_the_angle():
     idx = torch.arange(4)
     assert within_rotation(pairs, idx, 90.0).tolist() == [0, 1]
     assert within_rotation(pairs, idx, 180.0).tolist() == [0, 1, 2, 3]
-    assert within_rotation(pairs, idx, 90.0, wide_share=1.0).tolist() == [0, 1, 2, 3]
-    # a share keeps every pair within the angle and a seeded subset of those beyond it
-    wide = torch.arange(400)
-    big = PairTensors({k: np.repeat(v, 100, axis=0) for k, v in arrays.items()})
-    some = within_rotation(big, wide, 90.0, wide_share=0.25, seed=7)
-    assert set(within_rotation(big, wide, 90.0).tolist()) <= set(some.tolist())
-    assert 30 <= len(some) - 200 <= 70  # about a quarter of the 200 wide pairs
-    assert torch.equal(some, within_rotation(big, wide, 90.0, wide_share=0.25, seed=7))
-    assert not torch.equal(some, within_rotation(big, wide, 90.0, wide_share=0.25, seed=8))
-    # angle weights: none for power 0, max(angle, 5)^power otherwise, negative powers refused
-    from coordar.train.data import angle_weights
-    assert angle_weights(pairs, idx, 0.0) is None
-    np.testing.assert_allclose(angle_weights(pairs, idx, 1.0).numpy(), angles, atol=1e-3)
-    np.testing.assert_allclose(angle_weights(pairs, idx, 2.0).numpy(), np.square(angles),
-                               rtol=1e-4)
-    with pytest.raises(InputError, match="angle_power"):
-        angle_weights(pairs, idx, -1.0)
-    with pytest.raises(InputError, match="wide_share"):
-        within_rotation(pairs, idx, 90.0, wide_share=1.5)
     with pytest.raises(InputError, match="rot_max_deg"):
         within_rotation(pairs, idx, 5.0)
     with pytest.raises(InputError, match="rot_max_deg"):
