@@ -22,8 +22,9 @@
 #            as identities), UNSEEN_WEIGHT the token loss's weight on query surface the
 #            reference never saw (1: every token alike), with VIRTUAL=1 (the default) also
 #            6,000 pairs of each of the first two sources rebuilt with the estimator's
-#            virtual references (DATAV, DATAVP: what the one-reference estimator feeds the network, which rendered pairs never show it;
-#            `coordar generate --virtual-from`), one cosine schedule over
+#            virtual references (DATAV, DATAVP: what the one-reference estimator feeds the
+#            network, which rendered pairs never show it; `coordar generate --virtual-from`),
+#            one cosine schedule over
 #            PLAN_MIN minutes (480) from a peak lr of CAMPAIGN_LR (4e-5),
 #            spread across as many resumed runs as it takes (CAMPAIGN_MIN each;
 #            SIGTERM stops a run cleanly), snapshots every 15 minutes for
@@ -156,7 +157,8 @@ if [[ " $STAGES " == *" campaign "* ]]; then
   $C train estimator --data "$DATA2" "$DATAP" "$DATA3" $virtual --init "$INIT" --out "$RUNS/campaign" \
      --minutes "$CAMPAIGN_MIN" --plan-minutes "$PLAN_MIN" --lr "$CAMPAIGN_LR" --warmup-steps 200 \
      --rot-max-deg "$ROT_MAX" --full-mask-prob "$FULL_MASK" --fusion-depth "$FUSION_DEPTH" \
-     --unseen-weight "$UNSEEN_WEIGHT" --threads "${THREADS:-1}" --checkpoint-minutes 10 --snapshot-minutes 15 \
+     --unseen-weight "$UNSEEN_WEIGHT" --threads "${THREADS:-1}" --checkpoint-minutes 10 \
+     --snapshot-minutes 15 \
      $(resume_flag "$RUNS/campaign")
   echo "trained: $RUNS/campaign/model (learning curve: python scripts/learning_curve.py $RUNS/campaign)"
 fi
