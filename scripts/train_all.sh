@@ -19,9 +19,8 @@
 #            at peak lr 4e-5 cost as much; docs/experiments.md),
 #            half the batches with every token masked (FULL_MASK, the one-step sampler's
 #            condition), FUSION_DEPTH fusion blocks (0: INIT's; more: the added ones start
-#            as identities), UNSEEN_WEIGHT the token loss's weight on query surface the
-#            reference never saw (1: every token alike), with VIRTUAL=1 (the default) also
-#            6,000 pairs of each of the first two sources rebuilt with the estimator's
+#            as identities), with VIRTUAL=1 (the default) also 6,000 pairs of each of the
+#            first two sources rebuilt with the estimator's
 #            virtual references (DATAV, DATAVP: what the one-reference estimator feeds the
 #            network, which rendered pairs never show it; `coordar generate --virtual-from`),
 #            one cosine schedule over
@@ -60,7 +59,6 @@ CAMPAIGN_LR=${CAMPAIGN_LR:-4e-5}
 ROT_MAX=${ROT_MAX:-90}
 FULL_MASK=${FULL_MASK:-0.5}
 FUSION_DEPTH=${FUSION_DEPTH:-0}
-UNSEEN_WEIGHT=${UNSEEN_WEIGHT:-1}
 DATAP=${DATAP:-data/proc180}
 DATA3=${DATA3:-data/train90n}
 DATAV=${DATAV:-data/virt180}
@@ -157,7 +155,7 @@ if [[ " $STAGES " == *" campaign "* ]]; then
   $C train estimator --data "$DATA2" "$DATAP" "$DATA3" $virtual --init "$INIT" --out "$RUNS/campaign" \
      --minutes "$CAMPAIGN_MIN" --plan-minutes "$PLAN_MIN" --lr "$CAMPAIGN_LR" --warmup-steps 200 \
      --rot-max-deg "$ROT_MAX" --full-mask-prob "$FULL_MASK" --fusion-depth "$FUSION_DEPTH" \
-     --unseen-weight "$UNSEEN_WEIGHT" --threads "${THREADS:-1}" --checkpoint-minutes 10 \
+     --threads "${THREADS:-1}" --checkpoint-minutes 10 \
      --snapshot-minutes 15 \
      $(resume_flag "$RUNS/campaign")
   echo "trained: $RUNS/campaign/model (learning curve: python scripts/learning_curve.py $RUNS/campaign)"

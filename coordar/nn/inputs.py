@@ -218,38 +218,6 @@ def target_roc(qry_depth: torch.Tensor, qry_mask: torch.Tensor, qry_K: torch.Ten
                     T_ref_cam=T_ref_query.float())
 
 
-def seen_by_reference(target: torch.Tensor, ref_roc: torch.Tensor, ref_frames: RocFrames,
-                      ref_K: torch.Tensor, tol: float = 0.05) -> torch.Tensor:
-    """Which query pixels show surface the reference saw: (B, R, R) bool.
-
-    Each target point (``X_Q``, normalised in the reference frame) is projected into the
-    reference crop with ``ref_K``; it is seen when the reference pixel it lands on is valid and
-    holds a point within ``tol`` (a fraction of the reference diameter, the unit of normalised
-    coordinates) of it. A point hidden behind the reference's visible surface, or outside its
-    crop, is not seen.
-
-    Args:
-        target: (B, 4, R, R) ``X_Q`` + valid mask. ref_roc: (B, 4, R, R) reference ROC + mask.
-        ref_frames: the reference normalisation. ref_K: (B, 3, 3) reference crop intrinsics.
-    """
-    _check_batch("target", target, 4)
-    _check_batch("ref_roc", ref_roc, 4)
-    B, _, H, W = ref_roc.shape
-    roc = target[:, :3].permute(0, 2, 3, 1)  # (B, R, R, 3)
-    p = ref_frames.from_roc(roc)  # (B, R, R, 3) reference-camera metres
-    z = p[..., 2].clamp(min=1e-6)
-    K = ref_K.float()
-    u = torch.round(K[:, 0, 0].view(B, 1, 1) * p[..., 0] / z + K[:, 0, 2].view(B, 1, 1))
-    v = torch.round(K[:, 1, 1].view(B, 1, 1) * p[..., 1] / z + K[:, 1, 2].view(B, 1, 1))
-    inside = (p[..., 2] > 0) & (u >= 0) & (u < W) & (v >= 0) & (v < H)
-    flat = (v.clamp(0, H - 1) * W + u.clamp(0, W - 1)).long().view(B, -1)  # (B, R*R)
-    ref = ref_roc.view(B, 4, H * W)
-    hit = torch.gather(ref, 2, flat.unsqueeze(1).expand(B, 4, flat.shape[1]))  # (B, 4, R*R)
-    hit = hit.view(B, 4, *target.shape[2:])
-    close = (hit[:, :3] - target[:, :3]).norm(dim=1) <= tol  # (B, R, R)
-    return (target[:, 3] > 0.5) & inside & (hit[:, 3] > 0.5) & close
-
-
 def to_tensor(x, device: torch.device | str | None = None) -> torch.Tensor:
     """numpy array or tensor -> tensor on ``device`` (dtype kept)."""
     if isinstance(x, torch.Tensor):

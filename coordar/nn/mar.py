@@ -136,23 +136,17 @@ class MaskedARDecoder(nn.Module):
         return self.head(self.ln(x))  # (B, T, K)
 
     @staticmethod
-    def loss(logits: torch.Tensor, target: torch.Tensor, masked: torch.Tensor,
-             weight: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+    def loss(logits: torch.Tensor, target: torch.Tensor, masked: torch.Tensor
+             ) -> tuple[torch.Tensor, torch.Tensor]:
         """Cross-entropy on the masked positions; returns (loss, token accuracy).
 
         Args:
             logits: (B, T, K). target: (B, T) int64 true ids. masked: (B, T) bool.
-            weight: optional (B, T) non-negative per-token weights; the loss is then the
-                weighted mean over the masked positions (the accuracy stays unweighted).
         """
         lg = logits[masked].float()  # (M, K)
         tg = target[masked]  # (M,)
         acc = (lg.argmax(-1) == tg).float().mean()
-        if weight is None:
-            return F.cross_entropy(lg, tg), acc
-        w = weight[masked].float()  # (M,)
-        ce = F.cross_entropy(lg, tg, reduction="none")  # (M,)
-        return (w * ce).sum() / w.sum().clamp(min=1e-6), acc
+        return F.cross_entropy(lg, tg), acc
 
     # --- inference ---------------------------------------------------------------------
     @torch.no_grad()

@@ -16,7 +16,7 @@ from __future__ import annotations
 import torch
 import torch.nn.functional as F
 
-from coordar.nn.inputs import NetworkInputs, make_inputs, roc_maps, seen_by_reference, target_roc
+from coordar.nn.inputs import NetworkInputs, make_inputs, target_roc
 from coordar.train.config import AugmentConfig
 
 
@@ -126,14 +126,10 @@ def corrupt_patches(roc4: torch.Tensor, cfg: AugmentConfig, gen: torch.Generator
     return roc4 * keep
 
 
-def prepare_batch(raw: dict[str, torch.Tensor], cfg: AugmentConfig, gen: torch.Generator,
-                  seen_tol: float | None = None):
+def prepare_batch(raw: dict[str, torch.Tensor], cfg: AugmentConfig, gen: torch.Generator
+                  ) -> tuple[NetworkInputs, torch.Tensor]:
     """Augment a raw batch (from :class:`coordar.train.data.PairTensors`) and build
-    ``(inputs, target)`` with target ``X_Q`` (B, 4, R, R).
-
-    With ``seen_tol`` (a fraction of the reference diameter) also the (B, R, R) bool map of the
-    target pixels whose surface the reference saw (:func:`coordar.nn.inputs.seen_by_reference`,
-    against the reference's clean depth): ``(inputs, target, seen)``."""
+    ``(inputs, target)`` with target ``X_Q`` (B, 4, R, R)."""
     B, R = raw["ref_rgb"].shape[:2]
     views = {}
     for side in ("ref", "qry"):
@@ -156,10 +152,6 @@ def prepare_batch(raw: dict[str, torch.Tensor], cfg: AugmentConfig, gen: torch.G
     inputs = make_inputs(r_rgb, noisy_depth(r_depth, cfg, gen), r_mask, r_K,
                          q_rgb, noisy_depth(q_depth, cfg, gen), q_mask, q_K)
     target = target_roc(q_depth, q_mask, q_K, raw["T_ref_query"], inputs.ref_frames)
-    seen = None
-    if seen_tol is not None:
-        clean_ref = roc_maps(r_depth.float(), r_mask.bool(), r_K.float(), inputs.ref_frames)
-        seen = seen_by_reference(target, clean_ref, inputs.ref_frames, r_K, seen_tol)
     if cfg.p_ref_corruption > 0:
         inputs.ref_roc = corrupt_patches(inputs.ref_roc, cfg, gen)
-    return (inputs, target) if seen is None else (inputs, target, seen)
+    return inputs, target

@@ -105,11 +105,6 @@ class EstimatorTrainConfig:
     # Fine-tuning the 0-90 degree network on pairs up to 180 degrees undoes its small-rotation
     # skill within a hundred steps (docs/experiments.md): widen the range gradually.
     rot_max_deg: float = 180.0
-    # the token loss's weight on the query's surface that the reference never saw (pixels
-    # weighted, tokens by their pixels' mean; background and seen surface weigh 1): such
-    # tokens cannot be inferred from the reference, and beyond 90 degrees they are most of
-    # the query (1: every token alike)
-    unseen_weight: float = 1.0
     # fusion blocks: fine-tuning deepens the init checkpoint's fusion to this many, the added
     # ones starting as identities; from scratch, the preset's depth in its place (0: as is)
     fusion_depth: int = 0

@@ -36,23 +36,6 @@ from coordar.train.loop import (
 )
 
 
-SEEN_TOL = 0.05  # of the reference diameter: a target point this close to the reference's is seen
-
-
-def token_weights(target: torch.Tensor, seen: torch.Tensor, unseen_weight: float, grid: int
-                  ) -> torch.Tensor:
-    """(B, T) token-loss weights: the mean over each token's pixels of 1 (background, or
-    surface the reference saw) or ``unseen_weight`` (surface it did not see).
-
-    Args:
-        target: (B, 4, R, R) ``X_Q`` + mask. seen: (B, R, R) bool. grid: tokens per side.
-    """
-    unseen = (target[:, 3] > 0.5) & ~seen  # (B, R, R)
-    w = torch.where(unseen, torch.full_like(target[:, 3], unseen_weight),
-                    torch.ones_like(target[:, 3]))
-    return F.adaptive_avg_pool2d(w.unsqueeze(1), grid).flatten(1)  # (B, T) row-major
-
-
 def regression_loss(out: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
     """L1 on coordinates inside the true mask + 0.1 x BCE on the mask, (B, 4, R, R) each."""
     valid = target[:, 3:]  # (B, 1, R, R)
@@ -177,8 +160,6 @@ def train_estimator(arrays: dict, run_dir: str | Path, tokenizer_path: str | Non
         model_config: build exactly this model instead (its tokenizer is still loaded from
             ``tokenizer_path``).
     """
-    if cfg.unseen_weight < 0:
-        raise InputError(f"unseen_weight: must be >= 0, got {cfg.unseen_weight}")
     loop = cfg.loop
     run_dir = Path(run_dir)
     device, dist_info = start_process(loop)
@@ -209,31 +190,27 @@ def train_estimator(arrays: dict, run_dir: str | Path, tokenizer_path: str | Non
     def make_batch():
         """Every random draw of a step: pairs, augmentation, target tokens, token mask."""
         pick = train_idx[torch.randint(0, len(train_idx), (loop.batch_size,), generator=gen)]
-        weigh = head == "tokens" and cfg.unseen_weight != 1.0
-        inputs, target, *seen = prepare_batch(pairs.batch(pick, device), cfg.augment, gen,
-                                              seen_tol=SEEN_TOL if weigh else None)
+        inputs, target = prepare_batch(pairs.batch(pick, device), cfg.augment, gen)
         if head == "regression":
-            return inputs, target, None, None, None
+            return inputs, target, None, None
         with torch.no_grad():
             ids = net.tokenizer.tokenize(target)  # (B, T) frozen tokenizer
         masked = net.decoder.sample_mask(len(pick), gen, cfg.mask_ratio_min, cfg.mask_ratio_std,
                                          device, cfg.full_mask_prob)  # (B, T)
-        weight = (token_weights(target, seen[0], cfg.unseen_weight, net.tokenizer.config.grid)
-                  if weigh else None)
-        return inputs, target, ids, masked, weight
+        return inputs, target, ids, masked
 
     batches: list[Prefetcher] = []  # started at the first step, after a resume set the generator
 
     def step_fn(module: nn.Module, step: int):
         if not batches:
             batches.append(Prefetcher(make_batch, loop.prefetch, gen_lock))
-        inputs, target, ids, masked, weight = batches[0].next()
+        inputs, target, ids, masked = batches[0].next()
         args = (inputs.ref_rgb, inputs.ref_roc, inputs.qry_rgb, inputs.qry_geo)
         if head == "regression":
             out = module(*args)
             return regression_loss(out, target), {}
         logits = module(*args, ids, masked)  # (B, T, K)
-        loss, acc = MaskedARDecoder.loss(logits, ids, masked, weight)
+        loss, acc = MaskedARDecoder.loss(logits, ids, masked)
         return loss, {"token_acc": acc.item(), "mask_ratio": masked.float().mean().item()}
 
     run_config = {"train": config_to_dict(cfg), "model": net.config.to_dict(),

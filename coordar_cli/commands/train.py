@@ -111,9 +111,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     est.add_argument("--rot-max-deg", type=float, default=d.rot_max_deg,
                      help="train on the pairs whose reference-to-query rotation is at most this "
                           f"many degrees (default {d.rot_max_deg:g}: all); widen it gradually")
-    est.add_argument("--unseen-weight", type=float, default=d.unseen_weight,
-                     help="token-loss weight of the query surface the reference never saw "
-                          f"(default {d.unseen_weight:g}: every token alike)")
     est.add_argument("--fusion-depth", type=int, default=d.fusion_depth,
                      help="fusion blocks: with --init, deepen its fusion to this many, the added "
                           "ones starting as identities; from scratch, the model preset's depth "
@@ -143,7 +140,7 @@ def run(args: argparse.Namespace) -> int:
                       query_geometry=args.query_geometry, head=args.head,
                       mask_ratio_min=args.mask_ratio_min, full_mask_prob=args.full_mask_prob,
                       rgb_pretrained=args.rgb_pretrained, fusion_depth=args.fusion_depth,
-                      rot_max_deg=args.rot_max_deg, unseen_weight=args.unseen_weight)
+                      rot_max_deg=args.rot_max_deg)
         metrics = train_estimator(arrays, args.out, args.tokenizer or None, cfg, resume=args.resume,
                                   init=args.init or None, val_count=args.val_count)
     if int(os.environ.get("RANK", "0")) == 0:

@@ -7,7 +7,7 @@ from coordar.geometry.camera import depth_to_xyz_map
 from coordar.geometry.roc import estimate_roc_frame, query_roc_map, reference_roc_map, roc_map
 from coordar.geometry.transforms import invert
 from coordar.nn.inputs import (
-    estimate_roc_frames, make_inputs, masked_median, normalise_rgb, roc_maps, seen_by_reference,
+    estimate_roc_frames, make_inputs, masked_median, normalise_rgb, roc_maps,
     target_roc, xyz_map,
 )
 from coordar.train.synthetic import make_pairs
@@ -74,25 +74,3 @@ def test_normalise_rgb_layout():
     x = normalise_rgb(rgb)
     assert x.shape == (1, 3, 4, 5)
     assert x[0, 0].min() > 2.0 and x[0, 1].max() < 0  # red channel high, green at its minimum
-
-
-def test_seen_by_reference_is_the_reference_itself_and_nothing_behind_or_outside_it():
-    depth, mask, K = _t("ref_depth"), _t("ref_mask"), _t("ref_K")
-    frames = estimate_roc_frames(depth, mask, K)
-    ref = roc_maps(depth, mask, K, frames)
-    eye = torch.eye(4).expand(3, 4, 4)
-    same = target_roc(depth, mask, K, eye, frames)  # the reference as its own query
-    valid = ref[:, 3] > 0.5
-    assert valid.sum() > 100
-    assert torch.equal(seen_by_reference(same, ref, frames, K), valid)
-    # the same rays 10 % farther from the camera: behind the surface the reference saw
-    behind = same.clone()
-    far = frames.from_roc(same[:, :3].permute(0, 2, 3, 1)) * 1.1
-    behind[:, :3] = frames.to_roc(far).permute(0, 3, 1, 2) * same[:, 3:]
-    assert not seen_by_reference(behind, ref, frames, K).any()
-    # a few pixels' shift on the image plane lands a point on its neighbour, within tolerance;
-    # pushed out of the crop, nothing is seen
-    T_out = eye.clone()
-    T_out[:, 0, 3] = 5.0
-    out = target_roc(depth, mask, K, T_out, frames)
-    assert not seen_by_reference(out, ref, frames, K).any()

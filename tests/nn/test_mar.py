@@ -136,21 +136,6 @@ def test_loss_on_masked_positions_only():
     assert loss.item() == pytest.approx(torch.log(torch.tensor(float(K))).item(), rel=1e-5)
 
 
-def test_weighted_loss_ignores_zero_weights_and_equals_the_plain_loss_at_one():
-    g = torch.Generator().manual_seed(0)
-    logits = torch.randn(2, T, K, generator=g)
-    target = torch.randint(0, K, (2, T), generator=g)
-    masked = torch.rand(2, T, generator=g) < 0.7
-    plain, acc = MaskedARDecoder.loss(logits, target, masked)
-    ones, acc1 = MaskedARDecoder.loss(logits, target, masked, torch.ones(2, T))
-    assert ones.item() == pytest.approx(plain.item(), rel=1e-6) and acc1 == acc
-    weight = torch.ones(2, T)
-    weight[0] = 0.0  # the first sample does not count
-    w, _ = MaskedARDecoder.loss(logits, target, masked, weight)
-    second, _ = MaskedARDecoder.loss(logits[1:], target[1:], masked[1:])
-    assert w.item() == pytest.approx(second.item(), rel=1e-5)
-
-
 def test_generation_order():
     r = generation_order(2, T, "raster", torch.device("cpu"))
     assert torch.equal(r[1], torch.arange(T))

@@ -71,24 +71,3 @@ def test_depth_noise_keeps_invalid_invalid():
     assert (n[d == 0] == 0).all()
     inside = n[d > 0]
     assert (inside == 0).any() and (inside[inside > 0] - 0.5).abs().max() < 0.02
-
-
-def test_seen_map_comes_with_the_batch_and_weights_tokens_by_their_pixels():
-    from coordar.train.estimator import SEEN_TOL, token_weights
-
-    raw = PAIRS.batch(torch.arange(4))
-    inputs, target, seen = prepare_batch(raw, AugmentConfig(), torch.Generator().manual_seed(5),
-                                         seen_tol=SEEN_TOL)
-    same = prepare_batch(raw, AugmentConfig(), torch.Generator().manual_seed(5))
-    assert torch.equal(target, same[1]) and torch.equal(inputs.ref_roc, same[0].ref_roc)
-    obj = target[:, 3] > 0.5
-    assert seen.shape == obj.shape and not (seen & ~obj).any()
-    # tokens: the mean over their pixels of 1 (background, seen) or the unseen weight
-    t = torch.zeros(1, 4, 32, 32)
-    t[0, 3, :16, :] = 1.0  # the top half is object
-    s = torch.zeros(1, 32, 32, dtype=torch.bool)
-    s[0, :16, 16:] = True  # of which the right half is seen
-    w = token_weights(t, s, 0.2, grid=2)  # 4 tokens of 16 px, row-major
-    assert torch.allclose(w, torch.tensor([[0.2, 1.0, 1.0, 1.0]]))
-    w = token_weights(t, torch.zeros_like(s), 0.0, grid=1)
-    assert torch.allclose(w, torch.tensor([[0.5]]))

@@ -116,13 +116,13 @@ def test_cli_tokenizer_then_estimator_then_init_and_regression(tmp_path):
                      str(tmp_path / "e" / "model"), "--out", str(tmp_path / "f"), *common]) == 0
     # ... with its fusion deepened, which a resume keeps
     deep = ["train", "estimator", "--data", str(data), "--init", str(tmp_path / "e" / "model"),
-            "--fusion-depth", "3", "--unseen-weight", "0.1", "--out", str(tmp_path / "d")]
+            "--fusion-depth", "3", "--out", str(tmp_path / "d")]
     assert cli_main([*deep, *common]) == 0
     assert cli_main([*deep, *resumed, "--resume"]) == 0
     assert json.loads((tmp_path / "d" / "state.json").read_text())["meta"]["step"] == 4
     assert CoordARNet.from_checkpoint(tmp_path / "d" / "model").config.fusion_depth == 3
     saved = json.loads((tmp_path / "d" / "config.json").read_text())
-    assert saved["train"]["unseen_weight"] == 0.1
+    assert saved["train"]["fusion_depth"] == 3
     # from scratch it sets the preset's depth
     assert cli_main(["train", "estimator", "--data", str(data), "--tokenizer",
                      str(tmp_path / "t" / "model"), "--fusion-depth", "2",
@@ -396,9 +396,3 @@ def test_bf16_is_native_only_where_the_cpu_flags_say_so():
     assert native_bf16(cpu, amx) and native_bf16(cpu, avx512_bf16)
     assert not native_bf16(cpu, avx2) and not native_bf16(cpu, "")
     assert LoopConfig().bf16 is None  # the default asks the hardware
-
-
-def test_a_negative_unseen_weight_is_refused(tmp_path):
-    cfg = EstimatorTrainConfig(loop=FAST, unseen_weight=-0.5)
-    with pytest.raises(InputError, match="unseen_weight"):
-        train_estimator(ARRAYS, tmp_path, None, cfg, val_count=0)
