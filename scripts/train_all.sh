@@ -19,7 +19,8 @@
 #            at peak lr 4e-5 cost as much; docs/experiments.md),
 #            half the batches with every token masked (FULL_MASK, the one-step sampler's
 #            condition), FUSION_DEPTH fusion blocks (0: INIT's; more: the added ones start
-#            as identities), with VIRTUAL=1 (the default) also 6,000 pairs of each of the
+#            as identities), AUGMENT (default | none: the augmentation preset), with
+#            VIRTUAL=1 (the default) also 6,000 pairs of each of the
 #            first two sources rebuilt with the estimator's
 #            virtual references (DATAV, DATAVP: what the one-reference estimator feeds the
 #            network, which rendered pairs never show it; `coordar generate --virtual-from`),
@@ -58,6 +59,7 @@ PLAN_MIN=${PLAN_MIN:-480}
 CAMPAIGN_LR=${CAMPAIGN_LR:-4e-5}
 ROT_MAX=${ROT_MAX:-90}
 FULL_MASK=${FULL_MASK:-0.5}
+AUGMENT=${AUGMENT:-default}
 FUSION_DEPTH=${FUSION_DEPTH:-0}
 DATAP=${DATAP:-data/proc180}
 DATA3=${DATA3:-data/train90n}
@@ -155,9 +157,8 @@ if [[ " $STAGES " == *" campaign "* ]]; then
   $C train estimator --data "$DATA2" "$DATAP" "$DATA3" $virtual --init "$INIT" --out "$RUNS/campaign" \
      --minutes "$CAMPAIGN_MIN" --plan-minutes "$PLAN_MIN" --lr "$CAMPAIGN_LR" --warmup-steps 200 \
      --rot-max-deg "$ROT_MAX" --full-mask-prob "$FULL_MASK" --fusion-depth "$FUSION_DEPTH" \
-     --threads "${THREADS:-1}" --checkpoint-minutes 10 \
-     --snapshot-minutes 15 \
-     $(resume_flag "$RUNS/campaign")
+     --augment "$AUGMENT" --threads "${THREADS:-1}" --checkpoint-minutes 10 \
+     --snapshot-minutes 15 $(resume_flag "$RUNS/campaign")
   echo "trained: $RUNS/campaign/model (learning curve: python scripts/learning_curve.py $RUNS/campaign)"
 fi
 if [[ " $STAGES " == *" ablation "* ]]; then
