@@ -15,7 +15,8 @@ pick_rate, place_rate, failure_reasons, gave_up_reasons, mean_rot_err_deg, mean_
 mean_final_rot_err_deg, median_final_rot_err_deg, s_per_trial``; the final-pose errors are
 those of the ``reorient`` task, None for ``pick``), ``DIR/trials.json`` (every trial),
 ``DIR/summary.md`` and ``DIR/snapshots/*.png`` (the camera view with the target mask, and the
-scene after the place). ``--references onboard`` takes each object's references with the
+scene after the place). Each trial is appended to ``DIR/trials.jsonl`` as it ends; ``--resume``
+keeps those and runs the rest (scenes depend on the seed and the trial's number alone). ``--references onboard`` takes each object's references with the
 arm's wrist camera (:mod:`graspkit.onboard`) instead of the registration station.
 ``--look-again on`` refuses estimates the pipeline's look-again policy does not accept and
 moves the camera to look again (up to ``--max-looks``), each look judged alone, then grasps or
@@ -36,7 +37,7 @@ import shlex
 import subprocess
 import sys
 import time
-from dataclasses import asdict, replace
+from dataclasses import asdict, fields, replace
 
 import numpy as np
 
@@ -46,7 +47,7 @@ from graspkit.pipeline import PipelineConfig
 from graspkit.pose_sources import PoseSourceUnavailable, make_pose_source, pose_source_names
 from graspkit.sensitivity import SensitivityConfig
 from graspkit.tasks import PICK, REORIENT, TASKS, ReorientConfig
-from graspkit.trials import REFERENCE_SOURCES, STATION
+from graspkit.trials import REFERENCE_SOURCES, STATION, TrialRecord
 
 SENSITIVITY = SensitivityConfig()
 #: ``--look-again`` values: one look; each look judged alone; the looks combined.
@@ -144,6 +145,11 @@ def build_parser() -> argparse.ArgumentParser:
                         "(the default): it acts on the first estimate")
     t.add_argument("--max-looks", type=_positive_int, default=PipelineConfig().max_looks,
                    help="viewpoints tried with --look-again on or fuse, the first included")
+    t.add_argument("--resume", action="store_true",
+                   help="continue the run in --out: the trials recorded in OUT/trials.jsonl "
+                        "(one line per trial, written as each finishes) are kept, the others "
+                        "run; the scene options must be those of the run it continues "
+                        "(--trials and --pose-source may grow)")
     o = sub.add_parser("onboard", help="record an object's reference views with the arm's "
                                        "wrist camera (frames from forward kinematics)")
     o.add_argument("--objects", default="test",
@@ -178,6 +184,49 @@ def build_parser() -> argparse.ArgumentParser:
                         "their sources' estimate errors is drawn on the plot (and kept in the "
                         "JSON)")
     return parser
+
+
+#: the trials of a ``graspkit trials`` run, one JSON line each as it ends (what --resume reads),
+#: beside the options the run was started with
+TRIAL_LOG, TRIAL_OPTIONS = "trials.jsonl", "trial_options.json"
+
+
+def _trial_row(rec) -> dict:
+    """A :class:`~graspkit.trials.TrialRecord` as JSON-friendly values, without its images."""
+    return {k: v for k, v in asdict(replace(rec, snapshot={})).items() if k != "snapshot"}
+
+
+def _trial_log(out: str, options: dict, resume: bool) -> list:
+    """The trials already recorded in ``out`` when resuming (else none, and a fresh log).
+
+    Raises:
+        ValueError: resuming with options other than the recorded run's.
+    """
+    log, options_path = os.path.join(out, TRIAL_LOG), os.path.join(out, TRIAL_OPTIONS)
+    done = []
+    if resume and os.path.isfile(log):
+        with open(options_path) as f:
+            saved = json.load(f)
+        if saved != options:
+            changed = sorted(k for k in set(saved) | set(options)
+                             if saved.get(k) != options.get(k))
+            raise ValueError(f"--resume: {out} holds a run with other options "
+                             f"({', '.join(changed)}); give those again, or another --out")
+        names = {f.name for f in fields(TrialRecord)}
+        with open(log) as f:
+            for line in f:
+                try:
+                    row = json.loads(line)
+                except json.JSONDecodeError:  # the line a crash cut short
+                    continue
+                done.append(TrialRecord(**{k: v for k, v in row.items() if k in names}))
+    with open(options_path, "w") as f:
+        json.dump(options, f, indent=1)
+    tmp = log + ".tmp"  # the good lines only, so the next ones start on a line of their own
+    with open(tmp, "w") as f:
+        f.writelines(json.dumps(_trial_row(r)) + "\n" for r in done)
+    os.replace(tmp, log)
+    return done
 
 
 def _write_snapshot(path: str, snapshot: dict) -> None:
@@ -285,16 +334,38 @@ def run_trials_command(args: argparse.Namespace) -> int:
                                                  fuse_looks=args.look_again == "fuse"))
     os.makedirs(os.path.join(args.out, "snapshots"), exist_ok=True)
     commit = _git_commit()  # the code the trials run, before anyone commits more
+    # what a resumed run must share with the run it continues (scenes, references, task)
+    options = _jsonable({
+        "task": args.task, "reorient": asdict(config.reorient), "objects": args.objects,
+        "millimetres": args.millimetres, "refs": args.refs, "references": args.references,
+        "seed": args.seed, "distractors": list(args.distractors),
+        "no_depth_noise": args.no_depth_noise, "look_mode": args.look_again,
+        "max_looks": args.max_looks})
+    try:
+        done = _trial_log(args.out, options, args.resume)
+    except ValueError as exc:
+        print(f"graspkit trials: {exc}", file=sys.stderr)
+        return 2
+    if done:
+        print(f"graspkit trials: resuming, {len(done)} trial(s) already in "
+              f"{os.path.join(args.out, TRIAL_LOG)}", flush=True)
     t0 = time.perf_counter()
 
     def progress(rec) -> None:
+        # each trial is on disk as soon as it ends: a crash loses the one running
+        if rec.snapshot:
+            _write_snapshot(os.path.join(args.out, "snapshots",
+                                         f"trial{rec.trial:03d}_{rec.pose_source}.png"),
+                            rec.snapshot)
+        with open(os.path.join(args.out, TRIAL_LOG), "a") as f:
+            f.write(json.dumps(_trial_row(rec)) + "\n")
         status = "ok" if rec.success else ("gave up: " if rec.gave_up else "") + str(rec.failure)
         print(f"[{rec.pose_source}] trial {rec.trial} {rec.object_name}: {status} "
               f"({rec.looks} look{'s' if rec.looks != 1 else ''}, {rec.wall_s:.1f} s)", flush=True)
 
     rows, records = run_trials(lib.objects, args.trials, args.pose_source, seed=args.seed,
                                config=config, distractor_pool=pool, estimators=estimators,
-                               progress=progress)
+                               progress=progress, done=done)
     wall = time.perf_counter() - t0
     run_config = {
         "task": args.task, "reorient": _jsonable(asdict(config.reorient)),
@@ -313,16 +384,8 @@ def run_trials_command(args: argparse.Namespace) -> int:
     results = {"config": run_config, "rows": rows}
     with open(os.path.join(args.out, "results.json"), "w") as f:
         json.dump(results, f, indent=2)
-    trial_rows = []
-    for rec in records:
-        if rec.snapshot:
-            _write_snapshot(os.path.join(args.out, "snapshots",
-                                         f"trial{rec.trial:03d}_{rec.pose_source}.png"),
-                            rec.snapshot)
-        trial_rows.append({k: v for k, v in asdict(replace(rec, snapshot={})).items()
-                           if k != "snapshot"})
     with open(os.path.join(args.out, "trials.json"), "w") as f:
-        json.dump(trial_rows, f, indent=1)
+        json.dump([_trial_row(rec) for rec in records], f, indent=1)
     with open(os.path.join(args.out, "summary.md"), "w") as f:
         f.write(summary_markdown(results))
     for row in rows:

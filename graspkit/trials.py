@@ -566,6 +566,7 @@ def run_trials(objects: Sequence, n_trials: int, pose_sources: Sequence[str], se
                config: TrialConfig = TrialConfig(), distractor_pool: Sequence | None = None,
                estimators: dict[str, object] | None = None,
                progress: Callable[[TrialRecord], None] | None = None,
+               done: Sequence[TrialRecord] = (),
                ) -> tuple[list[dict], list[TrialRecord]]:
     """Run ``n_trials`` trials per pose source on the same scenes.
 
@@ -579,6 +580,9 @@ def run_trials(objects: Sequence, n_trials: int, pose_sources: Sequence[str], se
         distractor_pool: records to draw distractors from (default ``objects``).
         estimators: optional ready estimators by source name (else built by name).
         progress: called with each finished :class:`TrialRecord`.
+        done: records of trials already run with these settings (a resumed run): those
+            ``(trial, pose_source)`` are not run again, and their records take their places.
+            Scenes depend on ``(seed, trial)`` alone, so the rest run as they would have.
 
     Returns:
         (rows, records): one summary row per source (see :func:`summarize`) and every trial.
@@ -601,10 +605,14 @@ def run_trials(objects: Sequence, n_trials: int, pose_sources: Sequence[str], se
     kin = PandaKinematics()
     planner = ObjectPlanner(config, estimators, kin, seed)
     order = np.random.default_rng(seed).permutation(len(objects))
+    finished = {(r.trial, r.pose_source): r for r in done}
     records: list[TrialRecord] = []
     for i in range(n_trials):
         record = objects[int(order[i % len(objects)])]
         for source in pose_sources:
+            if (i, source) in finished:
+                records.append(finished[(i, source)])
+                continue
             rec = run_trial(i, record, pool, source, planner, seed,
                             keep_snapshot=i < config.snapshots)
             records.append(rec)

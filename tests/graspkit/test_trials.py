@@ -116,6 +116,34 @@ def test_cli_writes_results_summary_and_snapshots(box_folder, tmp_path):
         assert len(json.load(f)) == 1
 
 
+def test_cli_resume_keeps_the_recorded_trials_and_runs_the_rest(wide_folder, tmp_path, capsys):
+    out = str(tmp_path / "run")
+    common = ["trials", "--objects", wide_folder, "--pose-source", "gt", "--refs", "6",
+              "--distractors", "1,2", "--snapshots", "0", "--out", out]
+    assert main([*common, "--seed", "2", "--trials", "1"]) == 0
+    log = os.path.join(out, "trials.jsonl")
+    with open(log) as f:
+        first = f.read().splitlines()
+    assert len(first) == 1 and json.loads(first[0])["trial"] == 0
+    with open(log, "a") as f:
+        f.write('{"trial": 1, "object_na')  # the line a crash cut short
+    capsys.readouterr()
+    assert main([*common, "--seed", "2", "--trials", "2", "--resume"]) == 0
+    printed = capsys.readouterr().out
+    assert "resuming, 1 trial(s)" in printed
+    assert "trial 0 " not in printed and "trial 1 " in printed  # only the missing one ran
+    with open(log) as f:
+        lines = f.read().splitlines()
+    assert lines[0] == first[0] and [json.loads(x)["trial"] for x in lines] == [0, 1]
+    with open(os.path.join(out, "results.json")) as f:
+        assert json.load(f)["rows"][0]["trials"] == 2
+    with open(os.path.join(out, "trials.json")) as f:
+        assert [r["trial"] for r in json.load(f)] == [0, 1]
+    # other scene options would mix two runs: refused, naming what differs
+    assert main([*common, "--seed", "3", "--trials", "2", "--resume"]) == 2
+    assert "seed" in capsys.readouterr().err
+
+
 def test_cli_refuses_an_unknown_pose_source(box_folder, tmp_path, capsys):
     code = main(["trials", "--objects", box_folder, "--trials", "1", "--pose-source",
                  "gt,nonexistent", "--out", str(tmp_path / "x")])
