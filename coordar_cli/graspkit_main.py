@@ -23,7 +23,8 @@ moves the camera to look again (up to ``--max-looks``), each look judged alone, 
 gives up; ``fuse`` looks again while the estimate is a close call (margin < 0.1) and combines
 the looks (every look's best hypotheses scored in every view), then grasps on the combined
 estimate; ``off`` (the default) acts on the first estimate whatever its scores.
-``sensitivity``: see :mod:`graspkit.sensitivity`. ``onboard`` records an object's reference
+``sensitivity``: see :mod:`graspkit.sensitivity`; its trials go to
+``DIR/sensitivity_trials.jsonl`` as they end, and ``--resume`` continues likewise. ``onboard`` records an object's reference
 set with the wrist camera and writes it to ``DIR`` (``view_000.npz ...``, ``onboarding.json``);
 ``--resting-poses 2`` turns the object over and views it again (:mod:`graspkit.resting_pose`).
 """
@@ -183,28 +184,44 @@ def build_parser() -> argparse.ArgumentParser:
                    help="trials.json files of 'graspkit trials' runs: the distribution of "
                         "their sources' estimate errors is drawn on the plot (and kept in the "
                         "JSON)")
+    s.add_argument("--resume", action="store_true",
+                   help="continue the run in --out: the trials recorded in "
+                        f"OUT/{SENSITIVITY_LOG} are kept, the others run (same scene options; "
+                        "bins, tasks and trials per bin may change)")
     return parser
 
 
-#: the trials of a ``graspkit trials`` run, one JSON line each as it ends (what --resume reads),
-#: beside the options the run was started with
-TRIAL_LOG, TRIAL_OPTIONS = "trials.jsonl", "trial_options.json"
+#: the trials of a ``graspkit trials`` / ``sensitivity`` run, one JSON line each as it ends
+#: (what --resume reads), beside the options the run was started with (``<name>.options.json``)
+TRIAL_LOG, SENSITIVITY_LOG = "trials.jsonl", "sensitivity_trials.jsonl"
 
 
-def _trial_row(rec) -> dict:
-    """A :class:`~graspkit.trials.TrialRecord` as JSON-friendly values, without its images."""
-    return {k: v for k, v in asdict(replace(rec, snapshot={})).items() if k != "snapshot"}
+def _trial_row(rec, **extra) -> dict:
+    """A :class:`~graspkit.trials.TrialRecord` as JSON-friendly values, without its images,
+    after ``extra`` (e.g. the sensitivity bin it belongs to)."""
+    return {**extra, **{k: v for k, v in asdict(replace(rec, snapshot={})).items()
+                        if k != "snapshot"}}
 
 
-def _trial_log(out: str, options: dict, resume: bool) -> list:
-    """The trials already recorded in ``out`` when resuming (else none, and a fresh log).
+def _record(row: dict) -> TrialRecord:
+    """:func:`_trial_row`'s inverse (other keys ignored)."""
+    return TrialRecord(**{k: v for k, v in row.items() if k in _RECORD_FIELDS})
+
+
+_RECORD_FIELDS = {f.name for f in fields(TrialRecord)}
+
+
+def _trial_log(out: str, name: str, options: dict, resume: bool) -> list[dict]:
+    """The rows of the log ``out/name`` when resuming (else none, and a fresh log); the run's
+    ``options`` are written beside it.
 
     Raises:
         ValueError: resuming with options other than the recorded run's.
     """
-    log, options_path = os.path.join(out, TRIAL_LOG), os.path.join(out, TRIAL_OPTIONS)
+    log = os.path.join(out, name)
+    options_path = os.path.join(out, os.path.splitext(name)[0] + ".options.json")
     done = []
-    if resume and os.path.isfile(log):
+    if resume and os.path.isfile(log) and os.path.isfile(options_path):
         with open(options_path) as f:
             saved = json.load(f)
         if saved != options:
@@ -212,21 +229,24 @@ def _trial_log(out: str, options: dict, resume: bool) -> list:
                              if saved.get(k) != options.get(k))
             raise ValueError(f"--resume: {out} holds a run with other options "
                              f"({', '.join(changed)}); give those again, or another --out")
-        names = {f.name for f in fields(TrialRecord)}
         with open(log) as f:
             for line in f:
                 try:
-                    row = json.loads(line)
+                    done.append(json.loads(line))
                 except json.JSONDecodeError:  # the line a crash cut short
                     continue
-                done.append(TrialRecord(**{k: v for k, v in row.items() if k in names}))
     with open(options_path, "w") as f:
         json.dump(options, f, indent=1)
     tmp = log + ".tmp"  # the good lines only, so the next ones start on a line of their own
     with open(tmp, "w") as f:
-        f.writelines(json.dumps(_trial_row(r)) + "\n" for r in done)
+        f.writelines(json.dumps(row) + "\n" for row in done)
     os.replace(tmp, log)
     return done
+
+
+def _append_row(out: str, name: str, row: dict) -> None:
+    with open(os.path.join(out, name), "a") as f:
+        f.write(json.dumps(row) + "\n")
 
 
 def _write_snapshot(path: str, snapshot: dict) -> None:
@@ -342,7 +362,7 @@ def run_trials_command(args: argparse.Namespace) -> int:
         "no_depth_noise": args.no_depth_noise, "look_mode": args.look_again,
         "max_looks": args.max_looks})
     try:
-        done = _trial_log(args.out, options, args.resume)
+        done = [_record(row) for row in _trial_log(args.out, TRIAL_LOG, options, args.resume)]
     except ValueError as exc:
         print(f"graspkit trials: {exc}", file=sys.stderr)
         return 2
@@ -357,8 +377,7 @@ def run_trials_command(args: argparse.Namespace) -> int:
             _write_snapshot(os.path.join(args.out, "snapshots",
                                          f"trial{rec.trial:03d}_{rec.pose_source}.png"),
                             rec.snapshot)
-        with open(os.path.join(args.out, TRIAL_LOG), "a") as f:
-            f.write(json.dumps(_trial_row(rec)) + "\n")
+        _append_row(args.out, TRIAL_LOG, _trial_row(rec))
         status = "ok" if rec.success else ("gave up: " if rec.gave_up else "") + str(rec.failure)
         print(f"[{rec.pose_source}] trial {rec.trial} {rec.object_name}: {status} "
               f"({rec.looks} look{'s' if rec.looks != 1 else ''}, {rec.wall_s:.1f} s)", flush=True)
@@ -432,15 +451,31 @@ def run_sensitivity_command(args: argparse.Namespace) -> int:
                                reorient=_reorient_config(args))
     os.makedirs(args.out, exist_ok=True)
     commit = _git_commit()  # the code the trials run, before anyone commits more
+    options = _jsonable({  # what a resumed run must share with the run it continues
+        "objects": args.objects, "millimetres": args.millimetres, "refs": args.refs,
+        "seed": args.seed, "distractors": list(args.distractors),
+        "no_depth_noise": args.no_depth_noise, "reorient": asdict(trial_config.reorient)})
+    try:
+        done = _trial_log(args.out, SENSITIVITY_LOG, options, args.resume)
+    except ValueError as exc:
+        print(f"graspkit sensitivity: {exc}", file=sys.stderr)
+        return 2
+    if done:
+        print(f"graspkit sensitivity: resuming, {len(done)} trial(s) already in "
+              f"{os.path.join(args.out, SENSITIVITY_LOG)}", flush=True)
+    done = {(r["task"], r["sweep"], r["rotation_deg"], r["translation_mm"], r["trial"]):
+            _record(r) for r in done}
 
     def progress(row: dict, rec) -> None:
+        _append_row(args.out, SENSITIVITY_LOG, _trial_row(rec, **row))
         status = "ok" if rec.success else rec.failure
         print(f"[{row['task']} rot {row['rotation_deg']:g} deg, trans "
               f"{row['translation_mm']:g} mm] trial {rec.trial} {rec.object_name}: {status} "
               f"({rec.wall_s:.1f} s)", flush=True)
 
     results = run_sensitivity(lib.objects, config, trial_config, seed=args.seed,
-                              distractor_pool=library("test").objects, progress=progress)
+                              distractor_pool=library("test").objects, progress=progress,
+                              done=done)
     results["config"].update({"objects": args.objects, "refs": args.refs,
                               "distractors": list(args.distractors),
                               "no_depth_noise": args.no_depth_noise,

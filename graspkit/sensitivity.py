@@ -132,7 +132,8 @@ class InjectedErrorEstimator:
 
 def run_sensitivity(objects: Sequence, config: SensitivityConfig = SensitivityConfig(),
                     trial_config=None, seed: int = 0, distractor_pool: Sequence | None = None,
-                    progress: Callable[[dict, object], None] | None = None) -> dict:
+                    progress: Callable[[dict, object], None] | None = None,
+                    done: dict | None = None) -> dict:
     """Run every bin of ``config`` for every task; see the module docstring.
 
     Args:
@@ -142,6 +143,8 @@ def run_sensitivity(objects: Sequence, config: SensitivityConfig = SensitivityCo
         seed: scenes depend only on ``(seed, trial)``.
         distractor_pool: records distractors are drawn from (default ``objects``).
         progress: called with (bin row, :class:`graspkit.trials.TrialRecord`) per trial.
+        done: records of trials already run with these settings (a resumed run), by
+            ``(task, sweep, rotation_deg, translation_mm, trial)``: those are not run again.
 
     Returns:
         ``{"config": ..., "rows": [...]}``, one row per (task, bin): ``task, sweep,
@@ -172,6 +175,10 @@ def run_sensitivity(objects: Sequence, config: SensitivityConfig = SensitivityCo
         center = object_center(record)
         for task in config.tasks:
             for b, (sweep, rot_deg, trans_mm) in enumerate(bins):
+                key = (task, sweep, rot_deg, trans_mm, i)
+                if done and key in done:
+                    records[(task, b)].append(done[key])
+                    continue
                 estimator = InjectedErrorEstimator(np.deg2rad(rot_deg), trans_mm / 1000.0, axis,
                                                    direction, center)
                 rec = run_trial(i, record, pool, GROUND_TRUTH, planners[task], seed,

@@ -144,6 +144,25 @@ def test_cli_resume_keeps_the_recorded_trials_and_runs_the_rest(wide_folder, tmp
     assert "seed" in capsys.readouterr().err
 
 
+def test_cli_sensitivity_resume_runs_only_the_missing_trials(wide_folder, tmp_path, capsys):
+    out = str(tmp_path / "sens")
+    common = ["sensitivity", "--objects", wide_folder, "--tasks", "pick", "--refs", "6",
+              "--distractors", "1,2", "--rotation-bins-deg", "0,90",
+              "--translation-bins-mm", "10", "--out", out]
+    assert main([*common, "--trials-per-bin", "1"]) == 0
+    capsys.readouterr()
+    assert main([*common, "--trials-per-bin", "2", "--resume"]) == 0
+    printed = capsys.readouterr().out
+    assert "resuming, 3 trial(s)" in printed  # one per bin
+    assert "] trial 0 " not in printed and printed.count("] trial 1 ") == 3
+    with open(os.path.join(out, "sensitivity.json")) as f:
+        rows = json.load(f)["rows"]
+    assert [(r["rotation_deg"], r["translation_mm"], r["trials"]) for r in rows] == [
+        (0.0, 0.0, 2), (90.0, 0.0, 2), (0.0, 10.0, 2)]
+    with open(os.path.join(out, "sensitivity_trials.jsonl")) as f:
+        assert len(f.read().splitlines()) == 6
+
+
 def test_cli_refuses_an_unknown_pose_source(box_folder, tmp_path, capsys):
     code = main(["trials", "--objects", box_folder, "--trials", "1", "--pose-source",
                  "gt,nonexistent", "--out", str(tmp_path / "x")])
