@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from coordar.errors import InputError
-from coordar.geometry.transforms import rotation_angle
+from coordar.geometry.transforms import rotation_angle, viewpoint_angles
 from coordar.types import RGBDView
 from coordar.validation import check_transform
 
@@ -106,6 +106,14 @@ class BenchCase:
     def rot_deg(self) -> float:
         """Relative rotation (degrees) between the query and the single reference."""
         return self.ref_rot_deg[self.single_ref_index]
+
+    @property
+    def view_deg(self) -> float:
+        """How far the query camera moved round the object from the single reference's
+        (degrees, :func:`~coordar.geometry.transforms.viewpoint_angles`): a roll about the
+        viewing direction turns the pose but shows the reference's own surface."""
+        return float(np.degrees(viewpoint_angles(self.single_reference.T_cam_obj,
+                                                 self.T_cam_obj_gt)))
 
     @property
     def ref_rot_deg(self) -> tuple[float, ...]:

@@ -53,6 +53,29 @@ def rotation_angle(R_a: np.ndarray, R_b: np.ndarray | None = None) -> float:
     return float(np.arccos(np.clip(cos, -1.0, 1.0)))
 
 
+def viewpoint_angles(T_a_obj: np.ndarray, T_b_obj: np.ndarray) -> np.ndarray:
+    """Radians between the directions from the object's origin to two cameras, in the object
+    frame: how far the viewpoint moved round the object.
+
+    A camera turned about its own viewing direction changes the relative rotation by up to
+    pi and this angle not at all (the same surface is seen, rolled in the image); for cameras
+    that look at the object it is never more than the relative rotation's angle.
+
+    Args:
+        T_a_obj, T_b_obj: (..., 4, 4) the object's pose in each camera.
+
+    Returns:
+        (...) angles in [0, pi].
+    """
+    def centre(T):  # the camera's centre in the object frame (..., 3)
+        T = np.asarray(T, dtype=np.float64)
+        return -np.einsum("...ji,...j->...i", T[..., :3, :3], T[..., :3, 3])
+
+    a, b = centre(T_a_obj), centre(T_b_obj)
+    norm = np.maximum(np.linalg.norm(a, axis=-1) * np.linalg.norm(b, axis=-1), 1e-12)
+    return np.arccos(np.clip(np.einsum("...i,...i->...", a, b) / norm, -1.0, 1.0))
+
+
 def translation_distance(T_a: np.ndarray, T_b: np.ndarray) -> float:
     """Euclidean distance in metres between the translations of two transforms."""
     return float(np.linalg.norm(np.asarray(T_a)[:3, 3] - np.asarray(T_b)[:3, 3]))

@@ -111,9 +111,9 @@ class EstimatorTrainConfig:
     # skill within a hundred steps (docs/experiments.md): widen the range gradually.
     rot_max_deg: float = 180.0
     # what rot_max_deg limits: "rotation", the relative rotation's angle, or "viewpoint", how
-    # far the camera moved around the object (coordar.train.data.viewpoint_change_deg): that
-    # also keeps the pairs rolled about the viewing direction by any angle, which show the
-    # reference's own surface
+    # far the camera moved around the object (coordar.geometry.transforms.viewpoint_angles):
+    # that also keeps the pairs rolled about the viewing direction by any angle, which show
+    # the reference's own surface
     rot_measure: str = "rotation"
     # fusion blocks: fine-tuning deepens the init checkpoint's fusion to this many, the added
     # ones starting as identities; from scratch, the preset's depth in its place (0: as is)

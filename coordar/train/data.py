@@ -16,6 +16,7 @@ import numpy as np
 import torch
 
 from coordar.errors import InputError
+from coordar.geometry.transforms import viewpoint_angles
 from coordar.train.config import ROTATION_MEASURES
 
 REQUIRED_KEYS = ("ref_rgb", "qry_rgb", "ref_depth", "qry_depth", "ref_mask", "qry_mask",
@@ -117,7 +118,8 @@ class PairTensors:
     The per-pixel arrays stay as given (in memory, memory-mapped or
     :class:`ConcatenatedRows`) and are read a batch at a time; intrinsics and poses are held as
     tensors, with ``T_ref_query = ref_T_cam_obj @ inv(qry_T_cam_obj)`` precomputed per pair,
-    and ``viewpoint_deg`` (N,) each pair's :func:`viewpoint_change_deg`.
+    and ``viewpoint_deg`` (N,) each pair's
+    :func:`~coordar.geometry.transforms.viewpoint_angles` in degrees.
     """
 
     def __init__(self, arrays: dict[str, np.ndarray]):
@@ -130,7 +132,9 @@ class PairTensors:
         T_qry = torch.from_numpy(np.asarray(arrays["qry_T_cam_obj"], dtype=np.float64))
         t["T_ref_query"] = (T_ref @ torch.linalg.inv(T_qry)).float()  # (N, 4, 4)
         self.tensors = t
-        self.viewpoint_deg = viewpoint_change_deg(T_ref, T_qry)  # (N,)
+        # (N,) degrees the camera moved round the object (coordar.geometry.transforms)
+        self.viewpoint_deg = torch.rad2deg(torch.from_numpy(
+            viewpoint_angles(arrays["ref_T_cam_obj"], arrays["qry_T_cam_obj"])))
         self.resolution = int(arrays["ref_rgb"].shape[1])
 
     def __len__(self) -> int:
@@ -183,29 +187,12 @@ def rotation_deg(T_ref_query: torch.Tensor) -> torch.Tensor:
     return torch.rad2deg(torch.arccos(cos))
 
 
-def viewpoint_change_deg(T_ref_cam_obj: torch.Tensor, T_qry_cam_obj: torch.Tensor
-                         ) -> torch.Tensor:
-    """(N,) degrees between the directions from the object's origin to the two cameras, in the
-    object frame, of (N, 4, 4) object poses: how far the viewpoint moved around the object.
-
-    A turn of the camera about its own viewing direction changes the relative rotation by up to
-    180 degrees and this angle not at all: the same surface is seen, only rolled in the image.
-    It is never more than the relative rotation's angle, for cameras that look at the object.
-    """
-    def centre(T: torch.Tensor) -> torch.Tensor:  # camera centre in the object frame (N, 3)
-        T = T.double()
-        return -(T[:, :3, :3].transpose(1, 2) @ T[:, :3, 3:])[..., 0]
-
-    a, b = centre(T_ref_cam_obj), centre(T_qry_cam_obj)
-    cos = (a * b).sum(-1) / (a.norm(dim=-1) * b.norm(dim=-1)).clamp(min=1e-12)
-    return torch.rad2deg(torch.arccos(cos.clamp(-1, 1)))
-
-
 def within_rotation(pairs: "PairTensors", indices: torch.Tensor, rot_max_deg: float,
                     measure: str = "rotation") -> torch.Tensor:
-    """The ``indices`` (sorted, int64) of pairs turned by at most ``rot_max_deg``: their relative
-    rotation's angle (``measure="rotation"``) or their :func:`viewpoint_change_deg`
-    (``"viewpoint"``, which keeps the pairs rolled about the viewing direction by any angle)."""
+    """The ``indices`` (sorted, int64) of pairs turned by at most ``rot_max_deg``: their
+    relative rotation's angle (``measure="rotation"``), or how far the camera moved round the
+    object (``"viewpoint"``, :func:`~coordar.geometry.transforms.viewpoint_angles`, which keeps
+    the pairs rolled about the viewing direction by any angle)."""
     if not 0 < rot_max_deg <= 180:
         raise InputError(f"rot_max_deg: must be in (0, 180], got {rot_max_deg}")
     if measure not in ROTATION_MEASURES:

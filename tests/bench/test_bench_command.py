@@ -75,6 +75,7 @@ def test_cases_are_recorded_cached_and_resumable(clean_run):
     recs = [json.loads(line) for line in lines]
     for r in recs:
         assert 0.0 <= r["rot_deg"] <= 180.0 and 0.3 <= r["visib_fract"] <= 1.0
+        assert 0.0 <= r["view_deg"] <= r["rot_deg"] + 5.0  # cameras look at the object
     cached = sorted((out / "cases").glob("*/case_*.npz"))
     assert len(cached) == 2
     case = BenchCase.load(cached[0])

@@ -78,3 +78,18 @@ def test_invert_refuses_non_rigid():
         invert(T)
     with pytest.raises(InputError, match="NaN"):
         invert(np.full((4, 4), np.nan))
+
+
+def test_viewpoint_angle_counts_the_orbit_round_the_object_not_the_roll():
+    from coordar.geometry.transforms import viewpoint_angles
+
+    T_a = make_transform(np.eye(3), np.array([0.03, 0.0, 0.7]))  # the object ahead of camera a
+    z = np.array([0.0, 0.0, 1.0])
+    rolled = make_transform(axis_angle_to_matrix(z, 2.5), np.zeros(3)) @ T_a
+    farther = make_transform(np.eye(3), 0.3 * T_a[:3, 3]) @ T_a  # moved back along the ray
+    orbits = [T_a @ make_transform(axis_angle_to_matrix(np.array([0.0, 1.0, 0.0]), a),
+                                   np.zeros(3)) for a in (0.4, 1.9, np.pi)]
+    got = viewpoint_angles(np.stack([T_a] * 5), np.stack([rolled, farther, *orbits]))
+    np.testing.assert_allclose(got, [0.0, 0.0, 0.4, 1.9, np.pi], atol=1e-7)
+    assert rotation_angle(T_a, rolled) == pytest.approx(2.5)  # the roll is a large turn all the same
+    assert np.ndim(viewpoint_angles(T_a, orbits[0])) == 0

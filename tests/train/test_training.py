@@ -375,7 +375,8 @@ def test_rotation_filter_keeps_the_pairs_within_the_angle():
 
 def test_viewpoint_filter_keeps_a_roll_of_any_angle_and_measures_the_camera_move():
     from coordar.geometry.transforms import axis_angle_to_matrix, make_transform
-    from coordar.train.data import PairTensors, rotation_deg, viewpoint_change_deg, within_rotation
+    from coordar.geometry.transforms import viewpoint_angles
+    from coordar.train.data import PairTensors, rotation_deg, within_rotation
 
     arrays = {k: v.copy() for k, v in make_pairs(3, seed=3).items()}
     T_ref = make_transform(np.eye(3), [0.0, 0.0, 0.6])  # the object 0.6 m ahead
@@ -392,9 +393,8 @@ def test_viewpoint_filter_keeps_a_roll_of_any_angle_and_measures_the_camera_move
         np.array([0.0, 0.0, 1.0]), np.deg2rad(40)), np.zeros(3)) @ orbit
     pairs = PairTensors(arrays)
     np.testing.assert_allclose(pairs.viewpoint_deg.numpy(), [0.0, 120.0, 120.0], atol=1e-6)
-    np.testing.assert_allclose(viewpoint_change_deg(torch.from_numpy(arrays["ref_T_cam_obj"]),
-                                                    torch.from_numpy(arrays["qry_T_cam_obj"])),
-                               pairs.viewpoint_deg, atol=1e-9)
+    one = np.degrees(viewpoint_angles(arrays["ref_T_cam_obj"][1], arrays["qry_T_cam_obj"][1]))
+    assert one.shape == () and abs(one - 120.0) < 1e-6  # one pose pair, not a batch
     assert rotation_deg(pairs.tensors["T_ref_query"])[0] > 169.9  # a large turn all the same
     idx = torch.arange(3)
     assert within_rotation(pairs, idx, 150.0).tolist() == [1, 2]  # the roll is turned 170
