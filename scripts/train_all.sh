@@ -20,7 +20,8 @@
 #            how far the camera moved round the object instead, so rolls of any angle count),
 #            half the batches with every token masked (FULL_MASK, the one-step sampler's
 #            condition), FUSION_DEPTH fusion blocks (0: INIT's; more: the added ones start
-#            as identities), AUGMENT (default | none: the augmentation preset), with
+#            as identities), AUGMENT (default | none: the augmentation preset), ROLL (the
+#            share of queries rolled by quarter turns about the viewing direction), with
 #            VIRTUAL=1 (the default) also 6,000 pairs of each of the
 #            first two sources rebuilt with the estimator's
 #            virtual references (DATAV, DATAVP: what the one-reference estimator feeds the
@@ -62,6 +63,7 @@ ROT_MAX=${ROT_MAX:-90}
 ROT_MEASURE=${ROT_MEASURE:-rotation}
 FULL_MASK=${FULL_MASK:-0.5}
 AUGMENT=${AUGMENT:-default}
+ROLL=${ROLL:-0}
 FUSION_DEPTH=${FUSION_DEPTH:-0}
 DATAP=${DATAP:-data/proc180}
 DATA3=${DATA3:-data/train90n}
@@ -159,7 +161,8 @@ if [[ " $STAGES " == *" campaign "* ]]; then
   $C train estimator --data "$DATA2" "$DATAP" "$DATA3" $virtual --init "$INIT" --out "$RUNS/campaign" \
      --minutes "$CAMPAIGN_MIN" --plan-minutes "$PLAN_MIN" --lr "$CAMPAIGN_LR" --warmup-steps 200 \
      --rot-max-deg "$ROT_MAX" --rot-measure "$ROT_MEASURE" --full-mask-prob "$FULL_MASK" \
-     --fusion-depth "$FUSION_DEPTH" --augment "$AUGMENT" --threads "${THREADS:-1}" \
+     --fusion-depth "$FUSION_DEPTH" --augment "$AUGMENT" --roll-prob "$ROLL" \
+     --threads "${THREADS:-1}" \
      --checkpoint-minutes 10 --snapshot-minutes 15 $(resume_flag "$RUNS/campaign")
   echo "trained: $RUNS/campaign/model (learning curve: python scripts/learning_curve.py $RUNS/campaign)"
 fi

@@ -2,6 +2,8 @@
 
 Order (per sample, random draws from one ``torch.Generator`` so a seed fixes a run):
 
+0. the query camera rolled by quarter turns about its viewing direction (``p_roll``), exactly:
+   the crop's pixels permuted, its intrinsics and the relative pose turned with them;
 1. crop jitter of both views (zoom and shift, intrinsics updated exactly: ``K' = A K``);
 2. background: another pair's raw crop, colour noise, cleaned to black, or left raw;
 3. colour jitter (brightness, contrast, saturation);
@@ -59,6 +61,49 @@ def crop_jitter(rgb: torch.Tensor, depth: torch.Tensor, mask: torch.Tensor, K: t
     A[:, 1, 2] = c * (1 - scale.to(dev)) + shift[:, 1].to(dev)
     A[:, 2, 2] = 1.0
     return rgb2.permute(0, 2, 3, 1), depth2, mask2, A @ K.float()
+
+
+#: the camera frame after a quarter turn of the image (``torch.rot90``, k=1) in the one before:
+#: ``p_new = ROLL_90 @ p_old`` (x' = y, y' = -x)
+ROLL_90 = torch.tensor([[0.0, 1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+
+
+def quarter_turn(rgb: torch.Tensor, depth: torch.Tensor, mask: torch.Tensor, K: torch.Tensor,
+                 T_ref_query: torch.Tensor
+                 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+    """The query crops (B, R, R[, 3]) turned a quarter (``torch.rot90``, k=1: a pixel ``(u, v)``
+    goes to ``(v, R - 1 - u)``), as if the camera rolled about its viewing direction.
+
+    Exact, no resampling: the rolled camera has ``K' = [[fy, 0, cy], [0, fx, R - 1 - cx]]`` and
+    sees the same points turned by :data:`ROLL_90`, so ``T_ref_query' = T_ref_query @
+    ROLL_90^T``; the target ROC map turns with the pixels, its values unchanged.
+    """
+    R = rgb.shape[1]
+    turn = (lambda x: torch.rot90(x, 1, dims=(1, 2)))
+    K2 = torch.zeros_like(K)
+    K2[:, 0, 0], K2[:, 0, 2] = K[:, 1, 1], K[:, 1, 2]
+    K2[:, 1, 1], K2[:, 1, 2] = K[:, 0, 0], (R - 1) - K[:, 0, 2]
+    K2[:, 2, 2] = 1.0
+    back = torch.eye(4, dtype=T_ref_query.dtype, device=T_ref_query.device).repeat(
+        len(K), 1, 1)
+    back[:, :3, :3] = ROLL_90.T.to(T_ref_query)
+    return turn(rgb), turn(depth), turn(mask), K2, T_ref_query @ back
+
+
+def roll_queries(raw: dict[str, torch.Tensor], turns: torch.Tensor) -> dict[str, torch.Tensor]:
+    """``raw`` (a :class:`coordar.train.data.PairTensors` batch) with query ``i`` turned
+    ``turns[i]`` (B,) quarter turns (:func:`quarter_turn`, 0-3)."""
+    out = dict(raw)
+    keys = ("qry_rgb", "qry_depth", "qry_mask", "qry_K", "T_ref_query")
+    for k in range(1, 4):
+        sel = torch.nonzero(turns.to(raw["qry_K"].device) >= k)[:, 0]
+        if len(sel) == 0:
+            break
+        turned = quarter_turn(*(out[key][sel] for key in keys))
+        for key, value in zip(keys, turned):
+            out[key] = out[key].clone()
+            out[key][sel] = value
+    return out
 
 
 def colour_jitter(rgb: torch.Tensor, cfg: AugmentConfig, gen: torch.Generator) -> torch.Tensor:
@@ -131,6 +176,9 @@ def prepare_batch(raw: dict[str, torch.Tensor], cfg: AugmentConfig, gen: torch.G
     """Augment a raw batch (from :class:`coordar.train.data.PairTensors`) and build
     ``(inputs, target)`` with target ``X_Q`` (B, 4, R, R)."""
     B, R = raw["ref_rgb"].shape[:2]
+    if cfg.p_roll > 0:
+        on = _bernoulli(gen, B, cfg.p_roll)
+        raw = roll_queries(raw, torch.where(on, torch.randint(1, 4, (B,), generator=gen), 0))
     views = {}
     for side in ("ref", "qry"):
         rgb, depth, mask, K = (raw[f"{side}_rgb"].float(), raw[f"{side}_depth"],

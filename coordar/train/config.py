@@ -38,6 +38,9 @@ class AugmentConfig:
     depth_noise_rel: float = 0.002  # ... plus this fraction of the depth
     depth_dropout: float = 0.01  # fraction of pixels set invalid
     p_ref_corruption: float = 0.5  # mask out patches of the reference ROC input
+    # roll the query camera by 1-3 quarter turns about its viewing direction (exact): the
+    # pose turns by up to 180 degrees while the surface seen stays the reference's
+    p_roll: float = 0.0
     ref_patches: int = 3
     ref_patch_frac: float = 0.25  # largest patch side as a fraction of R
 

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import sys
 from dataclasses import fields, replace
 
 from coordar.train.config import (
@@ -121,12 +122,22 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                           "in its place (default: as the checkpoint or preset has it)")
     est.add_argument("--rgb-pretrained", default=d.rgb_pretrained,
                      help="LOCAL safetensors of ViT weights for the RGB encoder (never downloaded)")
+    est.add_argument("--roll-prob", type=float, default=AugmentConfig().p_roll,
+                     help="share of queries rolled by 1-3 quarter turns about the viewing "
+                          "direction, exactly (with either --augment preset; default "
+                          f"{AugmentConfig().p_roll:g})")
 
 
 def run(args: argparse.Namespace) -> int:
     from coordar.train.data import load_pair_arrays
 
     augment = AugmentConfig() if args.augment == "default" else AugmentConfig.none()
+    if args.what == "estimator":
+        if not 0.0 <= args.roll_prob <= 1.0:
+            print(f"error: --roll-prob: expected a share in [0, 1], got {args.roll_prob}",
+                  file=sys.stderr)
+            return 2
+        augment = replace(augment, p_roll=args.roll_prob)
     arrays = load_pair_arrays(args.data if len(args.data) > 1 else args.data[0])
     if args.what == "tokenizer":
         from coordar.train.tokenizer import train_tokenizer

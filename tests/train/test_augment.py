@@ -1,5 +1,7 @@
 """Augmentations keep the geometry exact and do what they say."""
 
+from dataclasses import replace
+
 import numpy as np
 import torch
 
@@ -71,3 +73,44 @@ def test_depth_noise_keeps_invalid_invalid():
     assert (n[d == 0] == 0).all()
     inside = n[d > 0]
     assert (inside == 0).any() and (inside[inside > 0] - 0.5).abs().max() < 0.02
+
+
+def test_a_rolled_query_turns_its_target_with_its_pixels_and_four_turns_undo_it():
+    from coordar.nn.inputs import make_inputs, target_roc
+    from coordar.train.augment import ROLL_90, roll_queries
+
+    raw = PAIRS.batch(torch.arange(4))
+    frames = make_inputs(raw["ref_rgb"].float(), raw["ref_depth"], raw["ref_mask"], raw["ref_K"],
+                         raw["qry_rgb"].float(), raw["qry_depth"], raw["qry_mask"],
+                         raw["qry_K"]).ref_frames
+
+    def target(b):
+        return target_roc(b["qry_depth"], b["qry_mask"], b["qry_K"], b["T_ref_query"], frames)
+
+    before = target(raw)
+    turns = torch.tensor([0, 1, 2, 3])
+    rolled = roll_queries(raw, turns)
+    after = target(rolled)
+    for i, k in enumerate(turns.tolist()):
+        # every query pixel moved, its point in the reference frame did not
+        assert torch.allclose(after[i], torch.rot90(before[i], k, dims=(1, 2)), atol=1e-5)
+        assert torch.equal(rolled["qry_rgb"][i], torch.rot90(raw["qry_rgb"][i], k, dims=(0, 1)))
+    # the relative pose turned about the query's viewing axis by k quarters
+    turn = raw["T_ref_query"][3, :3, :3].T @ rolled["T_ref_query"][3, :3, :3]
+    assert torch.allclose(turn, ROLL_90.T @ ROLL_90.T @ ROLL_90.T, atol=1e-6)
+    assert torch.equal(raw["qry_rgb"], PAIRS.batch(torch.arange(4))["qry_rgb"])  # not in place
+    back = roll_queries(rolled, (4 - turns) % 4)
+    for key in ("qry_rgb", "qry_depth", "qry_mask"):
+        assert torch.equal(back[key], raw[key])
+    assert torch.allclose(back["qry_K"], raw["qry_K"]) and torch.allclose(
+        back["T_ref_query"], raw["T_ref_query"], atol=1e-6)
+
+
+def test_roll_is_off_by_default_and_drawn_when_asked():
+    raw = PAIRS.batch(torch.arange(4))
+    plain = prepare_batch(raw, AugmentConfig.none(), torch.Generator().manual_seed(1))[1]
+    assert AugmentConfig().p_roll == 0.0
+    rolled = prepare_batch(raw, replace(AugmentConfig.none(), p_roll=1.0),
+                           torch.Generator().manual_seed(1))[1]
+    changed = [not torch.equal(a, b) for a, b in zip(plain, rolled)]
+    assert all(changed)  # each query turned by 1-3 quarters

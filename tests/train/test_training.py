@@ -116,13 +116,16 @@ def test_cli_tokenizer_then_estimator_then_init_and_regression(tmp_path):
                      str(tmp_path / "e" / "model"), "--out", str(tmp_path / "f"), *common]) == 0
     # ... with its fusion deepened, which a resume keeps
     deep = ["train", "estimator", "--data", str(data), "--init", str(tmp_path / "e" / "model"),
-            "--fusion-depth", "3", "--out", str(tmp_path / "d")]
+            "--fusion-depth", "3", "--roll-prob", "0.5", "--rot-measure", "viewpoint",
+            "--out", str(tmp_path / "d")]
     assert cli_main([*deep, *common]) == 0
     assert cli_main([*deep, *resumed, "--resume"]) == 0
     assert json.loads((tmp_path / "d" / "state.json").read_text())["meta"]["step"] == 4
     assert CoordARNet.from_checkpoint(tmp_path / "d" / "model").config.fusion_depth == 3
     saved = json.loads((tmp_path / "d" / "config.json").read_text())
-    assert saved["train"]["fusion_depth"] == 3
+    assert saved["train"]["fusion_depth"] == 3 and saved["train"]["augment"]["p_roll"] == 0.5
+    assert saved["train"]["rot_measure"] == "viewpoint"
+    assert cli_main([*deep[:-2], "--roll-prob", "1.5", "--out", str(tmp_path / "x")]) == 2
     # from scratch it sets the preset's depth
     assert cli_main(["train", "estimator", "--data", str(data), "--tokenizer",
                      str(tmp_path / "t" / "model"), "--fusion-depth", "2",
