@@ -71,18 +71,19 @@ ROLL_90 = torch.tensor([[0.0, 1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
 def quarter_turn(rgb: torch.Tensor, depth: torch.Tensor, mask: torch.Tensor, K: torch.Tensor,
                  T_ref_query: torch.Tensor
                  ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
-    """The query crops (B, R, R[, 3]) turned a quarter (``torch.rot90``, k=1: a pixel ``(u, v)``
-    goes to ``(v, R - 1 - u)``), as if the camera rolled about its viewing direction.
+    """Views (B, H, W[, 3]) turned a quarter (``torch.rot90``, k=1, to (B, W, H[, 3]): a pixel
+    ``(u, v)`` goes to ``(v, W - 1 - u)``), as if the camera rolled about its viewing direction.
 
-    Exact, no resampling: the rolled camera has ``K' = [[fy, 0, cy], [0, fx, R - 1 - cx]]`` and
+    Exact, no resampling: the rolled camera has ``K' = [[fy, 0, cy], [0, fx, W - 1 - cx]]`` and
     sees the same points turned by :data:`ROLL_90`, so ``T_ref_query' = T_ref_query @
-    ROLL_90^T``; the target ROC map turns with the pixels, its values unchanged.
+    ROLL_90^T`` (and a pose ``T_cam_obj' = ROLL_90 @ T_cam_obj``); the target ROC map of a
+    query turns with its pixels, its values unchanged.
     """
-    R = rgb.shape[1]
+    W = rgb.shape[2]
     turn = (lambda x: torch.rot90(x, 1, dims=(1, 2)))
     K2 = torch.zeros_like(K)
     K2[:, 0, 0], K2[:, 0, 2] = K[:, 1, 1], K[:, 1, 2]
-    K2[:, 1, 1], K2[:, 1, 2] = K[:, 0, 0], (R - 1) - K[:, 0, 2]
+    K2[:, 1, 1], K2[:, 1, 2] = K[:, 0, 0], (W - 1) - K[:, 0, 2]
     K2[:, 2, 2] = 1.0
     back = torch.eye(4, dtype=T_ref_query.dtype, device=T_ref_query.device).repeat(
         len(K), 1, 1)

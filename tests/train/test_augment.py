@@ -114,3 +114,20 @@ def test_roll_is_off_by_default_and_drawn_when_asked():
                            torch.Generator().manual_seed(1))[1]
     changed = [not torch.equal(a, b) for a, b in zip(plain, rolled)]
     assert all(changed)  # each query turned by 1-3 quarters
+
+
+def test_a_quarter_turn_of_a_wide_view_moves_every_point_with_its_pixel():
+    from coordar.train.augment import ROLL_90, quarter_turn
+
+    g = torch.Generator().manual_seed(4)
+    H, W = 6, 9
+    depth = 0.5 + torch.rand(1, H, W, generator=g)
+    K = torch.tensor([[[7.0, 0.0, 4.3], [0.0, 6.5, 2.2], [0.0, 0.0, 1.0]]])
+    rgb = torch.randint(0, 255, (1, H, W, 3), generator=g, dtype=torch.uint8)
+    _, depth2, mask2, K2, _ = quarter_turn(rgb, depth, depth > 0, K,
+                                           torch.eye(4, dtype=torch.float64)[None])
+    assert depth2.shape == (1, W, H) and mask2.all()
+    before, after = xyz_map(depth, K)[0], xyz_map(depth2, K2)[0]  # (H, W, 3), (W, H, 3)
+    for v in range(H):
+        for u in range(W):  # pixel (u, v) is now (v, W - 1 - u), its point turned by ROLL_90
+            assert torch.allclose(after[W - 1 - u, v], ROLL_90 @ before[v, u], atol=1e-5)
