@@ -211,9 +211,9 @@ def _record(row: dict) -> TrialRecord:
 _RECORD_FIELDS = {f.name for f in fields(TrialRecord)}
 
 
-def _trial_log(out: str, name: str, options: dict, resume: bool) -> list[dict]:
-    """The rows of the log ``out/name`` when resuming (else none, and a fresh log); the run's
-    ``options`` are written beside it.
+def _trial_log(out: str, name: str, options: dict, resume: bool, command: str) -> list[dict]:
+    """The rows of the log ``out/name`` when resuming (said on stdout, ``command`` first; else
+    none, and a fresh log); the run's ``options`` are written beside it.
 
     Raises:
         ValueError: resuming with options other than the recorded run's.
@@ -241,6 +241,8 @@ def _trial_log(out: str, name: str, options: dict, resume: bool) -> list[dict]:
     with open(tmp, "w") as f:
         f.writelines(json.dumps(row) + "\n" for row in done)
     os.replace(tmp, log)
+    if done:
+        print(f"{command}: resuming, {len(done)} trial(s) already in {log}", flush=True)
     return done
 
 
@@ -362,13 +364,11 @@ def run_trials_command(args: argparse.Namespace) -> int:
         "no_depth_noise": args.no_depth_noise, "look_mode": args.look_again,
         "max_looks": args.max_looks})
     try:
-        done = [_record(row) for row in _trial_log(args.out, TRIAL_LOG, options, args.resume)]
+        rows = _trial_log(args.out, TRIAL_LOG, options, args.resume, "graspkit trials")
     except ValueError as exc:
         print(f"graspkit trials: {exc}", file=sys.stderr)
         return 2
-    if done:
-        print(f"graspkit trials: resuming, {len(done)} trial(s) already in "
-              f"{os.path.join(args.out, TRIAL_LOG)}", flush=True)
+    done = [_record(row) for row in rows]
     t0 = time.perf_counter()
 
     def progress(rec) -> None:
@@ -456,15 +456,13 @@ def run_sensitivity_command(args: argparse.Namespace) -> int:
         "seed": args.seed, "distractors": list(args.distractors),
         "no_depth_noise": args.no_depth_noise, "reorient": asdict(trial_config.reorient)})
     try:
-        done = _trial_log(args.out, SENSITIVITY_LOG, options, args.resume)
+        rows = _trial_log(args.out, SENSITIVITY_LOG, options, args.resume,
+                          "graspkit sensitivity")
     except ValueError as exc:
         print(f"graspkit sensitivity: {exc}", file=sys.stderr)
         return 2
-    if done:
-        print(f"graspkit sensitivity: resuming, {len(done)} trial(s) already in "
-              f"{os.path.join(args.out, SENSITIVITY_LOG)}", flush=True)
     done = {(r["task"], r["sweep"], r["rotation_deg"], r["translation_mm"], r["trial"]):
-            _record(r) for r in done}
+            _record(r) for r in rows}
 
     def progress(row: dict, rec) -> None:
         _append_row(args.out, SENSITIVITY_LOG, _trial_row(rec, **row))
