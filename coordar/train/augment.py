@@ -94,15 +94,14 @@ def quarter_turn(rgb: torch.Tensor, depth: torch.Tensor, mask: torch.Tensor, K: 
 def roll_queries(raw: dict[str, torch.Tensor], turns: torch.Tensor) -> dict[str, torch.Tensor]:
     """``raw`` (a :class:`coordar.train.data.PairTensors` batch) with query ``i`` turned
     ``turns[i]`` (B,) quarter turns (:func:`quarter_turn`, 0-3)."""
-    out = dict(raw)
     keys = ("qry_rgb", "qry_depth", "qry_mask", "qry_K", "T_ref_query")
+    out = {**raw, **{key: raw[key].clone() for key in keys}}  # the caller's batch stays as is
     for k in range(1, 4):
         sel = torch.nonzero(turns.to(raw["qry_K"].device) >= k)[:, 0]
         if len(sel) == 0:
             break
         turned = quarter_turn(*(out[key][sel] for key in keys))
         for key, value in zip(keys, turned):
-            out[key] = out[key].clone()
             out[key][sel] = value
     return out
 
