@@ -16,8 +16,7 @@
 #            noise of the train split (0-180 degrees, and DATA3 within 90) and of the procedural
 #            train families (0-180), of which it trains on those within ROT_MAX degrees
 #            (default 90: 0-180 at once undoes the network's small-rotation skill, and 135
-#            at peak lr 4e-5 cost as much; docs/experiments.md; ROT_MEASURE=viewpoint limits
-#            how far the camera moved round the object instead, so rolls of any angle count),
+#            at peak lr 4e-5 cost as much; docs/experiments.md),
 #            half the batches with every token masked (FULL_MASK, the one-step sampler's
 #            condition), FUSION_DEPTH fusion blocks (0: INIT's; more: the added ones start
 #            as identities), AUGMENT (default | none: the augmentation preset), ROLL (the
@@ -60,7 +59,6 @@ CAMPAIGN_MIN=${CAMPAIGN_MIN:-120}
 PLAN_MIN=${PLAN_MIN:-480}
 CAMPAIGN_LR=${CAMPAIGN_LR:-4e-5}
 ROT_MAX=${ROT_MAX:-90}
-ROT_MEASURE=${ROT_MEASURE:-rotation}
 FULL_MASK=${FULL_MASK:-0.5}
 AUGMENT=${AUGMENT:-default}
 ROLL=${ROLL:-0}
@@ -160,7 +158,7 @@ if [[ " $STAGES " == *" campaign "* ]]; then
   virtual=$(virtual_sources)
   $C train estimator --data "$DATA2" "$DATAP" "$DATA3" $virtual --init "$INIT" --out "$RUNS/campaign" \
      --minutes "$CAMPAIGN_MIN" --plan-minutes "$PLAN_MIN" --lr "$CAMPAIGN_LR" --warmup-steps 200 \
-     --rot-max-deg "$ROT_MAX" --rot-measure "$ROT_MEASURE" --full-mask-prob "$FULL_MASK" \
+     --rot-max-deg "$ROT_MAX" --full-mask-prob "$FULL_MASK" \
      --fusion-depth "$FUSION_DEPTH" --augment "$AUGMENT" --roll-prob "$ROLL" \
      --threads "${THREADS:-1}" \
      --checkpoint-minutes 10 --snapshot-minutes 15 $(resume_flag "$RUNS/campaign")

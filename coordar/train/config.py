@@ -9,10 +9,6 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, field, fields
 
 
-#: what ``rot_max_deg`` limits (:func:`coordar.train.data.within_rotation`): the relative
-#: rotation's angle, or how far the viewpoint moved around the object
-ROTATION_MEASURES = ("rotation", "viewpoint")
-
 
 @dataclass(frozen=True)
 class AugmentConfig:
@@ -113,11 +109,6 @@ class EstimatorTrainConfig:
     # Fine-tuning the 0-90 degree network on pairs up to 180 degrees undoes its small-rotation
     # skill within a hundred steps (docs/experiments.md): widen the range gradually.
     rot_max_deg: float = 180.0
-    # what rot_max_deg limits: "rotation", the relative rotation's angle, or "viewpoint", how
-    # far the camera moved around the object (coordar.geometry.transforms.viewpoint_angles):
-    # that also keeps the pairs rolled about the viewing direction by any angle, which show
-    # the reference's own surface
-    rot_measure: str = "rotation"
     # fusion blocks: fine-tuning deepens the init checkpoint's fusion to this many, the added
     # ones starting as identities; from scratch, the preset's depth in its place (0: as is)
     fusion_depth: int = 0

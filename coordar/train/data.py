@@ -16,8 +16,6 @@ import numpy as np
 import torch
 
 from coordar.errors import InputError
-from coordar.geometry.transforms import viewpoint_angles
-from coordar.train.config import ROTATION_MEASURES
 
 REQUIRED_KEYS = ("ref_rgb", "qry_rgb", "ref_depth", "qry_depth", "ref_mask", "qry_mask",
                  "ref_K", "qry_K", "ref_T_cam_obj", "qry_T_cam_obj")
@@ -117,9 +115,7 @@ class PairTensors:
 
     The per-pixel arrays stay as given (in memory, memory-mapped or
     :class:`ConcatenatedRows`) and are read a batch at a time; intrinsics and poses are held as
-    tensors, with ``T_ref_query = ref_T_cam_obj @ inv(qry_T_cam_obj)`` precomputed per pair,
-    and ``viewpoint_deg`` (N,) each pair's
-    :func:`~coordar.geometry.transforms.viewpoint_angles` in degrees.
+    tensors, with ``T_ref_query = ref_T_cam_obj @ inv(qry_T_cam_obj)`` precomputed per pair.
     """
 
     def __init__(self, arrays: dict[str, np.ndarray]):
@@ -132,9 +128,6 @@ class PairTensors:
         T_qry = torch.from_numpy(np.asarray(arrays["qry_T_cam_obj"], dtype=np.float64))
         t["T_ref_query"] = (T_ref @ torch.linalg.inv(T_qry)).float()  # (N, 4, 4)
         self.tensors = t
-        # (N,) degrees the camera moved round the object (coordar.geometry.transforms)
-        self.viewpoint_deg = torch.rad2deg(torch.from_numpy(
-            viewpoint_angles(arrays["ref_T_cam_obj"], arrays["qry_T_cam_obj"])))
         self.resolution = int(arrays["ref_rgb"].shape[1])
 
     def __len__(self) -> int:
@@ -187,21 +180,15 @@ def rotation_deg(T_ref_query: torch.Tensor) -> torch.Tensor:
     return torch.rad2deg(torch.arccos(cos))
 
 
-def within_rotation(pairs: "PairTensors", indices: torch.Tensor, rot_max_deg: float,
-                    measure: str = "rotation") -> torch.Tensor:
-    """The ``indices`` (sorted, int64) of pairs turned by at most ``rot_max_deg``: their
-    relative rotation's angle (``measure="rotation"``), or how far the camera moved round the
-    object (``"viewpoint"``, :func:`~coordar.geometry.transforms.viewpoint_angles`, which keeps
-    the pairs rolled about the viewing direction by any angle)."""
+def within_rotation(pairs: "PairTensors", indices: torch.Tensor, rot_max_deg: float
+                    ) -> torch.Tensor:
+    """The ``indices`` (sorted, int64) of pairs whose relative rotation's angle is at most
+    ``rot_max_deg`` degrees."""
     if not 0 < rot_max_deg <= 180:
         raise InputError(f"rot_max_deg: must be in (0, 180], got {rot_max_deg}")
-    if measure not in ROTATION_MEASURES:
-        raise InputError(f"rot_measure: expected one of {ROTATION_MEASURES}, got {measure!r}")
     if rot_max_deg >= 180:
         return indices
-    angle = (rotation_deg(pairs.tensors["T_ref_query"][indices]) if measure == "rotation"
-             else pairs.viewpoint_deg[indices])
-    keep = angle <= rot_max_deg
+    keep = rotation_deg(pairs.tensors["T_ref_query"][indices]) <= rot_max_deg
     if not bool(keep.any()):
         raise InputError(f"rot_max_deg: no pair within {rot_max_deg} degrees")
     return indices[keep]

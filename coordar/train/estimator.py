@@ -181,8 +181,8 @@ def train_estimator(arrays: dict, run_dir: str | Path, tokenizer_path: str | Non
     # on a resume add training pairs only
     split_pairs = int(saved.get("split_pairs", len(pairs))) if saved else len(pairs)
     train_idx, val_idx = split_indices(len(pairs), val_count, seed=loop.seed, pool=split_pairs)
-    train_idx = within_rotation(pairs, train_idx, cfg.rot_max_deg, cfg.rot_measure)
-    val_idx = (within_rotation(pairs, val_idx, cfg.rot_max_deg, cfg.rot_measure)
+    train_idx = within_rotation(pairs, train_idx, cfg.rot_max_deg)
+    val_idx = (within_rotation(pairs, val_idx, cfg.rot_max_deg)
                if len(val_idx) else val_idx)
     gen, gen_hooks = batch_generator(loop, dist_info)
     gen_lock = threading.Lock()

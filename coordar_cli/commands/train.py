@@ -22,7 +22,7 @@ import sys
 from dataclasses import fields, replace
 
 from coordar.train.config import (
-    ROTATION_MEASURES, AugmentConfig, EstimatorTrainConfig, LoopConfig, TokenizerTrainConfig,
+    AugmentConfig, EstimatorTrainConfig, LoopConfig, TokenizerTrainConfig,
 )
 
 _LOOP_HELP = {
@@ -112,10 +112,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     est.add_argument("--rot-max-deg", type=float, default=d.rot_max_deg,
                      help="train on the pairs whose reference-to-query rotation is at most this "
                           f"many degrees (default {d.rot_max_deg:g}: all); widen it gradually")
-    est.add_argument("--rot-measure", choices=ROTATION_MEASURES, default=d.rot_measure,
-                     help="what --rot-max-deg limits: rotation, the relative rotation's angle "
-                          "(the default), or viewpoint, how far the camera moved around the "
-                          "object (a roll about the viewing direction counts nothing)")
     est.add_argument("--fusion-depth", type=int, default=d.fusion_depth,
                      help="fusion blocks: with --init, deepen its fusion to this many, the added "
                           "ones starting as identities; from scratch, the model preset's depth "
@@ -155,7 +151,7 @@ def run(args: argparse.Namespace) -> int:
                       query_geometry=args.query_geometry, head=args.head,
                       mask_ratio_min=args.mask_ratio_min, full_mask_prob=args.full_mask_prob,
                       rgb_pretrained=args.rgb_pretrained, fusion_depth=args.fusion_depth,
-                      rot_max_deg=args.rot_max_deg, rot_measure=args.rot_measure)
+                      rot_max_deg=args.rot_max_deg)
         metrics = train_estimator(arrays, args.out, args.tokenizer or None, cfg, resume=args.resume,
                                   init=args.init or None, val_count=args.val_count)
     if int(os.environ.get("RANK", "0")) == 0:

@@ -116,7 +116,7 @@ def test_cli_tokenizer_then_estimator_then_init_and_regression(tmp_path):
                      str(tmp_path / "e" / "model"), "--out", str(tmp_path / "f"), *common]) == 0
     # ... with its fusion deepened, which a resume keeps
     deep = ["train", "estimator", "--data", str(data), "--init", str(tmp_path / "e" / "model"),
-            "--fusion-depth", "3", "--roll-prob", "0.5", "--rot-measure", "viewpoint",
+            "--fusion-depth", "3", "--roll-prob", "0.5",
             "--out", str(tmp_path / "d")]
     assert cli_main([*deep, *common]) == 0
     assert cli_main([*deep, *resumed, "--resume"]) == 0
@@ -124,7 +124,6 @@ def test_cli_tokenizer_then_estimator_then_init_and_regression(tmp_path):
     assert CoordARNet.from_checkpoint(tmp_path / "d" / "model").config.fusion_depth == 3
     saved = json.loads((tmp_path / "d" / "config.json").read_text())
     assert saved["train"]["fusion_depth"] == 3 and saved["train"]["augment"]["p_roll"] == 0.5
-    assert saved["train"]["rot_measure"] == "viewpoint"
     assert cli_main([*deep[:-2], "--roll-prob", "1.5", "--out", str(tmp_path / "x")]) == 2
     # from scratch it sets the preset's depth
     assert cli_main(["train", "estimator", "--data", str(data), "--tokenizer",
@@ -372,37 +371,6 @@ def test_rotation_filter_keeps_the_pairs_within_the_angle():
         within_rotation(pairs, idx, 5.0)
     with pytest.raises(InputError, match="rot_max_deg"):
         within_rotation(pairs, idx, 0.0)
-    with pytest.raises(InputError, match="rot_measure"):
-        within_rotation(pairs, idx, 90.0, "roll")
-
-
-def test_viewpoint_filter_keeps_a_roll_of_any_angle_and_measures_the_camera_move():
-    from coordar.geometry.transforms import axis_angle_to_matrix, make_transform
-    from coordar.geometry.transforms import viewpoint_angles
-    from coordar.train.data import PairTensors, rotation_deg, within_rotation
-
-    arrays = {k: v.copy() for k, v in make_pairs(3, seed=3).items()}
-    T_ref = make_transform(np.eye(3), [0.0, 0.0, 0.6])  # the object 0.6 m ahead
-    arrays["ref_T_cam_obj"][:] = T_ref
-    roll = make_transform(axis_angle_to_matrix(np.array([0.0, 0.0, 1.0]), np.deg2rad(170)),
-                          np.zeros(3))
-    # the camera moved 120 degrees round the object, looking at it (an orbit about the
-    # object's x axis), and the same with a 40-degree roll about its viewing direction
-    orbit = T_ref @ make_transform(axis_angle_to_matrix(np.array([1.0, 0, 0]), np.deg2rad(120)),
-                                   np.zeros(3))
-    arrays["qry_T_cam_obj"][0] = roll @ T_ref  # rolled 170 degrees, not moved
-    arrays["qry_T_cam_obj"][1] = orbit
-    arrays["qry_T_cam_obj"][2] = make_transform(axis_angle_to_matrix(
-        np.array([0.0, 0.0, 1.0]), np.deg2rad(40)), np.zeros(3)) @ orbit
-    pairs = PairTensors(arrays)
-    np.testing.assert_allclose(pairs.viewpoint_deg.numpy(), [0.0, 120.0, 120.0], atol=1e-6)
-    one = np.degrees(viewpoint_angles(arrays["ref_T_cam_obj"][1], arrays["qry_T_cam_obj"][1]))
-    assert one.shape == () and abs(one - 120.0) < 1e-6  # one pose pair, not a batch
-    assert rotation_deg(pairs.tensors["T_ref_query"])[0] > 169.9  # a large turn all the same
-    idx = torch.arange(3)
-    assert within_rotation(pairs, idx, 150.0).tolist() == [1, 2]  # the roll is turned 170
-    assert within_rotation(pairs, idx, 90.0, "viewpoint").tolist() == [0]
-    assert within_rotation(pairs, idx, 150.0, "viewpoint").tolist() == [0, 1, 2]
 
 
 def test_split_keeps_its_held_out_pairs_when_sources_are_appended():
