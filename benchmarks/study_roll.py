@@ -5,7 +5,7 @@ viewing direction.
 A roll shows the camera the same surface, only turned in the image, so an estimator that matches
 what it sees gets every roll of a query it gets right; a network that leans on where things
 are in the crop gets the rolled ones wrong. The rolls are exact (the pixels permuted, the
-intrinsics and the true pose turned with them, :func:`coordar.train.augment.quarter_turn`), and
+intrinsics and the true pose turned with them, :func:`coordar.views.virtual.rolled_view`), and
 only queries turned less than ``--max-rot-deg`` from their reference are used, so the roll is
 what differs. The network alone as ``coordar bench --methods coordar`` runs it (one step,
 RANSAC, no ICP, no virtual views, no flips); right means ADD(-S) < 0.1 d. The cases are those a
@@ -35,36 +35,23 @@ from coordar.errors import EstimationError
 from coordar.estimator import EstimatorConfig, PoseEstimator
 from coordar.geometry.transforms import rotation_angle
 from coordar.metrics import evaluate_pose
-from coordar.train.augment import ROLL_90, quarter_turn
-from coordar.types import RGBDView
-
-
-def rolled(view: RGBDView, T_cam_obj: np.ndarray) -> tuple[RGBDView, np.ndarray]:
-    """``view`` rolled a quarter turn (:func:`~coordar.train.augment.quarter_turn`) and the
-    object's pose in the rolled camera."""
-    t = [torch.from_numpy(np.ascontiguousarray(a))[None]
-         for a in (view.rgb, view.depth, view.mask, view.K)]
-    rgb, depth, mask, K, _ = quarter_turn(*t, torch.eye(4, dtype=torch.float64)[None])
-    T = np.eye(4)
-    T[:3, :3] = ROLL_90.double().numpy()
-    return (RGBDView(rgb[0].numpy(), depth[0].numpy(), mask[0].numpy(), K[0].numpy()),
-            T @ T_cam_obj)
+from coordar.views.virtual import rolled_view
 
 
 def right_by_roll(estimator: PoseEstimator, case: BenchCase) -> list[bool]:
     """Whether the one-reference pose is right (ADD(-S) < 0.1 d) with the query rolled 0-3
     quarter turns."""
-    query, T = replace(case.query, T_cam_obj=None), case.T_cam_obj_gt
     out = []
-    for _ in range(4):
+    for k in range(4):
+        truth = rolled_view(replace(case.query, T_cam_obj=case.T_cam_obj_gt), k)  # pose turned
         try:
-            T_est = estimator.estimate(query, case.single_reference).T_cam_obj
+            T_est = estimator.estimate(replace(truth, T_cam_obj=None),
+                                       case.single_reference).T_cam_obj
         except EstimationError:
             T_est = None
-        error = evaluate_pose(T_est, T, case.model_points, case.diameter_m,
+        error = evaluate_pose(T_est, truth.T_cam_obj, case.model_points, case.diameter_m,
                               symmetric=case.symmetric).add_or_adds_m  # inf for a miss
         out.append(bool(error < 0.1 * case.diameter_m))
-        query, T = rolled(query, T)
     return out
 
 

@@ -73,12 +73,11 @@ class EstimatorConfig:
             (:class:`~coordar.selection.config.SelectionConfig`; also those of the ICP gate,
             the confidence and the margin).
         virtual_views: with a single usable reference, this many virtual views of it turned
-            by ``virtual_angle_deg`` (``coordar.views.virtual``) also go through the network,
-            each adding a hypothesis for the selector; 0 = off. Several references already
+            by ``virtual_angle_deg``, and two more rolled a quarter turn each way about its
+            viewing direction (``coordar.views.virtual``), also go through the network, each
+            adding a hypothesis for the selector; 0 = none. Several references already
             surround the object, so they get none.
-        virtual_angle_deg: how far the virtual views are turned from their reference.
-        virtual_roll_deg: with a single usable reference (and ``virtual_views`` > 0), two more
-            virtual views of it rolled by +/- this angle about its viewing direction; 0 = off.
+        virtual_angle_deg: how far the turned virtual views are turned from their reference.
         symmetry_flips: with a selector of ``FLIP_SELECTORS``, every distinct hypothesis also
             goes to the selector turned half-way round axes through the references' surface and
             ICP-refined (``coordar.pose.flips``): near-symmetric objects are often predicted the
@@ -107,7 +106,6 @@ class EstimatorConfig:
     selection: SelectionConfig = field(default_factory=SelectionConfig)
     virtual_views: int = 4
     virtual_angle_deg: float = 75.0
-    virtual_roll_deg: float = 90.0
     symmetry_flips: bool = True
     flip_axes: str = "cube"
     early_stop_score: float = 0.55
@@ -278,7 +276,7 @@ class PoseEstimator:
 
         def virtual() -> list[tuple[int, int, RGBDView]]:
             i = refs.usable[0]
-            turned = refs.virtual(i, c.virtual_views, c.virtual_angle_deg, c.virtual_roll_deg)
+            turned = refs.virtual(i, c.virtual_views, c.virtual_angle_deg)
             return [(i, k + 1, v) for k, v in enumerate(turned)]
 
         return [own, virtual] if early_stop else [lambda: own() + virtual()]

@@ -83,15 +83,14 @@ class ReferenceSet(Sequence):
             self._surfaces[config] = FusedSurface(self.posed, config)
         return self._surfaces[config]
 
-    def virtual(self, index: int, count: int, angle_deg: float, roll_deg: float
-                ) -> list[RGBDView]:
+    def virtual(self, index: int, count: int, angle_deg: float) -> list[RGBDView]:
         """The virtual views of ``views[index]``
         (:func:`coordar.views.virtual.virtual_references` with these arguments)."""
         from coordar.views.virtual import virtual_references
 
-        key = (index, int(count), float(angle_deg), float(roll_deg))
+        key = (index, int(count), float(angle_deg))
         if key not in self._virtual:
-            turned = virtual_references(self.views[index], count, angle_deg, roll_deg)
+            turned = virtual_references(self.views[index], count, angle_deg)
             self._virtual[key] = turned
             self._own.update({id(view): view for view in turned})
         return self._virtual[key]

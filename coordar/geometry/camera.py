@@ -12,6 +12,31 @@ from coordar.errors import InputError
 from coordar.validation import check_depth, check_intrinsics, check_points
 
 
+#: the camera frame after a quarter turn of its image (``np.rot90`` / ``torch.rot90``, k=1, over
+#: the image's rows and columns) in the one before: ``p_new = ROLL_90 @ p_old`` (x' = y,
+#: y' = -x), a roll of -90 degrees about the viewing direction
+ROLL_90 = np.array([[0.0, 1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+
+
+def rolled_intrinsics(K, width: int):
+    """The intrinsics of a camera whose image of ``width`` pixels was turned a quarter
+    (:data:`ROLL_90`): a pixel ``(u, v)`` goes to ``(v, width - 1 - u)``, so
+    ``K' = [[fy, 0, cy], [0, fx, width - 1 - cx], [0, 0, 1]]``, exactly (no resampling).
+
+    Args:
+        K: (..., 3, 3) pinhole intrinsics in pixels, a numpy array or a torch tensor.
+        width: W of the image before the turn.
+
+    Returns:
+        (..., 3, 3) of the same kind.
+    """
+    K2 = K * 0
+    K2[..., 0, 0], K2[..., 0, 2] = K[..., 1, 1], K[..., 1, 2]
+    K2[..., 1, 1], K2[..., 1, 2] = K[..., 0, 0], (width - 1) - K[..., 0, 2]
+    K2[..., 2, 2] = 1.0
+    return K2
+
+
 def pixel_grid(height: int, width: int) -> tuple[np.ndarray, np.ndarray]:
     """Integer pixel coordinates ``(u, v)``, each HxW float64."""
     v, u = np.mgrid[0:height, 0:width].astype(np.float64)

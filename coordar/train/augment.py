@@ -18,6 +18,7 @@ from __future__ import annotations
 import torch
 import torch.nn.functional as F
 
+from coordar.geometry.camera import ROLL_90, rolled_intrinsics
 from coordar.nn.inputs import NetworkInputs, make_inputs, target_roc
 from coordar.train.config import AugmentConfig
 
@@ -63,32 +64,23 @@ def crop_jitter(rgb: torch.Tensor, depth: torch.Tensor, mask: torch.Tensor, K: t
     return rgb2.permute(0, 2, 3, 1), depth2, mask2, A @ K.float()
 
 
-#: the camera frame after a quarter turn of the image (``torch.rot90``, k=1) in the one before:
-#: ``p_new = ROLL_90 @ p_old`` (x' = y, y' = -x)
-ROLL_90 = torch.tensor([[0.0, 1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
-
-
 def quarter_turn(rgb: torch.Tensor, depth: torch.Tensor, mask: torch.Tensor, K: torch.Tensor,
                  T_ref_query: torch.Tensor
                  ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
     """Views (B, H, W[, 3]) turned a quarter (``torch.rot90``, k=1, to (B, W, H[, 3]): a pixel
     ``(u, v)`` goes to ``(v, W - 1 - u)``), as if the camera rolled about its viewing direction.
 
-    Exact, no resampling: the rolled camera has ``K' = [[fy, 0, cy], [0, fx, W - 1 - cx]]`` and
-    sees the same points turned by :data:`ROLL_90`, so ``T_ref_query' = T_ref_query @
-    ROLL_90^T`` (and a pose ``T_cam_obj' = ROLL_90 @ T_cam_obj``); the target ROC map of a
-    query turns with its pixels, its values unchanged.
+    Exact, no resampling: the rolled camera has
+    :func:`~coordar.geometry.camera.rolled_intrinsics` and sees the same points turned by
+    :data:`~coordar.geometry.camera.ROLL_90`, so ``T_ref_query' = T_ref_query @ ROLL_90^T``;
+    the target ROC map of a query turns with its pixels, its values unchanged.
     """
-    W = rgb.shape[2]
     turn = (lambda x: torch.rot90(x, 1, dims=(1, 2)))
-    K2 = torch.zeros_like(K)
-    K2[:, 0, 0], K2[:, 0, 2] = K[:, 1, 1], K[:, 1, 2]
-    K2[:, 1, 1], K2[:, 1, 2] = K[:, 0, 0], (W - 1) - K[:, 0, 2]
-    K2[:, 2, 2] = 1.0
     back = torch.eye(4, dtype=T_ref_query.dtype, device=T_ref_query.device).repeat(
         len(K), 1, 1)
-    back[:, :3, :3] = ROLL_90.T.to(T_ref_query)
-    return turn(rgb), turn(depth), turn(mask), K2, T_ref_query @ back
+    back[:, :3, :3] = torch.from_numpy(ROLL_90.T).to(T_ref_query)
+    return (turn(rgb), turn(depth), turn(mask), rolled_intrinsics(K, rgb.shape[2]),
+            T_ref_query @ back)
 
 
 def roll_queries(raw: dict[str, torch.Tensor], turns: torch.Tensor) -> dict[str, torch.Tensor]:

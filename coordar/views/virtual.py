@@ -10,6 +10,10 @@ references.
 
 The turned viewpoints sit on a cone of half-angle ``angle_deg`` around the reference's viewing
 direction, evenly spaced about it: rotation axes in the image plane of the reference camera.
+Two more virtual views roll the reference a quarter turn each way about its viewing direction
+(:func:`rolled_view`, exact: the pixels permuted, nothing rendered): the network is not
+rotation-invariant in the image plane, and a query rolled far from its reference is one it reads
+badly.
 """
 
 from __future__ import annotations
@@ -18,6 +22,7 @@ import numpy as np
 from scipy.ndimage import binary_erosion
 
 from coordar.errors import InputError
+from coordar.geometry.camera import ROLL_90, rolled_intrinsics
 from coordar.geometry.transforms import axis_angle_to_matrix, make_transform, transform_points
 from coordar.selection.render import render_points
 from coordar.selection.surface import reference_surface
@@ -135,34 +140,49 @@ def _turned(reference: RGBDView, surface: tuple[np.ndarray, np.ndarray], R_vcam_
                         reference.shape, splat_px, fill_px)
 
 
-def virtual_turns(count: int, angle_deg: float = 50.0, roll_deg: float = 0.0) -> list[np.ndarray]:
-    """The 3x3 rotations ``R_vcam_cam`` of :func:`virtual_references`: ``count`` turns by
-    ``angle_deg`` about axes evenly spaced in the reference camera's image plane (``count = 4``:
-    turned up, down, left and right), then, with ``roll_deg`` > 0, two rolls by +``roll_deg``
-    and -``roll_deg`` about its viewing direction."""
+def rolled_view(view: RGBDView, turns: int = 1) -> RGBDView:
+    """``view`` as its camera rolled by ``turns`` quarter turns about the viewing direction
+    sees it, exactly: each image turned by ``np.rot90`` (a pixel ``(u, v)`` goes to
+    ``(v, W - 1 - u)``), ``K`` by :func:`~coordar.geometry.camera.rolled_intrinsics` and the
+    pose to ``ROLL_90 @ T_cam_obj`` (:data:`~coordar.geometry.camera.ROLL_90`) per turn.
+
+    Args:
+        view: any view; a posed one stays posed.
+        turns: quarter turns, any integer (4 and 0 leave the view as it is; -1 is 3).
+
+    Returns:
+        An RGBDView of shape (W, H) for an odd ``turns``, (H, W) for an even one.
+    """
+    T_roll = np.eye(4)
+    T_roll[:3, :3] = ROLL_90
+    for _ in range(int(turns) % 4):
+        W = view.shape[1]
+        turn = (lambda a: np.ascontiguousarray(np.rot90(a, 1, axes=(0, 1))))
+        view = RGBDView(rgb=turn(view.rgb), depth=turn(view.depth), mask=turn(view.mask),
+                        K=rolled_intrinsics(np.asarray(view.K, np.float64), W),
+                        T_cam_obj=None if view.T_cam_obj is None else T_roll @ view.T_cam_obj)
+    return view
+
+
+def virtual_turns(count: int, angle_deg: float = 50.0) -> list[np.ndarray]:
+    """The 3x3 rotations ``R_vcam_cam`` of :func:`virtual_references`' turned views: ``count``
+    turns by ``angle_deg`` about axes evenly spaced in the reference camera's image plane
+    (``count = 4``: turned up, down, left and right)."""
     if count < 0:
         raise InputError(f"count: expected >= 0 virtual views, got {count}")
     if not 0.0 < angle_deg < 180.0:
         raise InputError(f"angle_deg: expected an angle in (0, 180) degrees, got {angle_deg}")
-    if not 0.0 <= roll_deg < 180.0:
-        raise InputError(f"roll_deg: expected an angle in [0, 180) degrees, got {roll_deg}")
     axes = [np.array([np.cos(2.0 * np.pi * k / count), np.sin(2.0 * np.pi * k / count), 0.0])
             for k in range(count)]  # in the reference camera's image plane
-    turns = [axis_angle_to_matrix(axis, np.deg2rad(angle_deg)) for axis in axes]
-    if roll_deg > 0.0:
-        turns += [axis_angle_to_matrix(np.array([0.0, 0.0, 1.0]), np.deg2rad(sign * roll_deg))
-                  for sign in (1.0, -1.0)]
-    return turns
+    return [axis_angle_to_matrix(axis, np.deg2rad(angle_deg)) for axis in axes]
 
 
-def virtual_references(reference: RGBDView, count: int, angle_deg: float = 50.0,
-                       roll_deg: float = 0.0) -> list[RGBDView]:
-    """The reference turned by each of :func:`virtual_turns` (``count``, ``angle_deg``,
-    ``roll_deg``): the rolled views show the same surface with the image turned in its plane,
-    for the network is not rotation-invariant, and a query rolled far from its reference is one
-    it reads badly."""
-    turns = virtual_turns(count, angle_deg, roll_deg)
-    if not turns:
-        return []
-    surface = reference_surface(reference, max_points=None)  # back-projected once for all views
-    return [_turned(reference, surface, R) for R in turns]
+def virtual_references(reference: RGBDView, count: int, angle_deg: float = 50.0
+                       ) -> list[RGBDView]:
+    """The reference turned by each of :func:`virtual_turns` (``count``, ``angle_deg``), then
+    rolled a quarter turn each way about its viewing direction (:func:`rolled_view`, turns 1
+    and -1): ``count + 2`` posed views."""
+    turns = virtual_turns(count, angle_deg)
+    surface = reference_surface(reference, max_points=None) if turns else None  # once for all
+    return ([_turned(reference, surface, R) for R in turns]
+            + [rolled_view(reference, k) for k in (1, -1)])

@@ -39,21 +39,10 @@ def fraction(text: str) -> float:
     return value
 
 
-def roll_angle(text: str) -> float:
-    """argparse type: an angle in degrees in [0, 180) (0 = off)."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an angle in degrees, got {text!r}") from None
-    if not 0.0 <= value < 180.0:
-        raise argparse.ArgumentTypeError(f"expected an angle in [0, 180) degrees, got {value:g}")
-    return value
-
-
 def add_estimator_arguments(parser: argparse.ArgumentParser) -> None:
-    """``--checkpoint``, ``--preset``, ``--steps``, ``--virtual-views``, ``--virtual-roll-deg``,
-    ``--no-symmetry-flips``, ``--flip-axes`` and ``--early-stop-score``, as every
-    command that runs the estimator takes them; :func:`estimator_overrides` turns them into
+    """``--checkpoint``, ``--preset``, ``--steps``, ``--virtual-views``, ``--no-symmetry-flips``,
+    ``--flip-axes`` and ``--early-stop-score``, as every command that runs the estimator takes
+    them; :func:`estimator_overrides` turns them into
     ``PoseEstimator.from_pretrained`` arguments."""
     parser.add_argument("--checkpoint", default=None,
                         help="estimator checkpoint name (default: the shipped one), e.g. "
@@ -67,11 +56,8 @@ def add_estimator_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--steps", type=positive_int, default=None,
                         help="generation steps (default: the estimator's, 1)")
     parser.add_argument("--virtual-views", type=int_at_least(0), default=None,
-                        help="virtual views per reference when there is a single reference "
-                             "(default: the estimator's; 0 = off)")
-    parser.add_argument("--virtual-roll-deg", type=roll_angle, default=None,
-                        help="with a single reference, two more virtual views rolled by +/- this "
-                             "angle about its viewing direction (default: 90; 0 = off)")
+                        help="turned virtual views when there is a single reference, two "
+                             "rolled ones beside them (default: the estimator's, 4; 0 = none)")
     parser.add_argument("--no-symmetry-flips", dest="symmetry_flips", action="store_false",
                         default=None,
                         help="do not add the half-turned hypotheses (faster, less accurate)")
@@ -90,7 +76,7 @@ def estimator_overrides(args: argparse.Namespace) -> dict:
     """The ``PoseEstimator.from_pretrained`` arguments named on the command line: the preset and
     the ``EstimatorConfig`` overrides (none for defaults)."""
     names = {"preset": args.preset, "steps": args.steps, "virtual_views": args.virtual_views,
-             "virtual_roll_deg": args.virtual_roll_deg, "symmetry_flips": args.symmetry_flips,
+             "symmetry_flips": args.symmetry_flips,
              "flip_axes": args.flip_axes,
              "early_stop_score": args.early_stop_score}
     return {k: v for k, v in names.items() if v is not None}

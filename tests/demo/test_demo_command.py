@@ -167,8 +167,6 @@ def test_demo_unknown_object(tmp_path, capsys):
     (["estimate", "--query", "q.npz", "--refs", "r.npz", "--steps", "two"], "expected an integer"),
     (["estimate", "--query", "q.npz", "--refs", "r.npz", "--virtual-views", "-1"],
      "expected an integer >= 0"),
-    (["track", "--virtual-roll-deg", "180"], "expected an angle in [0, 180) degrees, got 180"),
-    (["demo", "--virtual-roll-deg", "quarter"], "expected an angle in degrees"),
     (["demo", "--flip-axes", "icosahedron"], "invalid choice: 'icosahedron'"),
 ])
 def test_commands_refuse_bad_counts(argv, message, capsys):
@@ -189,8 +187,6 @@ def test_estimator_flags_map_onto_config_overrides():
     assert estimator_overrides(parser.parse_args(
         ["--steps", "4", "--virtual-views", "0", "--no-symmetry-flips"])) == {
         "steps": 4, "virtual_views": 0, "symmetry_flips": False}
-    assert estimator_overrides(parser.parse_args(["--virtual-roll-deg", "0"])) == {
-        "virtual_roll_deg": 0.0}
     assert estimator_overrides(parser.parse_args(["--flip-axes", "principal"])) == {
         "flip_axes": "principal"}
     assert estimator_overrides(parser.parse_args(["--preset", "thorough"])) == {

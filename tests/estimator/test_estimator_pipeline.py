@@ -91,7 +91,7 @@ def test_virtual_views_add_hypotheses_for_a_single_reference_only(views):
     net.set_ground_truth(T_gt)
     # 2 turned and 2 rolled virtual views
     est = PoseEstimator(net).with_config(refine_icp=False, virtual_views=2, virtual_angle_deg=40,
-                                         virtual_roll_deg=90, symmetry_flips=False,
+                                         symmetry_flips=False,
                                          early_stop_score=0.0)
     out = est.estimate(query, refs[0], selector="fused+color")
     assert sorted(h.view for h in out.hypotheses) == [0, 1, 2, 3, 4]

@@ -24,7 +24,7 @@ def test_the_default_preset_is_what_estimate_does_with_no_arguments():
     # thorough is the default's search with every stage always
     assert thorough == EstimatorConfig(early_stop_score=0.0)
     assert thorough.symmetry_flips and thorough.flip_axes == "cube"
-    assert thorough.virtual_views == 4 and thorough.virtual_roll_deg == 90.0
+    assert thorough.virtual_views == 4
     assert thorough.early_stop_score == 0.0 < PRESETS["default"].early_stop_score
     assert preset_config("fast", steps=4) == EstimatorConfig(virtual_views=0,
                                                               symmetry_flips=False, steps=4)

@@ -50,12 +50,12 @@ def test_estimates_with_a_set_are_those_with_the_list(views, n_refs, monkeypatch
     # with one reference, it and its 2 turned and 2 rolled virtual views
     assert encoded == [n_refs + (4 if n_refs == 1 else 0)]
     c = est.config
-    turned = prepared.virtual(0, 2, c.virtual_angle_deg, c.virtual_roll_deg) if n_refs == 1 else []
+    turned = prepared.virtual(0, 2, c.virtual_angle_deg) if n_refs == 1 else []
     # each reference view and virtual view cropped once for the four estimates
     assert len(crops) == n_refs + len(turned) == len({id(v) for v in crops})
     assert n_refs > 1 or (len(turned) == 4 and all(any(v is t for v in crops) for t in turned))
     assert prepared.surface(c.selection) is prepared.surface(c.selection)
-    assert n_refs > 1 or turned is prepared.virtual(0, 2, c.virtual_angle_deg, c.virtual_roll_deg)
+    assert n_refs > 1 or turned is prepared.virtual(0, 2, c.virtual_angle_deg)
     net.set_ground_truth(T_gt)
     est.estimate(query, refs[:n_refs])  # a list: made for the estimate
     assert len(encoded) == 2

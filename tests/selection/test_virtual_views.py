@@ -1,9 +1,14 @@
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
 from coordar.errors import InputError
-from coordar.geometry.transforms import axis_angle_to_matrix, rotation_angle
-from coordar.views.virtual import turned_view, virtual_references
+from coordar.geometry.camera import backproject
+from coordar.geometry.transforms import (
+    axis_angle_to_matrix, invert, rotation_angle, transform_points,
+)
+from coordar.views.virtual import rolled_view, turned_view, virtual_references
 from tests.synthetic import asymmetric_object, camera_pose_on_sphere, render_view
 
 
@@ -43,62 +48,38 @@ def test_a_turned_view_matches_a_true_render_from_that_camera(reference):
 
 
 def test_virtual_references_spread_around_the_viewing_direction(reference):
-    views = virtual_references(reference, 4, angle_deg=40)
-    assert len(views) == 4
+    views = virtual_references(reference, 4, angle_deg=40)[:4]  # the two rolled ones after
     for v in views:
         assert np.degrees(rotation_angle(v.T_cam_obj, reference.T_cam_obj)) == pytest.approx(40)
     # opposite turns are 80 degrees apart
     assert np.degrees(rotation_angle(views[0].T_cam_obj, views[2].T_cam_obj)) == pytest.approx(80)
-    assert virtual_references(reference, 0) == []
+    assert len(virtual_references(reference, 0)) == 2  # the rolled ones alone
     with pytest.raises(InputError, match="count"):
         virtual_references(reference, -1)
     with pytest.raises(InputError, match="angle_deg"):
         virtual_references(reference, 2, angle_deg=0)
-    with pytest.raises(InputError, match="roll_deg"):
-        virtual_references(reference, 2, roll_deg=180)
 
 
 def test_rolled_views_turn_the_image_about_the_viewing_direction(reference):
-    turned_and_rolled = virtual_references(reference, 2, angle_deg=40, roll_deg=90)
-    assert len(turned_and_rolled) == 4
-    rolled = virtual_references(reference, 0, roll_deg=90)
-    assert len(rolled) == 2
-    unturned = turned_view(reference, np.eye(3))  # the same splat, which grows the outline
-    for view, sign in zip(rolled, (1.0, -1.0)):
-        # T_vcam_cam = T_vcam_obj T_cam_obj^-1 is a rotation by +/-90 deg about the optical axis
+    views = virtual_references(reference, 2, angle_deg=40)
+    assert len(views) == 4
+    for view, turns in zip(views[2:], (1, -1)):
+        # T_vcam_cam = T_vcam_obj T_cam_obj^-1 is a quarter turn about the optical axis
         R_vcam_cam = view.T_cam_obj[:3, :3] @ reference.T_cam_obj[:3, :3].T
-        np.testing.assert_allclose(R_vcam_cam, axis_angle_to_matrix([0, 0, 1], sign * np.pi / 2),
-                                   atol=1e-9)
-        np.testing.assert_allclose(view.T_cam_obj[:3, :3], turned_and_rolled[2 + (sign < 0)]
-                                   .T_cam_obj[:3, :3], atol=1e-12)
-        # nothing the reference saw is hidden after a roll: the silhouette keeps its area,
-        # turned a quarter round its centre
-        assert view.mask.sum() == pytest.approx(unturned.mask.sum(), rel=0.03)
-        ys, xs = np.nonzero(unturned.mask)
-        vy, vx = np.nonzero(view.mask)
-        assert np.ptp(vx) == pytest.approx(np.ptp(ys), abs=4)
-        assert np.ptp(vy) == pytest.approx(np.ptp(xs), abs=4)
-
-
-@pytest.mark.parametrize("shift_px", [0.0, 150.0])  # in the image; over its right edge
-def test_surface_view_renders_only_its_box_and_gives_the_full_frame_picture(reference, shift_px):
-    from coordar.geometry.transforms import transform_points
-    from coordar.selection.surface import reference_surface
-    from coordar.views.virtual import splat_and_fill, surface_view
-
-    points_obj, colors = reference_surface(reference, max_points=None)
-    K = reference.K.copy()
-    K[0, 2] += shift_px
-    T = reference.T_cam_obj @ np.block([[axis_angle_to_matrix([0.0, 1.0, 0.0], 0.6),
-                                         np.zeros((3, 1))], [np.zeros((1, 3)), np.ones((1, 1))]])
-    view = surface_view(points_obj, colors, T, K, reference.shape)
-    # the same splats and fills over the whole frame
-    tol = 0.05 * float(np.linalg.norm(points_obj.max(axis=0) - points_obj.min(axis=0)))
-    depth, image = splat_and_fill(transform_points(T, points_obj), colors, K, reference.shape, tol)
-    rgb = np.clip(np.rint(image * 255.0), 0, 255).astype(np.uint8)
-    assert 0 < view.mask.sum() < view.mask.size // 4
-    if shift_px:
-        assert view.mask[:, -1].any()  # cut by the image's edge
-    np.testing.assert_array_equal(view.depth, depth)
-    np.testing.assert_array_equal(view.rgb, rgb)
-    np.testing.assert_array_equal(view.mask, depth > 0)
+        np.testing.assert_allclose(R_vcam_cam, axis_angle_to_matrix([0, 0, 1], -turns * np.pi / 2),
+                                   atol=1e-12)
+        np.testing.assert_allclose(view.T_cam_obj[:3, 3], R_vcam_cam @ reference.T_cam_obj[:3, 3],
+                                   atol=1e-12)
+        # nothing rendered: the same pixels, turned
+        assert view.shape == reference.shape[::-1]
+        np.testing.assert_array_equal(view.depth, np.rot90(reference.depth, turns))
+        np.testing.assert_array_equal(view.rgb, np.rot90(reference.rgb, turns))
+        # every pixel's point, back-projected with the turned K and pose, is where it was on
+        # the object
+        pts = [transform_points(invert(v.T_cam_obj), backproject(v.depth, v.K, v.mask)[0])
+               for v in (reference, view)]
+        np.testing.assert_allclose(np.sort(pts[1], axis=0), np.sort(pts[0], axis=0), atol=1e-6)
+    np.testing.assert_array_equal(rolled_view(reference, 4).depth, reference.depth)
+    assert rolled_view(reference, -1).K.tolist() == rolled_view(reference, 3).K.tolist()
+    unposed = rolled_view(replace(reference, T_cam_obj=None), 1)
+    assert unposed.T_cam_obj is None and unposed.shape == (320, 240)

@@ -5,6 +5,7 @@ from dataclasses import replace
 import numpy as np
 import torch
 
+from coordar.geometry.camera import ROLL_90
 from coordar.geometry.roc import query_roc_map, reference_roc_map
 from coordar.nn.inputs import normalise_rgb, xyz_map
 from coordar.train.augment import corrupt_patches, crop_jitter, noisy_depth, prepare_batch
@@ -13,6 +14,7 @@ from coordar.train.data import PairTensors
 from coordar.train.synthetic import make_pairs
 
 PAIRS = PairTensors(make_pairs(4, seed=2))
+ROLL_90_T = torch.from_numpy(ROLL_90).float()  # the quarter turn's camera frame, as a tensor
 
 
 def test_convention_crop_jitter_updates_K_exactly():
@@ -77,7 +79,7 @@ def test_depth_noise_keeps_invalid_invalid():
 
 def test_a_rolled_query_turns_its_target_with_its_pixels_and_four_turns_undo_it():
     from coordar.nn.inputs import make_inputs, target_roc
-    from coordar.train.augment import ROLL_90, roll_queries
+    from coordar.train.augment import roll_queries
 
     raw = PAIRS.batch(torch.arange(4))
     frames = make_inputs(raw["ref_rgb"].float(), raw["ref_depth"], raw["ref_mask"], raw["ref_K"],
@@ -97,7 +99,7 @@ def test_a_rolled_query_turns_its_target_with_its_pixels_and_four_turns_undo_it(
         assert torch.equal(rolled["qry_rgb"][i], torch.rot90(raw["qry_rgb"][i], k, dims=(0, 1)))
     # the relative pose turned about the query's viewing axis by k quarters
     turn = raw["T_ref_query"][3, :3, :3].T @ rolled["T_ref_query"][3, :3, :3]
-    assert torch.allclose(turn, ROLL_90.T @ ROLL_90.T @ ROLL_90.T, atol=1e-6)
+    assert torch.allclose(turn, ROLL_90_T.T @ ROLL_90_T.T @ ROLL_90_T.T, atol=1e-6)
     assert torch.equal(raw["qry_rgb"], PAIRS.batch(torch.arange(4))["qry_rgb"])  # not in place
     back = roll_queries(rolled, (4 - turns) % 4)
     for key in ("qry_rgb", "qry_depth", "qry_mask"):
@@ -117,7 +119,7 @@ def test_roll_is_off_by_default_and_drawn_when_asked():
 
 
 def test_a_quarter_turn_of_a_wide_view_moves_every_point_with_its_pixel():
-    from coordar.train.augment import ROLL_90, quarter_turn
+    from coordar.train.augment import quarter_turn
 
     g = torch.Generator().manual_seed(4)
     H, W = 6, 9
@@ -130,4 +132,4 @@ def test_a_quarter_turn_of_a_wide_view_moves_every_point_with_its_pixel():
     before, after = xyz_map(depth, K)[0], xyz_map(depth2, K2)[0]  # (H, W, 3), (W, H, 3)
     for v in range(H):
         for u in range(W):  # pixel (u, v) is now (v, W - 1 - u), its point turned by ROLL_90
-            assert torch.allclose(after[W - 1 - u, v], ROLL_90 @ before[v, u], atol=1e-5)
+            assert torch.allclose(after[W - 1 - u, v], ROLL_90_T @ before[v, u], atol=1e-5)
