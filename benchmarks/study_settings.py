@@ -4,9 +4,9 @@ setting on a development set without touching the test split.
 Each ``--config`` is a comma-separated list of ``EstimatorConfig`` overrides (a field of its
 ``selection``, the :class:`~coordar.selection.config.SelectionConfig`, as
 ``selection.NAME=VALUE``); every config runs ``estimate()`` on the same cases with one
-reference (the case's single reference) and, with ``--refs K``, with the case's first K
-references, the selector being the config's. Prints ADD(-S) recall at 0.1 d overall and per
-rotation bin, the cases each config wins and loses against the first, and the mean and median
+reference (the case's single reference) or, with ``--refs 8`` (or ``--refs 1,8``), with the
+case's first 8 references, the selector being the config's. Prints ADD(-S) recall at 0.1 d
+overall and per rotation bin, the cases each config wins and loses against the first, and the mean and median
 time per query. The cases are those a ``coordar bench`` run cached
 (``OUT/cases/<hash>/case_*.npz``), on the training objects with ``--dev``; several folders
 (``NAME=FOLDER``) each get their rows::
@@ -15,7 +15,7 @@ time per query. The cases are those a ``coordar bench`` run cached
         --out bench_out/dev
     python benchmarks/study_settings.py bench_out/dev/cases/<hash> \\
         --config "" --config virtual_views=0 --config virtual_views=4,virtual_angle_deg=60 \\
-        --config selection.fit_tol_single_d=0.05 --refs 8
+        --config selection.fit_tol_single_d=0.05 --refs 1,8
 
 ``--json FILE`` also writes the rows as a ``"kind": "table"`` file of ``docs/results/``
 (``scripts/results_tables.py`` renders it; give it a ``title`` and a ``note`` there).
@@ -98,13 +98,21 @@ def main() -> int:
                              "FOLDER or NAME=FOLDER")
     parser.add_argument("--checkpoint", default=None, help="default: the shipped checkpoint")
     parser.add_argument("--limit", type=int, default=0, help="first N cases only")
-    parser.add_argument("--refs", type=int, default=1, help="also run with this many references")
+    parser.add_argument("--refs", default="1",
+                        help="comma-separated reference counts to run each config with "
+                             "(default 1: the case's single reference; K: its first K)")
     parser.add_argument("--config", action="append", required=True,
                         help="EstimatorConfig overrides, e.g. virtual_views=0,steps=4, or "
                              "LABEL:OVERRIDES (repeatable: one row each; \"\" the defaults)")
     parser.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
     parser.add_argument("--json", default=None, help="also write the rows to this table file")
     args = parser.parse_args()
+    try:
+        counts = sorted({int(k) for k in args.refs.split(",")})
+    except ValueError:
+        parser.error(f"--refs: expected comma-separated integers, got {args.refs!r}")
+    if counts[0] < 1:
+        parser.error(f"--refs: expected counts >= 1, got {args.refs!r}")
     labels, texts = [], []
     for text in args.config:
         label, _, overrides = text.rpartition(":")
@@ -129,7 +137,7 @@ def main() -> int:
             case = BenchCase.load(p)
             for ci, overrides in enumerate(configs):
                 est = base.with_config(**overrides)
-                for k in sorted({1, args.refs}):
+                for k in counts:
                     refs = [case.single_reference] if k == 1 else list(case.references[:k])
                     t0 = time.perf_counter()
                     try:
