@@ -18,7 +18,8 @@ time per query. The cases are those a ``coordar bench`` run cached
         --config selection.fit_tol_single_d=0.05 --refs 1,8
 
 ``--json FILE`` also writes the rows as a ``"kind": "table"`` file of ``docs/results/``
-(``scripts/results_tables.py`` renders it; give it a ``title`` and a ``note`` there).
+(``scripts/results_tables.py`` renders it; give it a ``title`` and a ``note`` there), and with
+``--append`` adds them to the rows and commands it has.
 """
 
 from __future__ import annotations
@@ -106,6 +107,8 @@ def main() -> int:
                              "LABEL:OVERRIDES (repeatable: one row each; \"\" the defaults)")
     parser.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
     parser.add_argument("--json", default=None, help="also write the rows to this table file")
+    parser.add_argument("--append", action="store_true",
+                        help="with --json: add the rows (and the command) to those the file has")
     args = parser.parse_args()
     try:
         counts = sorted({int(k) for k in args.refs.split(",")})
@@ -155,12 +158,20 @@ def main() -> int:
     for row in [columns, *rows]:
         print("  ".join(str(x).rjust(w) for x, w in zip(row, widths)))
     if args.json:
+        command = " ".join(["python benchmarks/study_settings.py"]
+                           + [repr(a) if not a or " " in a else a for a in sys.argv[1:]])
+        table = {"kind": "table", "title": "", "note": "", "command": [command],
+                 "columns": columns, "rows": rows}
+        if args.append and os.path.exists(args.json):
+            with open(args.json) as f:
+                old = json.load(f)
+            if old.get("columns") != columns:
+                print(f"error: {args.json} has other columns", file=sys.stderr)
+                return 2
+            before = old["command"] if isinstance(old["command"], list) else [old["command"]]
+            table = {**old, "command": before + [command], "rows": old["rows"] + rows}
         with open(args.json, "w") as f:
-            json.dump({"kind": "table", "title": "", "note": "",
-                       "command": " ".join(["python benchmarks/study_settings.py"]
-                                           + [repr(a) if not a or " " in a else a
-                                              for a in sys.argv[1:]]),
-                       "columns": columns, "rows": rows}, f, indent=1, ensure_ascii=False)
+            json.dump(table, f, indent=1, ensure_ascii=False)
             f.write("\n")
         print(f"wrote: {args.json}")
     return 0
