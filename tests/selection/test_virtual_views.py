@@ -83,3 +83,27 @@ def test_rolled_views_turn_the_image_about_the_viewing_direction(reference):
     assert rolled_view(reference, -1).K.tolist() == rolled_view(reference, 3).K.tolist()
     unposed = rolled_view(replace(reference, T_cam_obj=None), 1)
     assert unposed.T_cam_obj is None and unposed.shape == (320, 240)
+
+
+@pytest.mark.parametrize("shift_px", [0.0, 150.0])  # in the image; over its right edge
+def test_surface_view_renders_only_its_box_and_gives_the_full_frame_picture(reference, shift_px):
+    from coordar.selection.surface import reference_surface
+    from coordar.views.virtual import splat_and_fill, surface_view
+
+    points_obj, colors = reference_surface(reference, max_points=None)
+    K = reference.K.copy()
+    K[0, 2] += shift_px
+    T = reference.T_cam_obj @ np.block([[axis_angle_to_matrix([0.0, 1.0, 0.0], 0.6),
+                                         np.zeros((3, 1))], [np.zeros((1, 3)), np.ones((1, 1))]])
+    view = surface_view(points_obj, colors, T, K, reference.shape)
+    # the same splats and fills over the whole frame
+    tol = 0.05 * float(np.linalg.norm(points_obj.max(axis=0) - points_obj.min(axis=0)))
+    depth, image = splat_and_fill(transform_points(T, points_obj), colors, K, reference.shape, tol)
+    rgb = np.clip(np.rint(image * 255.0), 0, 255).astype(np.uint8)
+    assert 0 < view.mask.sum() < view.mask.size // 4
+    if shift_px:
+        assert view.mask[:, -1].any()  # cut by the image's edge
+    np.testing.assert_array_equal(view.depth, depth)
+    np.testing.assert_array_equal(view.rgb, rgb)
+    np.testing.assert_array_equal(view.mask, depth > 0)
+
