@@ -6,8 +6,8 @@ Each ``--config`` is a comma-separated list of ``EstimatorConfig`` overrides (a 
 ``selection.NAME=VALUE``); every config runs ``estimate()`` on the same cases with one
 reference (the case's single reference) or, with ``--refs 8`` (or ``--refs 1,8``), with the
 case's first 8 references, the selector being the config's. Prints ADD(-S) recall at 0.1 d
-overall and per rotation bin, the cases each config wins and loses against the first, and the mean and median
-time per query. The cases are those a ``coordar bench`` run cached
+overall and per rotation bin, the cases each config wins and loses against the first, and the
+mean and median time per query. The cases are those a ``coordar bench`` run cached
 (``OUT/cases/<hash>/case_*.npz``), on the training objects with ``--dev``; several folders
 (``NAME=FOLDER``) each get their rows::
 

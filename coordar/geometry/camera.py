@@ -24,7 +24,7 @@ def rolled_intrinsics(K, width: int):
     ``K' = [[fy, 0, cy], [0, fx, width - 1 - cx], [0, 0, 1]]``, exactly (no resampling).
 
     Args:
-        K: (..., 3, 3) pinhole intrinsics in pixels, a numpy array or a torch tensor.
+        K: (..., 3, 3) pinhole intrinsics in pixels, a floating numpy array or torch tensor.
         width: W of the image before the turn.
 
     Returns:
