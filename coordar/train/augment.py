@@ -76,9 +76,8 @@ def quarter_turn(rgb: torch.Tensor, depth: torch.Tensor, mask: torch.Tensor, K: 
     the target ROC map of a query turns with its pixels, its values unchanged.
     """
     turn = (lambda x: torch.rot90(x, 1, dims=(1, 2)))
-    back = torch.eye(4, dtype=T_ref_query.dtype, device=T_ref_query.device).repeat(
-        len(K), 1, 1)
-    back[:, :3, :3] = torch.from_numpy(ROLL_90.T).to(T_ref_query)
+    back = torch.eye(4, dtype=T_ref_query.dtype, device=T_ref_query.device)
+    back[:3, :3] = torch.from_numpy(ROLL_90.T).to(T_ref_query)  # the same for every view
     return (turn(rgb), turn(depth), turn(mask), rolled_intrinsics(K, rgb.shape[2]),
             T_ref_query @ back)
 

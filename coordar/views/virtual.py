@@ -153,15 +153,18 @@ def rolled_view(view: RGBDView, turns: int = 1) -> RGBDView:
     Returns:
         An RGBDView of shape (W, H) for an odd ``turns``, (H, W) for an even one.
     """
+    turns = int(turns) % 4
+    if turns == 0:
+        return view
     T_roll = np.eye(4)
     T_roll[:3, :3] = ROLL_90
-    for _ in range(int(turns) % 4):
-        W = view.shape[1]
-        turn = (lambda a: np.ascontiguousarray(np.rot90(a, 1, axes=(0, 1))))
-        view = RGBDView(rgb=turn(view.rgb), depth=turn(view.depth), mask=turn(view.mask),
-                        K=rolled_intrinsics(np.asarray(view.K, np.float64), W),
-                        T_cam_obj=None if view.T_cam_obj is None else T_roll @ view.T_cam_obj)
-    return view
+    K, T = np.asarray(view.K, np.float64), view.T_cam_obj
+    for i in range(turns):  # the image's width before each turn: W, then H, then W
+        K = rolled_intrinsics(K, view.shape[(i + 1) % 2])
+        T = None if T is None else T_roll @ T
+    turn = (lambda a: np.ascontiguousarray(np.rot90(a, turns, axes=(0, 1))))
+    return RGBDView(rgb=turn(view.rgb), depth=turn(view.depth), mask=turn(view.mask), K=K,
+                    T_cam_obj=T)
 
 
 def virtual_turns(count: int, angle_deg: float = 50.0) -> list[np.ndarray]:
