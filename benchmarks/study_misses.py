@@ -95,6 +95,10 @@ def case_record(estimator: PoseEstimator, truth: GroundTruthRocNet, case: BenchC
                                   if T is not None else float("nan"))}
 
 
+def _median(records: list[dict], key: str, fmt: str) -> str:
+    return fmt.format(np.median([r[key] for r in records])) if records else "-"
+
+
 def misses_table(records: list[dict]) -> tuple[list[str], list[list[str]]]:
     """Columns and rows (one per rotation bin holding records, then ``all``) of
     :func:`case_record`'s records."""
@@ -108,18 +112,14 @@ def misses_table(records: list[dict]) -> tuple[list[str], list[list[str]]]:
         ok = [r for r in recs if r["right"]]
         bad = [r for r in recs if not r["right"]]
         turned = [r for r in bad if np.isfinite(r["estimated_rot_deg"])]
-
-        def median(rs, key, fmt):
-            return fmt.format(np.median([r[key] for r in rs])) if rs else "-"
-
         rows.append([
             name, str(len(recs)), str(len(ok)),
             str(sum(r["right_with_right_pixels"] for r in recs)),
-            f"{median(ok, 'right_pixel_share', '{:.0%}')} / "
-            f"{median(bad, 'right_pixel_share', '{:.0%}')}",
+            f"{_median(ok, 'right_pixel_share', '{:.0%}')} / "
+            f"{_median(bad, 'right_pixel_share', '{:.0%}')}",
             f"{sum(r['estimated_rot_deg'] < r['rot_deg'] for r in turned)} of {len(bad)}",
-            f"{median(turned, 'estimated_rot_deg', '{:.0f}')} / "
-            f"{median(turned, 'rot_deg', '{:.0f}')}"])
+            f"{_median(turned, 'estimated_rot_deg', '{:.0f}')} / "
+            f"{_median(turned, 'rot_deg', '{:.0f}')}"])
     return columns, rows
 
 
