@@ -37,7 +37,7 @@ from coordar.bench.cases import BenchCase
 from coordar.bench.oracles import GroundTruthRocNet
 from coordar.bench.report import ROTATION_BINS, rotation_bin
 from coordar.errors import EstimationError
-from coordar.estimator import EstimatorConfig, PoseEstimator
+from coordar.estimator import NETWORK_ALONE, PoseEstimator
 from coordar.geometry.roc import RocFrame
 from coordar.geometry.transforms import rotation_angle
 from coordar.metrics import evaluate_pose
@@ -139,8 +139,7 @@ def main() -> None:
         sys.exit(f"error: no case_*.npz in {args.cases}")
     net = PoseEstimator.from_pretrained(
         None if args.checkpoint == "shipped" else args.checkpoint).net
-    estimator = PoseEstimator(net, EstimatorConfig(refine_icp=False, virtual_views=0,
-                                                   symmetry_flips=False))
+    estimator = PoseEstimator(net, NETWORK_ALONE)
     truth = GroundTruthRocNet(net.config.resolution)
     records = [case_record(estimator, truth, BenchCase.load(p))
                for p in tqdm(paths, desc="cases", leave=False)]

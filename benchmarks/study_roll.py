@@ -32,7 +32,7 @@ from tqdm import tqdm
 
 from coordar.bench.cases import BenchCase
 from coordar.errors import EstimationError
-from coordar.estimator import EstimatorConfig, PoseEstimator
+from coordar.estimator import NETWORK_ALONE, PoseEstimator
 from coordar.geometry.transforms import rotation_angle
 from coordar.metrics import evaluate_pose
 from coordar.views.virtual import rolled_view
@@ -83,8 +83,7 @@ def main() -> None:
     print(f"{'checkpoint':40s} {'0':>6s} {'90':>6s} {'180':>6s} {'270':>6s}")
     for name in args.checkpoint or ["shipped"]:
         net = PoseEstimator.from_pretrained(None if name == "shipped" else name).net
-        estimator = PoseEstimator(net, EstimatorConfig(refine_icp=False, virtual_views=0,
-                                                       symmetry_flips=False))
+        estimator = PoseEstimator(net, NETWORK_ALONE)
         right = np.array([right_by_roll(estimator, c)
                           for c in tqdm(cases, desc=os.path.basename(name), leave=False)])
         share = (100.0 * right.mean(axis=0)).tolist()

@@ -133,6 +133,11 @@ PRESETS: dict[str, EstimatorConfig] = {
 }
 
 
+#: The network alone: one pass and the robust fit, no ICP, virtual views or flips (the
+#: benchmark's ``coordar`` rows, its ceilings and the development studies of the network).
+NETWORK_ALONE = EstimatorConfig(refine_icp=False, virtual_views=0, symmetry_flips=False)
+
+
 def preset_config(name: str, **overrides) -> EstimatorConfig:
     """The :data:`PRESETS` entry ``name`` with ``overrides`` (fields of
     :class:`EstimatorConfig`) applied.

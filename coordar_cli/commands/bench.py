@@ -329,7 +329,7 @@ def build_methods(args: argparse.Namespace):
 
     from coordar.bench.runner import O3D_SELECTORS, MethodRunner
     from coordar.errors import InputError
-    from coordar.estimator import EstimatorConfig, PoseEstimator, preset_config
+    from coordar.estimator import NETWORK_ALONE, PoseEstimator, preset_config
 
     unknown = [m for m in args.methods if m not in METHODS]
     if unknown:
@@ -341,8 +341,7 @@ def build_methods(args: argparse.Namespace):
     if clash:
         raise InputError(f"--ablation: name(s) {sorted(clash)} are taken")
     # ceilings and ablations are solved by RANSAC alone, like the plain ``coordar`` rows
-    base_cfg = EstimatorConfig(seed=args.seed, refine_icp=False, virtual_views=0,
-                               symmetry_flips=False)
+    base_cfg = replace(NETWORK_ALONE, seed=args.seed)
     needs_net = uses_network(args.methods)
     main = (PoseEstimator.from_pretrained(args.checkpoint, device=args.device, seed=args.seed)
             if needs_net else None)
@@ -375,8 +374,8 @@ def build_methods(args: argparse.Namespace):
     for name, path in args.ablation:
         est = PoseEstimator.from_pretrained(path, device=args.device, seed=args.seed)
         for s in args.steps:
-            runners.append(MethodRunner(name, est.with_config(
-                steps=s, refine_icp=False, virtual_views=0, symmetry_flips=False), steps=s))
+            runners.append(MethodRunner(name, PoseEstimator(est.net, replace(base_cfg, steps=s)),
+                                        steps=s))
     return runners
 
 

@@ -6,7 +6,7 @@ import pytest
 from coordar.errors import InputError
 from coordar.geometry.camera import backproject
 from coordar.geometry.transforms import (
-    axis_angle_to_matrix, invert, rotation_angle, transform_points,
+    axis_angle_to_matrix, invert, make_transform, rotation_angle, transform_points,
 )
 from coordar.views.virtual import rolled_view, turned_view, virtual_references
 from tests.synthetic import asymmetric_object, camera_pose_on_sphere, render_view
@@ -93,8 +93,8 @@ def test_surface_view_renders_only_its_box_and_gives_the_full_frame_picture(refe
     points_obj, colors = reference_surface(reference, max_points=None)
     K = reference.K.copy()
     K[0, 2] += shift_px
-    T = reference.T_cam_obj @ np.block([[axis_angle_to_matrix([0.0, 1.0, 0.0], 0.6),
-                                         np.zeros((3, 1))], [np.zeros((1, 3)), np.ones((1, 1))]])
+    T = reference.T_cam_obj @ make_transform(axis_angle_to_matrix([0.0, 1.0, 0.0], 0.6),
+                                             np.zeros(3))
     view = surface_view(points_obj, colors, T, K, reference.shape)
     # the same splats and fills over the whole frame
     tol = 0.05 * float(np.linalg.norm(points_obj.max(axis=0) - points_obj.min(axis=0)))
