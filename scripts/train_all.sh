@@ -21,6 +21,8 @@
 #            condition), FUSION_DEPTH fusion blocks (0: INIT's; more: the added ones start
 #            as identities), AUGMENT (default | none: the augmentation preset), ROLL (the
 #            share of queries rolled by quarter turns about the viewing direction), with
+#            MORE=1 two more sources within 90 degrees (DATA4: the train split, DATA5: the
+#            procedural train families, 12,000 pairs each, new seeds),
 #            VIRTUAL=1 (the default) also 6,000 pairs of each of the
 #            first two sources rebuilt with the estimator's
 #            virtual references (DATAV, DATAVP: what the one-reference estimator feeds the
@@ -65,6 +67,9 @@ ROLL=${ROLL:-0}
 FUSION_DEPTH=${FUSION_DEPTH:-0}
 DATAP=${DATAP:-data/proc180}
 DATA3=${DATA3:-data/train90n}
+DATA4=${DATA4:-data/train90s20}
+DATA5=${DATA5:-data/proc90s21}
+MORE=${MORE:-0}
 DATAV=${DATAV:-data/virt180}
 DATAVP=${DATAVP:-data/virtp180}
 VIRTUAL=${VIRTUAL:-1}
@@ -96,6 +101,12 @@ generate_campaign() {  # the campaign's three noisy sources (the ablation arms t
   generate "$DATA2" 2 --rot-max 180 --noise on
   OBJECTS=procedural:train generate "$DATAP" 4 --rot-max 180 --noise on
   generate "$DATA3" 6 --rot-max 90 --noise on
+}
+more_sources() {  # MORE=1: two more sources within 90 degrees, after the others
+  [ "$MORE" = 1 ] || return 0
+  generate "$DATA4" 20 --rot-max 90 --noise on >&2
+  OBJECTS=procedural:train generate "$DATA5" 21 --rot-max 90 --noise on >&2
+  echo "$DATA4 $DATA5"
 }
 virtual_sources() {  # the campaign's virtual-reference sources (made from its first two)
   [ "$VIRTUAL" = 1 ] || return 0
@@ -156,7 +167,8 @@ if [[ " $STAGES " == *" campaign "* ]]; then
   fi
   generate_campaign
   virtual=$(virtual_sources)
-  $C train estimator --data "$DATA2" "$DATAP" "$DATA3" $virtual --init "$INIT" --out "$RUNS/campaign" \
+  more=$(more_sources)
+  $C train estimator --data "$DATA2" "$DATAP" "$DATA3" $virtual $more --init "$INIT" --out "$RUNS/campaign" \
      --minutes "$CAMPAIGN_MIN" --plan-minutes "$PLAN_MIN" --lr "$CAMPAIGN_LR" --warmup-steps 200 \
      --rot-max-deg "$ROT_MAX" --full-mask-prob "$FULL_MASK" \
      --fusion-depth "$FUSION_DEPTH" --augment "$AUGMENT" --roll-prob "$ROLL" \
