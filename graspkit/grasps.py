@@ -491,16 +491,6 @@ def _median(values: np.ndarray) -> float:
     return float(v[n // 2]) if n % 2 else float(0.5 * (v[n // 2 - 1] + v[n // 2]))
 
 
-def turned_toward(candidate: GraspCandidate, direction_obj: np.ndarray,
-                  max_angle_rad: float) -> np.ndarray:
-    """The approach (3,) of ``candidate`` turned about its closing axis toward
-    ``direction_obj`` (object frame) by at most ``max_angle_rad``."""
-    x_axis, _, z_axis = candidate.T_obj_grip[:3, :3].T
-    d = np.asarray(direction_obj, dtype=np.float64).reshape(3)
-    phi = float(np.clip(np.arctan2(d @ x_axis, d @ z_axis), -max_angle_rad, max_angle_rad))
-    return np.cos(phi) * z_axis + np.sin(phi) * x_axis
-
-
 def _hits_gripper(px: np.ndarray, py: np.ndarray, pz: np.ndarray, open_half: float,
                   finger_margin: float = 0.0) -> bool:
     """Whether cloud points (gripper-frame coordinates, each (N,)) touch the palm, the wrist or

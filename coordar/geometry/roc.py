@@ -45,15 +45,6 @@ class RocFrame:
         """``S^-1``: (..., 3) normalised coordinates -> (..., 3) reference-camera metres."""
         return (np.asarray(roc, dtype=np.float64) - 0.5) * self.diameter + self.center
 
-    def as_array(self) -> np.ndarray:
-        """(4,) float64 ``[cx, cy, cz, d]`` for storage."""
-        return np.concatenate([self.center, [self.diameter]])
-
-    @staticmethod
-    def from_array(values: np.ndarray) -> "RocFrame":
-        values = np.asarray(values, dtype=np.float64).reshape(4)
-        return RocFrame(center=values[:3].copy(), diameter=float(values[3]))
-
 
 def estimate_diameter(depth: np.ndarray, mask: np.ndarray, K: np.ndarray) -> float:
     """The paper's diameter estimate ``d = D_median * sqrt(w^2 + h^2) / ((fx + fy) / 2)`` (m).

@@ -62,13 +62,6 @@ def test_query_roc_equals_reference_frame_coordinates():
     np.testing.assert_allclose(np.linalg.norm(pts_ref - T_ref_obj[:3, 3], axis=1), 0.1, atol=1e-4)
 
 
-def test_roc_frame_array_round_trip():
-    f = RocFrame(center=np.array([0.1, 0.2, 0.3]), diameter=0.25)
-    g = RocFrame.from_array(f.as_array())
-    np.testing.assert_allclose(g.center, f.center)
-    assert g.diameter == f.diameter
-
-
 def test_crop_intrinsics_exact_projection():
     depth, mask = sphere_depth([0.05, 0.02, 0.8], 0.06, K)
     box = square_box_from_mask(mask, padding=1.3)

@@ -107,15 +107,14 @@ def test_inputs_are_validated():
 def test_evaluate_grasp_round_trip_and_turning(box_cloud):
     """Re-evaluating a candidate at its own approach reproduces it; turning it about the
     closing axis keeps the closing axis and the width on a box."""
-    from graspkit.grasps import evaluate_grasp, turned_toward
+    from graspkit.grasps import evaluate_grasp
 
     g = synthesize_grasps(box_cloud, GraspConfig(seeds=60))[0]
     same = evaluate_grasp(box_cloud, g, g.T_obj_grip[:3, 2])
     np.testing.assert_allclose(same.T_obj_grip, g.T_obj_grip, atol=1e-9)
     assert same.width_m == pytest.approx(g.width_m)
-    z_new = turned_toward(g, g.T_obj_grip[:3, 0], np.deg2rad(10.0))
-    assert np.degrees(np.arccos(np.clip(z_new @ g.T_obj_grip[:3, 2], -1, 1))) == \
-        pytest.approx(10.0, abs=1e-6)
+    x_axis, z_axis = g.T_obj_grip[:3, 0], g.T_obj_grip[:3, 2]
+    z_new = np.cos(np.deg2rad(10.0)) * z_axis + np.sin(np.deg2rad(10.0)) * x_axis
     turned = evaluate_grasp(box_cloud, g, z_new)
     assert turned is not None
     np.testing.assert_allclose(turned.T_obj_grip[:3, 1], g.T_obj_grip[:3, 1], atol=1e-9)
