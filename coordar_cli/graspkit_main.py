@@ -119,7 +119,11 @@ def _add_scene_arguments(t: argparse.ArgumentParser) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="graspkit", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(
+        prog="graspkit",
+        description="graspkit: a simulated Franka Panda picks, places and reorients objects "
+                    "at the poses CoordAR estimates; onboarding references with a wrist camera; "
+                    "task success against pose error.")
     sub = parser.add_subparsers(dest="command", required=True)
     t = sub.add_parser("trials", help="pose-driven pick-and-place trials in PyBullet")
     _add_scene_arguments(t)
@@ -495,7 +499,6 @@ def run_sensitivity_command(args: argparse.Namespace) -> int:
 def run_onboard_command(args: argparse.Namespace) -> int:
     from sim_scenes.objects import library
 
-    from coordar.errors import InputError
     from graspkit.onboard import onboard_in_sim, save_onboarding
 
     lib = library(args.objects, millimetres=args.millimetres)
@@ -506,13 +509,9 @@ def run_onboard_command(args: argparse.Namespace) -> int:
               f"(for example: {names})", file=sys.stderr)
         return 2
     t0 = time.perf_counter()
-    try:
-        onboarding, _ = onboard_in_sim(records[0], seed=args.seed,
-                                       config=replace(OnboardConfig(), views=args.views,
-                                                      resting_poses=args.resting_poses))
-    except InputError as exc:
-        print(f"graspkit onboard: {exc}", file=sys.stderr)
-        return 1
+    onboarding, _ = onboard_in_sim(records[0], seed=args.seed,
+                                   config=replace(OnboardConfig(), views=args.views,
+                                                  resting_poses=args.resting_poses))
     path = save_onboarding(onboarding, args.out)
     print(f"{args.object}: {len(onboarding.views)} views in {time.perf_counter() - t0:.1f} s, "
           f"object frame origin {np.round(onboarding.T_base_obj[:3, 3], 4).tolist()} m in the "
@@ -553,13 +552,15 @@ def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     args = build_parser().parse_args(argv)
     args.argv = argv  # recorded in the results, so a figure names the command that made it
-    if args.command == "trials":
-        return run_trials_command(args)
-    if args.command == "sensitivity":
-        return run_sensitivity_command(args)
-    if args.command == "onboard":
-        return run_onboard_command(args)
-    return 2  # pragma: no cover - argparse enforces the sub-command
+    commands = {"trials": run_trials_command, "sensitivity": run_sensitivity_command,
+                "onboard": run_onboard_command}
+    from coordar.errors import CoordARError
+
+    try:
+        return commands[args.command](args)
+    except CoordARError as exc:  # bad input: one line, not a traceback
+        print(f"graspkit {args.command}: error: {exc}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -1,7 +1,10 @@
 """``coordar`` command line: one subcommand per module in :mod:`coordar_cli.commands`.
 
 Each command module defines ``add_arguments(parser)`` and ``run(args) -> int``; modules are
-imported only when their command runs, so ``coordar --help`` stays fast.
+imported only when their command runs, so ``coordar --help`` stays fast. A
+:class:`coordar.errors.CoordARError` that reaches :func:`main` (a bad file, argument or
+checkpoint) is printed as one line naming the command, exit status 2; any other exception is a
+bug and keeps its traceback.
 """
 
 from __future__ import annotations
@@ -9,6 +12,9 @@ from __future__ import annotations
 import argparse
 import importlib
 import sys
+
+DESCRIPTION = ("CoordAR: the 6D pose of a novel object in an RGB-D query view, from one or a "
+               "few posed RGB-D reference views.")
 
 #: subcommand -> (module under coordar_cli.commands, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
@@ -24,7 +30,10 @@ COMMANDS: dict[str, tuple[str, str]] = {
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="coordar", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(
+        prog="coordar", description=DESCRIPTION,
+        epilog="`coordar demo` runs the whole pipeline end to end; `coordar COMMAND --help` "
+               "gives each command's options.")
     sub = parser.add_subparsers(dest="command", required=True)
     for name, (module, help_text) in COMMANDS.items():
         p = sub.add_parser(name, help=help_text, description=help_text)
@@ -44,8 +53,13 @@ def main(argv: list[str] | None = None) -> int:
     if getattr(args, "_missing", False):
         parser.error(f"command {args.command!r} is not available in this build")
     module = importlib.import_module(f"coordar_cli.commands.{args._module}")
+    from coordar.errors import CoordARError
+
     try:
         return int(module.run(args) or 0)
+    except CoordARError as exc:
+        print(f"coordar {args.command}: error: {exc}", file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130

@@ -433,11 +433,7 @@ def run(args: argparse.Namespace) -> int:
         return 2
     args.methods = list(dict.fromkeys(args.methods))
     if args.bop is not None:
-        try:
-            source = _bop_source(args)
-        except CoordARError as exc:
-            print(f"error: {exc}", file=sys.stderr)
-            return 2
+        source = _bop_source(args)
     else:
         lib = load_library(args.objects, millimetres=args.mm)
         if lib is None:

@@ -60,7 +60,6 @@ def run(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
     from coordar.bop.writer import BopInstance, BopWriter
-    from coordar.errors import CoordARError
     from coordar.geometry.transforms import make_transform
     from sim_scenes.objects import library, load_object_mesh, model_vertices
     from sim_scenes.scene import SceneConfig, TabletopScene
@@ -73,12 +72,8 @@ def run(args: argparse.Namespace) -> int:
     lib = load_library(args.objects, millimetres=args.mm)
     if lib is None:
         return 2
-    try:
-        config = FrameConfig(width=args.width, height=args.height, fov_y_deg=args.fov,
-                             occlusion_rate=args.occlusion_rate, noise=args.noise)
-    except CoordARError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+    config = FrameConfig(width=args.width, height=args.height, fov_y_deg=args.fov,
+                         occlusion_rate=args.occlusion_rate, noise=args.noise)
     objects = lib.objects
     pool = objects if len(objects) >= 5 else objects + library("test").objects[:100]
     order = np.random.default_rng([args.seed, 1]).permutation(len(objects))
@@ -137,9 +132,6 @@ def run(args: argparse.Namespace) -> int:
                 writer.add_image(s + 1, im_id, frame.rgb, frame.depth, frame.K, instances,
                                  T_world_cam=frame.T_world_cam)
                 n_images += 1
-    except CoordARError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 1
     finally:
         scene.close()
         writer.close()

@@ -58,7 +58,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from coordar.data.pairs import ShardWriter
-    from coordar.errors import InputError
     from sim_scenes.objects import library, source_parts
     from sim_scenes.pairs import PairConfig, generate_pairs
 
@@ -88,12 +87,8 @@ def run(args: argparse.Namespace) -> int:
               "millimetres": args.mm, "external_scale": args.scale, "pairs": args.pairs,
               "seed": args.seed, "shard_size": shard_size, "pair_config": cfg.to_json(),
               "workers": args.workers}
-    try:
-        writer = ShardWriter(args.out, config, [o.to_json() for o in objects], shard_size,
-                             resume=args.resume)
-    except InputError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+    writer = ShardWriter(args.out, config, [o.to_json() for o in objects], shard_size,
+                         resume=args.resume)
     start = writer.num_pairs
     if start >= args.pairs:
         print(f"{args.out}: already complete ({start} pairs)")
@@ -119,27 +114,18 @@ def _write(writer, pairs, total: int, desc: str, out: str) -> None:
 def _run_virtual(args: argparse.Namespace) -> int:
     from coordar.data.pairs import PairDataset, ShardWriter
     from coordar.data.virtual_pairs import virtual_pairs
-    from coordar.errors import InputError
 
-    try:
-        source = PairDataset(args.virtual_from)
-        count = min(args.pairs, len(source))
-        config = {"virtual_from": source.config, "pairs": count, "seed": args.seed,
-                  "virtual_angle_deg": list(args.virtual_angle), "shard_size": args.shard_size}
-        writer = ShardWriter(args.out, config, list(source.objects.values()), args.shard_size,
-                             resume=args.resume)
-    except InputError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+    source = PairDataset(args.virtual_from)
+    count = min(args.pairs, len(source))
+    config = {"virtual_from": source.config, "pairs": count, "seed": args.seed,
+              "virtual_angle_deg": list(args.virtual_angle), "shard_size": args.shard_size}
+    writer = ShardWriter(args.out, config, list(source.objects.values()), args.shard_size,
+                         resume=args.resume)
     start = writer.num_pairs
     if start >= count:
         print(f"{args.out}: already complete ({start} pairs)")
         return 0
     pairs = (p for _, p in virtual_pairs(source, args.seed, tuple(args.virtual_angle), start,
                                          count))
-    try:
-        _write(writer, pairs, count, "virtual references", args.out)
-    except InputError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+    _write(writer, pairs, count, "virtual references", args.out)
     return 0

@@ -176,6 +176,14 @@ def test_commands_refuse_bad_counts(argv, message, capsys):
     assert message in capsys.readouterr().err
 
 
+def test_bad_input_is_one_line_naming_the_command_not_a_traceback(tmp_path, capsys):
+    missing = str(tmp_path / "nowhere.npz")
+    assert main(["estimate", "--query", missing, "--refs", missing]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("coordar estimate: error: ") and missing in err
+    assert "Traceback" not in err and err.count("\n") == 1
+
+
 def test_estimator_flags_map_onto_config_overrides():
     import argparse
 
