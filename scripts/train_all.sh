@@ -20,7 +20,9 @@
 #            half the batches with every token masked (FULL_MASK, the one-step sampler's
 #            condition), FUSION_DEPTH fusion blocks (0: INIT's; more: the added ones start
 #            as identities), AUGMENT (default | none: the augmentation preset), ROLL (the
-#            share of queries rolled by quarter turns about the viewing direction), with
+#            share of queries rolled by quarter turns about the viewing direction), ATTN (the
+#            weight of the loss teaching the fusion's cross-attention the reference patch
+#            each query patch shows; 0: off), with
 #            MORE=1 two more sources within 90 degrees (DATA4: the train split, DATA5: the
 #            procedural train families, 12,000 pairs each, new seeds),
 #            VIRTUAL=1 (the default) also 6,000 pairs of each of the
@@ -64,6 +66,7 @@ ROT_MAX=${ROT_MAX:-90}
 FULL_MASK=${FULL_MASK:-0.5}
 AUGMENT=${AUGMENT:-default}
 ROLL=${ROLL:-0}
+ATTN=${ATTN:-0}
 FUSION_DEPTH=${FUSION_DEPTH:-0}
 DATAP=${DATAP:-data/proc180}
 DATA3=${DATA3:-data/train90n}
@@ -172,7 +175,7 @@ if [[ " $STAGES " == *" campaign "* ]]; then
      --minutes "$CAMPAIGN_MIN" --plan-minutes "$PLAN_MIN" --lr "$CAMPAIGN_LR" --warmup-steps 200 \
      --rot-max-deg "$ROT_MAX" --full-mask-prob "$FULL_MASK" \
      --fusion-depth "$FUSION_DEPTH" --augment "$AUGMENT" --roll-prob "$ROLL" \
-     --threads "${THREADS:-1}" \
+     --attention-loss "$ATTN" --threads "${THREADS:-1}" \
      --checkpoint-minutes 10 --snapshot-minutes 15 $(resume_flag "$RUNS/campaign")
   echo "trained: $RUNS/campaign/model (learning curve: python scripts/learning_curve.py $RUNS/campaign)"
 fi

@@ -48,6 +48,15 @@ class Attention(nn.Module):
         y = y.transpose(1, 2).reshape(B, Tq, C)  # (B, Tq, C)
         return self.proj(y)
 
+    def probabilities(self, q_in: torch.Tensor, k_in: torch.Tensor) -> torch.Tensor:
+        """(B, nh, Tq, Tk) the attention weights ``softmax(Q K^T / sqrt(hs))`` that
+        :meth:`forward` applies to the values (which it computes fused, without them)."""
+        B, Tq, C = q_in.shape
+        nh, hs = self.heads, C // self.heads
+        q = self.q(q_in).view(B, Tq, nh, hs).transpose(1, 2)  # (B, nh, Tq, hs)
+        k = self.k(k_in).view(B, k_in.shape[1], nh, hs).transpose(1, 2)  # (B, nh, Tk, hs)
+        return torch.softmax(q @ k.transpose(-1, -2) / math.sqrt(hs), dim=-1)
+
 
 class MLP(nn.Module):
     def __init__(self, width: int, ratio: float = 4.0):

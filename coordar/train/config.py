@@ -113,6 +113,11 @@ class EstimatorTrainConfig:
     # ones starting as identities; from scratch, the preset's depth in its place (0: as is)
     fusion_depth: int = 0
     rgb_pretrained: str = ""  # local safetensors of a ViT for the RGB encoder (never downloaded)
+    # weight of the correspondence loss on the fusion's cross-attention (0: off): each query
+    # token that shows surface the reference saw is taught to attend to the reference token
+    # showing it (coordar.train.estimator.correspondence_targets); left alone, the attention
+    # stays near uniform (docs/experiments.md)
+    attention_loss: float = 0.0
 
 
 def config_to_dict(cfg) -> dict:

@@ -43,6 +43,71 @@ def regression_loss(out: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
     return l1 + 0.1 * F.binary_cross_entropy_with_logits(out[:, 3:], valid)
 
 
+def token_means(roc4: torch.Tensor, patch: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """Per token of a ROC map: the mean coordinates of its object pixels and its object share.
+
+    Args:
+        roc4: (B, 4, R, R) coordinates + mask (channel 3). patch: token size in pixels.
+    Returns:
+        ``(mean, cover)``: (B, T, 3) and (B, T), ``T = (R / patch)^2`` tokens in row-major
+        order, as the token grid; ``mean`` is 0 where ``cover`` is 0.
+    """
+    valid = roc4[:, 3:4].float()  # (B, 1, R, R)
+    cover = F.avg_pool2d(valid, patch)  # (B, 1, g, g)
+    mean = F.avg_pool2d(roc4[:, :3].float() * valid, patch) / cover.clamp(min=1e-6)
+    return mean.flatten(2).transpose(1, 2), cover.flatten(1)  # (B, T, 3), (B, T)
+
+
+def correspondence_targets(ref_roc: torch.Tensor, target: torch.Tensor, patch: int,
+                           tol: float = 0.08, min_cover: float = 0.3
+                           ) -> tuple[torch.Tensor, torch.Tensor]:
+    """For each query token, the reference token that shows the same surface.
+
+    Both maps are in the reference's normalised frame ``S`` (units of the reference's diameter
+    estimate): the reference's own ROC map and the query's true one, so a query token and a
+    reference token show the same surface where their mean coordinates agree.
+
+    Args:
+        ref_roc: (B, 4, R, R) reference ROC + mask. target: (B, 4, R, R) the query's true ROC +
+            mask. patch: token size in pixels. tol: the largest distance between the two
+            tokens' mean coordinates (units of S). min_cover: the least object share of a
+            token, for both tokens.
+    Returns:
+        ``(index, used)``: (B, T) int64, the reference token whose mean coordinates are
+        nearest each query token's; (B, T) bool, where that match counts (both tokens covered,
+        nearer than ``tol``: surface the reference saw).
+    """
+    ref_mean, ref_cover = token_means(ref_roc, patch)  # (B, T, 3), (B, T)
+    qry_mean, qry_cover = token_means(target, patch)
+    dist = torch.cdist(qry_mean, ref_mean)  # (B, Tq, Tr)
+    dist = dist.masked_fill(ref_cover[:, None, :] < min_cover, float("inf"))
+    nearest, index = dist.min(dim=-1)  # (B, Tq)
+    return index, (qry_cover >= min_cover) & (nearest < tol)
+
+
+def attention_loss(probs: list[torch.Tensor], index: torch.Tensor, used: torch.Tensor
+                   ) -> tuple[torch.Tensor, torch.Tensor]:
+    """Negative log of the attention mass on the corresponding reference token, averaged over
+    the ``used`` query tokens and the blocks; returns ``(loss, accuracy)``, the accuracy the
+    share of those tokens whose most-attended reference token is the corresponding one.
+
+    Args:
+        probs: per block, (B, nh, Tq, Tr) attention weights (:meth:`Attention.probabilities`);
+            the heads' mean is scored, so heads may split the mass between them.
+        index, used: (B, Tq) from :func:`correspondence_targets`.
+    """
+    if not bool(used.any()):
+        zero = probs[0].sum() * 0.0
+        return zero, zero.detach()
+    losses, hits = [], []
+    for p in probs:
+        mean = p.float().mean(dim=1)  # (B, Tq, Tr)
+        on_true = mean.gather(2, index[..., None])[..., 0]  # (B, Tq)
+        losses.append(-on_true.clamp(min=1e-8).log()[used].mean())
+        hits.append((mean.argmax(-1) == index)[used].float().mean())
+    return torch.stack(losses).mean(), torch.stack(hits).mean().detach()
+
+
 def kabsch(src: np.ndarray, dst: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Least-squares rotation R and translation t with ``dst ~ R src + t``; (N, 3) each."""
     cs, cd = src.mean(0), dst.mean(0)
@@ -201,18 +266,35 @@ def train_estimator(arrays: dict, run_dir: str | Path, tokenizer_path: str | Non
         return inputs, target, ids, masked
 
     batches: list[Prefetcher] = []  # started at the first step, after a resume set the generator
+    # the cross-attention's inputs of every fusion block in a training forward, for the
+    # correspondence loss (evaluation runs in eval mode and records nothing)
+    attended: list[tuple] = []
+    if cfg.attention_loss > 0:
+        for blk in net.fusion.blocks:
+            blk.cross_attn.register_forward_hook(
+                lambda m, args, out: attended.append((m, args[0], args[1])) if m.training
+                else None)
+    patch = net.config.tokenizer.downsample
 
     def step_fn(module: nn.Module, step: int):
         if not batches:
             batches.append(Prefetcher(make_batch, loop.prefetch, gen_lock))
         inputs, target, ids, masked = batches[0].next()
         args = (inputs.ref_rgb, inputs.ref_roc, inputs.qry_rgb, inputs.qry_geo)
+        attended.clear()
         if head == "regression":
-            out = module(*args)
-            return regression_loss(out, target), {}
-        logits = module(*args, ids, masked)  # (B, T, K)
-        loss, acc = MaskedARDecoder.loss(logits, ids, masked)
-        return loss, {"token_acc": acc.item(), "mask_ratio": masked.float().mean().item()}
+            loss, info = regression_loss(module(*args), target), {}
+        else:
+            logits = module(*args, ids, masked)  # (B, T, K)
+            loss, acc = MaskedARDecoder.loss(logits, ids, masked)
+            info = {"token_acc": acc.item(), "mask_ratio": masked.float().mean().item()}
+        if cfg.attention_loss > 0:
+            index, used = correspondence_targets(inputs.ref_roc, target, patch)
+            a_loss, a_acc = attention_loss([m.probabilities(q, k) for m, q, k in attended],
+                                           index, used)
+            loss = loss + cfg.attention_loss * a_loss
+            info.update(attn_loss=a_loss.item(), attn_acc=a_acc.item())
+        return loss, info
 
     run_config = {"train": config_to_dict(cfg), "model": net.config.to_dict(),
                   "tokenizer_checkpoint": str(tokenizer_path or ""), "init": str(init or ""),

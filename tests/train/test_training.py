@@ -398,3 +398,73 @@ def test_bf16_is_native_only_where_the_cpu_flags_say_so():
     assert native_bf16(cpu, amx) and native_bf16(cpu, avx512_bf16)
     assert not native_bf16(cpu, avx2) and not native_bf16(cpu, "")
     assert LoopConfig().bf16 is None  # the default asks the hardware
+
+
+def _position_map(shift_px: int = 0, R: int = 128) -> torch.Tensor:
+    """(1, 4, R, R) a ROC map whose coordinates are the pixel position / R, shifted right."""
+    v, u = torch.meshgrid(torch.arange(R, dtype=torch.float32),
+                          torch.arange(R, dtype=torch.float32), indexing="ij")
+    m = torch.zeros(1, 4, R, R)
+    m[0, 0], m[0, 1], m[0, 3] = (u + shift_px) / R, v / R, 1.0
+    return m
+
+
+def test_correspondence_targets_find_the_reference_token_showing_the_same_surface():
+    from coordar.train.estimator import correspondence_targets
+
+    ref = _position_map()
+    index, used = correspondence_targets(ref, _position_map(), patch=16)
+    assert torch.equal(index[0], torch.arange(64)) and bool(used.all())
+    # the query shows what the reference shows one token (16 px) further right: the token to
+    # the right matches; the last column shows surface the reference never saw
+    index, used = correspondence_targets(ref, _position_map(16), patch=16)
+    grid, seen = index.view(8, 8), used.view(8, 8)
+    right = torch.arange(64).view(8, 8)[:, 1:]  # the flat index of each token's right neighbour
+    assert torch.equal(grid[:, :7], right)
+    assert bool(seen[:, :7].all()) and not bool(seen[:, 7].any())
+    # tokens off the object, in either view, never count
+    empty = ref.clone()
+    empty[0, 3, :, :64] = 0.0
+    _, used = correspondence_targets(empty, _position_map(), patch=16)
+    assert not bool(used.view(8, 8)[:, :4].any()) and bool(used.view(8, 8)[:, 4:].all())
+
+
+def test_attention_loss_is_zero_on_the_true_tokens_and_log_t_when_uniform():
+    from coordar.train.estimator import attention_loss
+
+    B, nh, T = 2, 3, 64
+    index = torch.randint(0, T, (B, T), generator=torch.Generator().manual_seed(0))
+    used = torch.ones(B, T, dtype=torch.bool)
+    exact = torch.nn.functional.one_hot(index, T).float()[:, None].expand(B, nh, T, T)
+    loss, acc = attention_loss([exact, exact], index, used)
+    assert float(loss) < 1e-6 and float(acc) == 1.0
+    loss, _ = attention_loss([torch.full((B, nh, T, T), 1.0 / T)], index, used)
+    assert float(loss) == pytest.approx(np.log(T), rel=1e-5)
+
+
+def test_attention_probabilities_are_the_weights_forward_applies():
+    from coordar.nn.encoders import Attention
+
+    torch.manual_seed(0)
+    attn = Attention(12, 3)
+    q, k, v = torch.randn(2, 5, 12), torch.randn(2, 7, 12), torch.randn(2, 7, 12)
+    p = attn.probabilities(q, k)  # (2, 3, 5, 7)
+    assert torch.allclose(p.sum(-1), torch.ones(2, 3, 5))
+    heads = attn.v(v).view(2, 7, 3, 4).transpose(1, 2)  # (2, 3, 7, 4)
+    y = attn.proj((p @ heads).transpose(1, 2).reshape(2, 5, 12))
+    assert torch.allclose(y, attn(q, k, v), atol=1e-5)
+
+
+def test_attention_loss_trains_the_fusion_to_attend_to_the_corresponding_tokens(
+        tokenizer_run, tmp_path):
+    run, _ = tokenizer_run
+    loop = replace(FAST, max_steps=24, lr=3e-3, warmup_steps=2, log_every=1)
+    cfg = EstimatorTrainConfig(loop=loop, augment=AugmentConfig.none(), model="tiny",
+                               full_mask_prob=1.0, attention_loss=1.0)
+    train_estimator(ARRAYS, tmp_path, str(run / "model"), cfg, val_count=0)
+    hist = [json.loads(line) for line in (tmp_path / "log.jsonl").read_text().splitlines()]
+    hist = [h for h in hist if "attn_loss" in h]
+    assert len(hist) >= 20
+    first = np.mean([h["attn_loss"] for h in hist[:4]])
+    last = np.mean([h["attn_loss"] for h in hist[-4:]])
+    assert last < first - 0.3, (first, last)
