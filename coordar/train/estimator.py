@@ -4,6 +4,8 @@ Per step: a random batch of pairs, augmented (:mod:`coordar.train.augment`); the
 map is tokenized by the frozen tokenizer; one mask ratio for the batch, a random order per
 sample; cross-entropy on the masked tokens (``head="tokens"``). The regression ablation
 (``head="regression"``) trains L1 on the coordinates inside the query mask + BCE on the mask.
+With ``attention_loss`` the fusion's cross-attention is also taught, per query token, the
+reference token showing the same surface (:func:`correspondence_targets`, :func:`attention_loss`).
 
 Held-out pairs are evaluated at every checkpoint with 1-step argmax generation: ROC error (mm,
 fraction of d), token accuracy, and a pose proxy (``add_proxy``: the fraction of pairs whose
