@@ -37,25 +37,23 @@ class Attention(nn.Module):
         self.v = nn.Linear(width, width)
         self.proj = nn.Linear(width, width)
 
+    def _split(self, linear: nn.Linear, x: torch.Tensor) -> torch.Tensor:
+        """(B, T, C) inputs -> (B, nh, T, hs) one projection, split into the heads."""
+        B, T, C = x.shape
+        return linear(x).view(B, T, self.heads, C // self.heads).transpose(1, 2)
+
     def forward(self, q_in: torch.Tensor, k_in: torch.Tensor, v_in: torch.Tensor) -> torch.Tensor:
         B, Tq, C = q_in.shape
-        Tk = k_in.shape[1]
-        nh, hs = self.heads, C // self.heads
-        q = self.q(q_in).view(B, Tq, nh, hs).transpose(1, 2)  # (B, nh, Tq, hs)
-        k = self.k(k_in).view(B, Tk, nh, hs).transpose(1, 2)  # (B, nh, Tk, hs)
-        v = self.v(v_in).view(B, Tk, nh, hs).transpose(1, 2)  # (B, nh, Tk, hs)
-        y = F.scaled_dot_product_attention(q, k, v)  # (B, nh, Tq, hs)
+        y = F.scaled_dot_product_attention(self._split(self.q, q_in), self._split(self.k, k_in),
+                                           self._split(self.v, v_in))  # (B, nh, Tq, hs)
         y = y.transpose(1, 2).reshape(B, Tq, C)  # (B, Tq, C)
         return self.proj(y)
 
     def probabilities(self, q_in: torch.Tensor, k_in: torch.Tensor) -> torch.Tensor:
         """(B, nh, Tq, Tk) the attention weights ``softmax(Q K^T / sqrt(hs))`` that
         :meth:`forward` applies to the values (which it computes fused, without them)."""
-        B, Tq, C = q_in.shape
-        nh, hs = self.heads, C // self.heads
-        q = self.q(q_in).view(B, Tq, nh, hs).transpose(1, 2)  # (B, nh, Tq, hs)
-        k = self.k(k_in).view(B, k_in.shape[1], nh, hs).transpose(1, 2)  # (B, nh, Tk, hs)
-        return torch.softmax(q @ k.transpose(-1, -2) / math.sqrt(hs), dim=-1)
+        q, k = self._split(self.q, q_in), self._split(self.k, k_in)  # (B, nh, T, hs)
+        return torch.softmax(q @ k.transpose(-1, -2) / math.sqrt(q.shape[-1]), dim=-1)
 
 
 class MLP(nn.Module):
