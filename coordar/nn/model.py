@@ -7,9 +7,6 @@ Pipeline (methods in this order):
    the query's own normalised points + mask, merged with the query RGB tokens by a linear layer
    (off = the paper's RGB-only query); fusion blocks (self-attention over the query, cross-
    attention Q = query, K = reference RGB, V = reference ROC) -> fused features (B, 64, C).
-   With ``reference_geometry`` the keys also carry the reference's own points, encoded by the
-   query-geometry encoder (the same weights: a reference's ROC map is its normalised points,
-   the same kind of map as the query's), so the affinity can match shape as well as colour.
 2. :meth:`CoordARNet.forward` (training): masked-AR logits over the codebook (``head="tokens"``)
    or a continuous ROC + mask map (``head="regression"``, the "w/o tokenization" ablation).
 3. :meth:`CoordARNet.predict_roc` (inference): generate the tokens with the chosen steps /
