@@ -54,7 +54,6 @@ class CoordARConfig:
     decoder_depth: int = 2
     mlp_ratio: float = 4.0
     query_geometry: bool = True
-    reference_geometry: bool = False
     head: str = "tokens"
     tokenizer: TokenizerConfig = field(default_factory=TokenizerConfig)
 
@@ -134,8 +133,7 @@ class ReferenceFeatures:
     (:meth:`CoordARNet.encode_references`): made once, it serves every query.
 
     Attributes:
-        rgb: (B, T, C) the fusion's keys: the RGB encoder's tokens of the reference images
-            (plus their points' tokens with ``reference_geometry``).
+        rgb: (B, T, C) the RGB encoder's tokens of the reference images.
         roc: (B, T, C) the ROC encoder's tokens of their ROC maps + masks.
         frames: their normalisation ``S`` (what a map predicted against them is in).
     """
@@ -207,8 +205,6 @@ class CoordARNet(nn.Module):
         super().__init__()
         if config.head not in HEADS:
             raise ValueError(f"head: expected one of {HEADS}, got {config.head!r}")
-        if config.reference_geometry and not config.query_geometry:
-            raise ValueError("reference_geometry: needs query_geometry (it shares its encoder)")
         self.config = config
         C, T = config.width, config.num_tokens
         self.rgb_encoder = ViTEncoder(3, C, config.rgb_depth, config.heads, T, config.mlp_ratio)
@@ -217,8 +213,6 @@ class CoordARNet(nn.Module):
             self.geo_encoder = ViTEncoder(4, C, config.geo_depth, config.heads, T,
                                           config.mlp_ratio)
             self.query_merge = nn.Linear(2 * C, C)
-        if config.reference_geometry:
-            self.key_geometry = nn.Linear(C, C)
         self.fusion = Fusion(C, config.fusion_depth, config.heads, T, config.mlp_ratio)
         tc = config.tokenizer
         if config.head == "tokens":
@@ -228,11 +222,6 @@ class CoordARNet(nn.Module):
             self.decoder = RegressionDecoder(C, config.decoder_depth, config.heads, T,
                                              tc.downsample, config.mlp_ratio)
         self.apply(_init_weights)
-        if config.reference_geometry:
-            # zero: keys start as the RGB tokens alone, so adding the option to a trained
-            # model keeps what it computes until training moves it
-            nn.init.zeros_(self.key_geometry.weight)
-            nn.init.zeros_(self.key_geometry.bias)
         self.tokenizer = VQTokenizer(tc)
         self.tokenizer.requires_grad_(False)
         self.tokenizer.eval()
@@ -271,8 +260,7 @@ class CoordARNet(nn.Module):
         B = ref_rgb.shape[0]
         rgb = self.rgb_encoder(torch.cat([ref_rgb, qry_rgb], dim=0))  # (B + Bq, T, C) shared
         query = self._query_tokens(rgb[B:], qry_geo)  # (Bq, T, C)
-        keys = self._reference_keys(rgb[:B], ref_roc)  # (B, T, C)
-        return self.fuse(query, keys, self.roc_encoder(ref_roc))  # (B, T, C)
+        return self.fuse(query, rgb[:B], self.roc_encoder(ref_roc))  # (B, T, C)
 
     def _query_tokens(self, f_qry_rgb: torch.Tensor, qry_geo: torch.Tensor) -> torch.Tensor:
         """(Bq, T, C) the query's tokens: its RGB tokens, merged with those of its own points
@@ -281,14 +269,6 @@ class CoordARNet(nn.Module):
             return f_qry_rgb
         f_geo = self.geo_encoder(qry_geo)  # (Bq, T, C)
         return self.query_merge(torch.cat([f_qry_rgb, f_geo], dim=-1))  # (Bq, T, C)
-
-    def _reference_keys(self, f_ref_rgb: torch.Tensor, ref_roc: torch.Tensor) -> torch.Tensor:
-        """(B, T, C) the fusion's keys: the references' RGB tokens, plus a projection of their
-        points' tokens (the query-geometry encoder on ``ref_roc`` (B, 4, R, R)) when
-        ``reference_geometry`` is on."""
-        if not self.config.reference_geometry:
-            return f_ref_rgb
-        return f_ref_rgb + self.key_geometry(self.geo_encoder(ref_roc))
 
     def fuse(self, query: torch.Tensor, f_ref_rgb: torch.Tensor, f_ref_roc: torch.Tensor
              ) -> torch.Tensor:
@@ -309,8 +289,8 @@ class CoordARNet(nn.Module):
         self._check_crops("references", r["rgb"])
         ref_rgb, ref_roc, frames = reference_inputs(r["rgb"], r["depth"], r["mask"], r["K"])
         with _evaluating(self):
-            return ReferenceFeatures(self._reference_keys(self.rgb_encoder(ref_rgb), ref_roc),
-                                     self.roc_encoder(ref_roc), frames)
+            return ReferenceFeatures(self.rgb_encoder(ref_rgb), self.roc_encoder(ref_roc),
+                                     frames)
 
     def _check_crops(self, name: str, rgb) -> None:
         R = self.config.resolution
@@ -472,17 +452,6 @@ class CoordARNet(nn.Module):
         return self._rebuilt(replace(self.config, head=head, query_geometry=qg), fresh=fresh,
                              added=fresh + (geo if qg and not self.config.query_geometry else ()),
                              dropped=geo if self.config.query_geometry and not qg else ())
-
-    def with_reference_geometry(self) -> "CoordARNet":
-        """A copy whose fusion keys also read the references' points (``reference_geometry``),
-        the new projection zero so the copy computes what this model does until training
-        moves it."""
-        if self.config.reference_geometry:
-            return self
-        if not self.config.query_geometry:
-            raise InputError("reference_geometry: needs a model with query_geometry")
-        return self._rebuilt(replace(self.config, reference_geometry=True),
-                             added=("key_geometry.",))
 
     def with_fusion_depth(self, depth: int) -> "CoordARNet":
         """A copy with ``depth`` fusion blocks (at least this model's): the blocks it has keep

@@ -97,9 +97,6 @@ class EstimatorTrainConfig:
     # the query's own normalised XYZ as a second query modality; None: the init checkpoint's
     # choice when fine-tuning, else on
     query_geometry: bool | None = None
-    # the fusion's keys also read the reference's own points, through the query-geometry
-    # encoder (CoordARConfig.reference_geometry); fine-tuning adds it to a model without it
-    reference_geometry: bool = False
     # "tokens" (masked AR) or "regression" (w/o tokenization ablation); None: the init
     # checkpoint's head when fine-tuning, else "tokens"
     head: str | None = None

@@ -186,15 +186,12 @@ def build_estimator(cfg: EstimatorTrainConfig, tokenizer_path: str | None, init:
     data, say); a ``cfg.head`` other than the checkpoint's gets a fresh decoder on the trained
     encoders; a ``cfg.query_geometry`` other than the checkpoint's adds or drops the
     query-geometry encoder; a ``cfg.fusion_depth`` deepens its fusion (from scratch: the
-    preset's fusion depth in its place); ``cfg.reference_geometry`` adds the references'
-    points to the fusion's keys."""
+    preset's fusion depth in its place)."""
     if init:
         net = CoordARNet.from_checkpoint(init)
         if tokenizer_path:
             net.set_tokenizer(load_tokenizer(tokenizer_path))
         net = net.with_head(cfg.head or net.config.head, cfg.query_geometry)
-        if cfg.reference_geometry:
-            net = net.with_reference_geometry()
         return net.with_fusion_depth(cfg.fusion_depth) if cfg.fusion_depth else net
     if not tokenizer_path:
         raise CheckpointError("tokenizer: a trained tokenizer checkpoint is required "
@@ -205,7 +202,6 @@ def build_estimator(cfg: EstimatorTrainConfig, tokenizer_path: str | None, init:
                               f"differs from the data's {resolution}")
     mcfg = PRESETS[cfg.model](tokenizer=tok.config,
                               query_geometry=cfg.query_geometry is not False,
-                              reference_geometry=cfg.reference_geometry,
                               head=cfg.head or HEADS[0])
     net = CoordARNet(replace(mcfg, fusion_depth=cfg.fusion_depth or mcfg.fusion_depth))
     net.set_tokenizer(tok)

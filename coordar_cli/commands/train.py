@@ -116,10 +116,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                      help="fusion blocks: with --init, deepen its fusion to this many, the added "
                           "ones starting as identities; from scratch, the model preset's depth "
                           "in its place (default: as the checkpoint or preset has it)")
-    est.add_argument("--reference-geometry", action="store_true",
-                     help="the fusion's keys also read the reference's own points, through the "
-                          "query-geometry encoder (with --init: added to the checkpoint, "
-                          "starting as no change)")
     est.add_argument("--attention-loss", type=float, default=d.attention_loss,
                      help="weight of the loss that teaches the fusion's cross-attention the "
                           "reference patch each query patch shows (default "
@@ -159,8 +155,7 @@ def run(args: argparse.Namespace) -> int:
                       query_geometry=args.query_geometry, head=args.head,
                       mask_ratio_min=args.mask_ratio_min, full_mask_prob=args.full_mask_prob,
                       rgb_pretrained=args.rgb_pretrained, fusion_depth=args.fusion_depth,
-                      rot_max_deg=args.rot_max_deg, attention_loss=args.attention_loss,
-                      reference_geometry=args.reference_geometry)
+                      rot_max_deg=args.rot_max_deg, attention_loss=args.attention_loss)
         metrics = train_estimator(arrays, args.out, args.tokenizer or None, cfg, resume=args.resume,
                                   init=args.init or None, val_count=args.val_count)
     if int(os.environ.get("RANK", "0")) == 0:

@@ -122,36 +122,6 @@ def test_with_fusion_depth_adds_identity_blocks_that_train(net):
         assert blk.mlp.fc2.weight.grad.abs().sum() > 0
 
 
-def test_with_reference_geometry_starts_as_no_change_then_reads_the_reference_points(net):
-    geo = net.with_reference_geometry()
-    assert geo.config.reference_geometry and not net.config.reference_geometry
-    assert geo.with_reference_geometry() is geo
-    old = net.state_dict()
-    assert all(torch.equal(v, old[k]) for k, v in geo.state_dict().items() if k in old)
-    inp = _inputs()
-    ids = torch.randint(0, net.config.tokenizer.codebook_size, (2, 64))
-    masked = torch.ones(2, 64, dtype=torch.bool)
-    with torch.no_grad():  # the keys' new projection is zero: the same logits
-        torch.testing.assert_close(geo.eval().forward_inputs(inp, ids, masked),
-                                   net.forward_inputs(inp, ids, masked))
-    geo.train()
-    torch.nn.functional.cross_entropy(geo.forward_inputs(inp, ids, masked).flatten(0, 1),
-                                      ids.flatten()).backward()
-    assert geo.key_geometry.weight.grad.abs().sum() > 0
-    with torch.no_grad():
-        geo.key_geometry.weight.normal_(0, 0.5)
-        geo.eval()
-        # the keys are the RGB tokens plus the query-geometry encoder on the reference's ROC
-        # map; references encoded apart give the same keys
-        f = geo.rgb_encoder(inp.ref_rgb)
-        keys = f + geo.key_geometry(geo.geo_encoder(inp.ref_roc))
-        refs = geo.encode_references([V("ref", 0), V("ref", 1)])
-        torch.testing.assert_close(refs.rgb, keys)
-        assert not torch.allclose(keys, f)
-    with pytest.raises(InputError, match="query_geometry"):
-        net.with_head("tokens", query_geometry=False).with_reference_geometry()
-
-
 def test_tokenizer_frozen_and_stays_in_eval(net):
     assert not any(p.requires_grad for p in net.tokenizer.parameters())
     net.train()

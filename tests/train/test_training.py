@@ -130,12 +130,6 @@ def test_cli_tokenizer_then_estimator_then_init_and_regression(tmp_path):
                      str(tmp_path / "t" / "model"), "--fusion-depth", "2",
                      "--out", str(tmp_path / "d2"), *common]) == 0
     assert CoordARNet.from_checkpoint(tmp_path / "d2" / "model").config.fusion_depth == 2
-    # fine-tuned with the references' points added to the fusion's keys, which a resume keeps
-    geo = ["train", "estimator", "--data", str(data), "--init", str(tmp_path / "d2" / "model"),
-           "--out", str(tmp_path / "g")]
-    assert cli_main([*geo, "--reference-geometry", *common]) == 0
-    assert cli_main([*geo, *resumed, "--resume"]) == 0  # the flag read from the run's config
-    assert CoordARNet.from_checkpoint(tmp_path / "g" / "model").config.reference_geometry
     # ... and with a replacement tokenizer (fine-tuned on new data): its weights are the ones used
     assert cli_main(["train", "tokenizer", "--data", str(data), str(data), "--init",
                      str(tmp_path / "e" / "model"), "--out", str(tmp_path / "t2"), *common,
