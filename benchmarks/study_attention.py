@@ -34,11 +34,11 @@ import numpy as np
 import torch
 
 from coordar.estimator import SHIPPED_CHECKPOINT
+from coordar.nn.inputs import xyz_map
 from coordar.nn.model import CoordARNet
 from coordar.train.augment import prepare_batch
 from coordar.train.config import AugmentConfig
 from coordar.train.data import PairTensors, load_pair_arrays, rotation_deg, within_rotation
-from coordar.nn.inputs import xyz_map
 from coordar.train.estimator import correspondence_targets, pose_proxy_success, token_means
 
 BINS = ((0, 30), (30, 60), (60, 90), (90, 120), (120, 150), (150, 180))
