@@ -118,10 +118,6 @@ class EstimatorTrainConfig:
     # showing it (coordar.train.estimator.correspondence_targets); left alone, the attention
     # stays near uniform (docs/experiments.md)
     attention_loss: float = 0.0
-    # pairs added to every batch from those turned beyond ``rot_max_deg``, seen by the
-    # correspondence loss only: the attention learns to match at large turns while the token
-    # loss, which those pairs undo (docs/experiments.md), stays within ``rot_max_deg``
-    wide_attention_pairs: int = 0
 
 
 def config_to_dict(cfg) -> dict:

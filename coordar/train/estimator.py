@@ -248,14 +248,7 @@ def train_estimator(arrays: dict, run_dir: str | Path, tokenizer_path: str | Non
     # on a resume add training pairs only
     split_pairs = int(saved.get("split_pairs", len(pairs))) if saved else len(pairs)
     train_idx, val_idx = split_indices(len(pairs), val_count, seed=loop.seed, pool=split_pairs)
-    all_train_idx = train_idx
     train_idx = within_rotation(pairs, train_idx, cfg.rot_max_deg)
-    W = cfg.wide_attention_pairs
-    wide_idx = all_train_idx[~torch.isin(all_train_idx, train_idx)]  # beyond rot_max_deg
-    if W < 0 or (W and (cfg.attention_loss <= 0 or not len(wide_idx))):
-        raise InputError("wide_attention_pairs: needs attention_loss > 0 and training pairs "
-                         f"turned beyond rot_max_deg={cfg.rot_max_deg:g} (got {W}, "
-                         f"{len(wide_idx)} such pairs)")
     val_idx = (within_rotation(pairs, val_idx, cfg.rot_max_deg)
                if len(val_idx) else val_idx)
     gen, gen_hooks = batch_generator(loop, dist_info)
@@ -265,16 +258,13 @@ def train_estimator(arrays: dict, run_dir: str | Path, tokenizer_path: str | Non
     def make_batch():
         """Every random draw of a step: pairs, augmentation, target tokens, token mask."""
         pick = train_idx[torch.randint(0, len(train_idx), (loop.batch_size,), generator=gen)]
-        if W:  # the last W pairs of the batch: the correspondence loss only
-            pick = torch.cat([pick, wide_idx[torch.randint(0, len(wide_idx), (W,),
-                                                           generator=gen)]])
         inputs, target = prepare_batch(pairs.batch(pick, device), cfg.augment, gen)
         if head == "regression":
             return inputs, target, None, None
         with torch.no_grad():
-            ids = net.tokenizer.tokenize(target)  # (B + W, T) frozen tokenizer
+            ids = net.tokenizer.tokenize(target)  # (B, T) frozen tokenizer
         masked = net.decoder.sample_mask(len(pick), gen, cfg.mask_ratio_min, cfg.mask_ratio_std,
-                                         device, cfg.full_mask_prob)  # (B + W, T)
+                                         device, cfg.full_mask_prob)  # (B, T)
         return inputs, target, ids, masked
 
     batches: list[Prefetcher] = []  # started at the first step, after a resume set the generator
@@ -294,25 +284,18 @@ def train_estimator(arrays: dict, run_dir: str | Path, tokenizer_path: str | Non
         inputs, target, ids, masked = batches[0].next()
         args = (inputs.ref_rgb, inputs.ref_roc, inputs.qry_rgb, inputs.qry_geo)
         attended.clear()
-        B = loop.batch_size  # the rows after B are the wide pairs
         if head == "regression":
-            loss, info = regression_loss(module(*args)[:B], target[:B]), {}
+            loss, info = regression_loss(module(*args), target), {}
         else:
-            logits = module(*args, ids, masked)  # (B + W, T, K)
-            loss, acc = MaskedARDecoder.loss(logits[:B], ids[:B], masked[:B])
-            info = {"token_acc": acc.item(), "mask_ratio": masked[:B].float().mean().item()}
+            logits = module(*args, ids, masked)  # (B, T, K)
+            loss, acc = MaskedARDecoder.loss(logits, ids, masked)
+            info = {"token_acc": acc.item(), "mask_ratio": masked.float().mean().item()}
         if cfg.attention_loss > 0:
             index, used = correspondence_targets(inputs.ref_roc, target, patch)
-            probs = [m.probabilities(q, k) for m, q, k in attended]
-            a_loss, a_acc = attention_loss(probs, index, used)
+            a_loss, a_acc = attention_loss([m.probabilities(q, k) for m, q, k in attended],
+                                           index, used)
             loss = loss + cfg.attention_loss * a_loss
             info.update(attn_loss=a_loss.item(), attn_acc=a_acc.item())
-            if W:  # logged apart: the batch's own pairs, then the wide ones
-                with torch.no_grad():
-                    for name, rows in (("", slice(0, B)), ("_wide", slice(B, None))):
-                        part = attention_loss([p[rows] for p in probs], index[rows], used[rows])
-                        info.update({f"attn_loss{name}": part[0].item(),
-                                     f"attn_acc{name}": part[1].item()})
         return loss, info
 
     run_config = {"train": config_to_dict(cfg), "model": net.config.to_dict(),

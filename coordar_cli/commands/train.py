@@ -120,10 +120,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                      help="weight of the loss that teaches the fusion's cross-attention the "
                           "reference patch each query patch shows (default "
                           f"{d.attention_loss:g}: off)")
-    est.add_argument("--wide-attention-pairs", type=int, default=d.wide_attention_pairs,
-                     help="pairs added to each batch from those turned beyond --rot-max-deg, "
-                          "taught by the attention loss alone (default "
-                          f"{d.wide_attention_pairs}: none)")
     est.add_argument("--rgb-pretrained", default=d.rgb_pretrained,
                      help="LOCAL safetensors of ViT weights for the RGB encoder (never downloaded)")
     est.add_argument("--roll-prob", type=float, default=AugmentConfig().p_roll,
@@ -159,8 +155,7 @@ def run(args: argparse.Namespace) -> int:
                       query_geometry=args.query_geometry, head=args.head,
                       mask_ratio_min=args.mask_ratio_min, full_mask_prob=args.full_mask_prob,
                       rgb_pretrained=args.rgb_pretrained, fusion_depth=args.fusion_depth,
-                      rot_max_deg=args.rot_max_deg, attention_loss=args.attention_loss,
-                      wide_attention_pairs=args.wide_attention_pairs)
+                      rot_max_deg=args.rot_max_deg, attention_loss=args.attention_loss)
         metrics = train_estimator(arrays, args.out, args.tokenizer or None, cfg, resume=args.resume,
                                   init=args.init or None, val_count=args.val_count)
     if int(os.environ.get("RANK", "0")) == 0:

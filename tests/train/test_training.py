@@ -468,27 +468,3 @@ def test_attention_loss_trains_the_fusion_to_attend_to_the_corresponding_tokens(
     first = np.mean([h["attn_loss"] for h in hist[:4]])
     last = np.mean([h["attn_loss"] for h in hist[-4:]])
     assert last < first - 0.3, (first, last)
-
-
-
-def test_wide_attention_pairs_teach_the_attention_beyond_the_token_range(tokenizer_run,
-                                                                         tmp_path):
-    run, _ = tokenizer_run
-    arrays = make_pairs(12, seed=5, max_rot_deg=170.0)
-    assert 3 <= int((arrays["rot_deg"] > 90).sum()) <= 9, arrays["rot_deg"]
-    loop = replace(FAST, max_steps=24, lr=3e-3, warmup_steps=2, log_every=1)
-    cfg = EstimatorTrainConfig(loop=loop, augment=AugmentConfig.none(), model="tiny",
-                               full_mask_prob=1.0, attention_loss=1.0, rot_max_deg=90.0,
-                               wide_attention_pairs=2)
-    train_estimator(arrays, tmp_path, str(run / "model"), cfg, val_count=0)
-    hist = [json.loads(line) for line in (tmp_path / "log.jsonl").read_text().splitlines()]
-    hist = [h for h in hist if h.get("attn_loss_wide", 0) > 0]  # 0: no shared surface drawn
-    assert len(hist) >= 20
-    first = np.mean([h["attn_loss_wide"] for h in hist[:4]])
-    last = np.mean([h["attn_loss_wide"] for h in hist[-4:]])
-    assert last < first - 0.3, (first, last)
-    # refused: no attention loss to teach them, or no pair beyond the range
-    for bad in (replace(cfg, attention_loss=0.0), replace(cfg, rot_max_deg=180.0),
-                replace(cfg, wide_attention_pairs=-1)):
-        with pytest.raises(InputError, match="wide_attention_pairs"):
-            train_estimator(arrays, tmp_path / "bad", str(run / "model"), bad, val_count=0)
