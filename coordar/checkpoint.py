@@ -160,3 +160,46 @@ def load_state_into(module: torch.nn.Module, tensors: dict[str, torch.Tensor],
     cast = {k: (t.to(expected[k].dtype) if t.is_floating_point() else t)
             for k, t in tensors.items()}
     module.load_state_dict(cast, strict=True)
+
+
+def average_checkpoints(paths: list[str | os.PathLike], out: str | os.PathLike,
+                        meta: dict[str, Any] | None = None) -> tuple[Path, Path]:
+    """Write the element-wise mean of the checkpoints ``paths`` (weight averaging: the last
+    snapshots of one training run, which lie along its low-learning-rate tail, average into
+    weights that read better and vary less between draws than any one of them).
+
+    Floating tensors are averaged in fp32 and stored in the dtype of the inputs (fp16 for
+    snapshots); integer tensors must be equal in every input and are kept. The config and kind
+    are the inputs', which must all agree; the meta is the last input's, with ``averaged`` (the
+    inputs' names) and the entries of ``meta``.
+
+    Raises:
+        CheckpointError: no inputs, or inputs of another kind, config or set of tensors.
+    """
+    if not paths:
+        raise CheckpointError("average_checkpoints: no checkpoints given")
+    headers = [load_checkpoint_config(p) for p in paths]
+    first = headers[0]
+    for p, h in zip(paths[1:], headers[1:]):
+        if h["kind"] != first["kind"] or h["config"] != first["config"]:
+            raise CheckpointError(f"{p}: another kind or config than {paths[0]}")
+    total: dict[str, torch.Tensor] = {}
+    dtypes: dict[str, torch.dtype] = {}
+    for p in paths:
+        tensors = load_checkpoint_tensors(p)
+        if total and set(tensors) != set(total):
+            raise CheckpointError(f"{p}: other tensors than {paths[0]}")
+        for name, t in tensors.items():
+            if not t.is_floating_point():
+                if name in total and not torch.equal(total[name], t):
+                    raise CheckpointError(f"{p}: integer tensor {name} differs from {paths[0]}")
+                total[name] = t
+            else:
+                dtypes[name] = t.dtype
+                total[name] = total[name] + t.float() if name in total else t.float()
+    mean = {name: (t / len(paths)).to(dtypes[name]) if name in dtypes else t
+            for name, t in total.items()}
+    info = dict(headers[-1].get("meta", {}), averaged=[Path(p).name for p in paths],
+                **(meta or {}))
+    return save_checkpoint(out, mean, first["kind"], first["config"], info,
+                           half=headers[-1].get("dtype") == "float16")

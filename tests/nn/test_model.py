@@ -292,3 +292,39 @@ def test_pretrained_rgb_weights_local_only(tmp_path, net):
     loaded, skipped = fresh.load_local_weights(tmp_path / "vit.safetensors")
     assert not skipped and len(loaded) == len(other.state_dict())
     assert torch.equal(fresh.pos, other.pos)
+
+
+def test_averaged_checkpoint_is_the_mean_of_its_inputs(tmp_path, net):
+    from coordar.checkpoint import (
+        average_checkpoints, load_checkpoint_config, load_checkpoint_tensors, save_checkpoint,
+    )
+
+    net.save(tmp_path / "a", half=False)
+    header = load_checkpoint_config(tmp_path / "a")
+    a = load_checkpoint_tensors(tmp_path / "a")
+    b = {k: t + 1.0 if t.is_floating_point() else t for k, t in a.items()}
+    save_checkpoint(tmp_path / "b", b, header["kind"], header["config"], {"step": 7})
+    average_checkpoints([tmp_path / "a", tmp_path / "b"], tmp_path / "mean", {"note": "x"})
+    mean = load_checkpoint_tensors(tmp_path / "mean")
+    assert set(mean) == set(a)
+    for k, t in a.items():
+        want = t + 0.5 if t.is_floating_point() else t
+        assert mean[k].dtype == t.dtype and torch.allclose(mean[k], want, atol=1e-6), k
+    meta = load_checkpoint_config(tmp_path / "mean")["meta"]
+    assert meta["averaged"] == ["a", "b"] and meta["step"] == 7 and meta["note"] == "x"
+    back = CoordARNet.from_checkpoint(tmp_path / "mean")  # loads as a model
+    assert torch.allclose(back.state_dict()[next(iter(a))], mean[next(iter(a))].float())
+    # refused: nothing to average, another config, an integer tensor that differs
+    with pytest.raises(CheckpointError, match="no checkpoints"):
+        average_checkpoints([], tmp_path / "none")
+    other = dict(header["config"], note="another")
+    save_checkpoint(tmp_path / "c", a, header["kind"], other)
+    with pytest.raises(CheckpointError, match="another kind or config"):
+        average_checkpoints([tmp_path / "a", tmp_path / "c"], tmp_path / "none")
+    ints = {k: t for k, t in a.items()}
+    ints["counter"] = torch.tensor([1])
+    save_checkpoint(tmp_path / "d", ints, header["kind"], header["config"])
+    ints["counter"] = torch.tensor([2])
+    save_checkpoint(tmp_path / "e", ints, header["kind"], header["config"])
+    with pytest.raises(CheckpointError, match="integer tensor counter"):
+        average_checkpoints([tmp_path / "d", tmp_path / "e"], tmp_path / "none")
