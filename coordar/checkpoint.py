@@ -165,8 +165,9 @@ def load_state_into(module: torch.nn.Module, tensors: dict[str, torch.Tensor],
 def average_checkpoints(paths: list[str | os.PathLike], out: str | os.PathLike,
                         meta: dict[str, Any] | None = None) -> tuple[Path, Path]:
     """Write the element-wise mean of the checkpoints ``paths`` (weight averaging: the last
-    snapshots of one training run, which lie along its low-learning-rate tail, average into
-    weights that read better and vary less between draws than any one of them).
+    snapshots of one training run lie along its low-learning-rate tail and differ by the
+    development sets' noise; their mean reads as well as the best of them or better,
+    docs/experiments.md).
 
     Floating tensors are averaged in fp32 and stored in the dtype of the inputs (fp16 for
     snapshots); integer tensors must be equal in every input and are kept. The config and kind
@@ -199,7 +200,7 @@ def average_checkpoints(paths: list[str | os.PathLike], out: str | os.PathLike,
                 total[name] = total[name] + t.float() if name in total else t.float()
     mean = {name: (t / len(paths)).to(dtypes[name]) if name in dtypes else t
             for name, t in total.items()}
-    info = dict(headers[-1].get("meta", {}), averaged=[Path(p).name for p in paths],
-                **(meta or {}))
+    info = {**headers[-1].get("meta", {}), "averaged": [Path(p).name for p in paths],
+            **(meta or {})}
     return save_checkpoint(out, mean, first["kind"], first["config"], info,
                            half=headers[-1].get("dtype") == "float16")
