@@ -13,7 +13,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from coordar.checkpoint import average_checkpoints
+from coordar.checkpoint import average_checkpoints, load_checkpoint_config
 from coordar.errors import CheckpointError
 
 
@@ -24,8 +24,9 @@ def main() -> int:
     parser.add_argument("--to-step", type=int, default=0, help="0: the last snapshot")
     parser.add_argument("--out", required=True, help="the averaged checkpoint's name")
     args = parser.parse_args()
-    steps = sorted((int(p.stem[4:]), p.with_suffix(""))
-                   for p in (args.run / "snapshots").glob("step*.json"))
+    # each snapshot's step as its meta records it, as the trainer and the learning curve read them
+    steps = sorted((int(load_checkpoint_config(js)["meta"]["step"]), js.with_suffix(""))
+                   for js in (args.run / "snapshots").glob("step*.json"))
     chosen = [p for s, p in steps
               if s >= args.from_step and (not args.to_step or s <= args.to_step)]
     if not chosen:
