@@ -38,15 +38,17 @@ import sys
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, ROOT)
 
+from coordar.checkpoint import weights_sha256  # noqa: E402
 from coordar.bench.tables import (  # noqa: E402
     load_results, plain_table, replace_block, results_markdown, summary_table,
 )
 
 PREAMBLE = """\
 Every figure of this page was measured with the shipped checkpoint
-(`coordar/checkpoints/coordar_small`) on a 2-core CPU; each section names the command that
-produced it, each benchmark section the SHA-256 of the weights it measured, and each row or
-note the commit of the code it ran. `scripts/measure_all.sh` (`make bench`) re-runs them all.
+(`coordar/checkpoints/coordar_small`) on a 2-core CPU, or, where its section says so, with an
+earlier one of the same architecture; each section names the command that produced it, each
+benchmark section the SHA-256 of the weights it measured, and each row or note the commit of
+the code it ran. `scripts/measure_all.sh` (`make bench`) re-runs them all.
 
 The benchmark's cases: held-out objects (the test split, never seen in training), cluttered
 tabletop scenes, occluders in 30 % of the queries, the depth-sensor noise model on, 640x480
@@ -337,7 +339,8 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     files = [load_results(p) for p in paths]
     summary = load_results(args.summary) if args.summary else files[0]
-    outputs = {args.out: results_markdown(files, PREAMBLE)}
+    shipped = weights_sha256(os.path.join(ROOT, "coordar", "checkpoints", "coordar_small"))
+    outputs = {args.out: results_markdown(files, PREAMBLE, shipped)}
     trials = next((f for f, p in zip(files, paths)
                    if os.path.abspath(p) == os.path.abspath(args.trials_out)), None)
     for path in args.blocks:

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Reproduces the shipped checkpoint from scratch (stages 1, 3 and campaign, the default), or tries
+# Reproduces the shipped checkpoint from scratch (stages 1, 3, campaign and finetune, the default), or tries
 # stage 2 (measured and not shipped: see docs/experiments.md). Every stage resumes (re-run the
 # script after a crash, or to continue the campaign's plan). Budgets in minutes via env vars.
 #   Stage 1: render 0-90 degree training pairs, train the ROC tokenizer, train the estimator.
@@ -38,6 +38,14 @@
 #     DATA3=~/coordar-runs/data/train90n DATAV=~/coordar-runs/data/virt180 \
 #     DATAVP=~/coordar-runs/data/virtp180 CAMPAIGN_MIN=120 STAGES=campaign bash scripts/train_all.sh
 #   TOK_MIN=20 EST_MIN=100 DEC_MIN=25 PAIRS=12000 STAGES="1 3" bash scripts/train_all.sh   # stages 1 and 3
+#   Finetune: the short fine-tune that made the shipped checkpoint from the campaign's result
+#            (or, when campaign is not in STAGES, from INIT, by default the shipped checkpoint):
+#            all seven sources (the campaign's five rendered ones and its two virtual ones),
+#            pairs within 90 degrees, every token masked, the attention loss at 0.5, one
+#            cosine over FT_PLAN_MIN minutes (100) from a peak lr of 1e-4 after 200 warm-up
+#            steps, in runs of FT_MIN minutes (100) that resume one another, snapshots every 15
+#            minutes; the mean of the snapshots from 60 % of the plan on, and the last model,
+#            is written to RUNS/finetune/averaged (scripts/average_snapshots.py).
 #   Ablation: the paper's ablation table at one shared budget: each arm a fresh network
 #            around the shipped tokenizer (so every token arm predicts the same token ids),
 #            trained ABL_STEPS steps (1500) from scratch on the campaign's pairs within ROT_MAX,
@@ -49,7 +57,7 @@
 #            one thread each train two at once); ABL_RUN_MIN caps one run's minutes (600;
 #            resumed later); benchmarks/bench_ablation.py benches them side by side.
 # To fine-tune the shipped model when the scratch state is gone (fresh machine), run a stage
-# alone from it: INIT=coordar/checkpoints/coordar_small STAGES=2 bash scripts/train_all.sh
+# alone from it (INIT, by default the shipped checkpoint): STAGES=finetune bash scripts/train_all.sh
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PAIRS=${PAIRS:-12000}
@@ -76,7 +84,7 @@ MORE=${MORE:-0}
 DATAV=${DATAV:-data/virt180}
 DATAVP=${DATAVP:-data/virtp180}
 VIRTUAL=${VIRTUAL:-1}
-STAGES=${STAGES:-1 3 campaign}
+STAGES=${STAGES:-1 3 campaign finetune}
 DATA=${DATA:-data/train}
 DATA2=${DATA2:-data/train180}
 RUNS=${RUNS:-runs}
@@ -179,6 +187,39 @@ if [[ " $STAGES " == *" campaign "* ]]; then
      --checkpoint-minutes 10 --snapshot-minutes 15 $(resume_flag "$RUNS/campaign")
   echo "trained: $RUNS/campaign/model (learning curve: python scripts/learning_curve.py $RUNS/campaign)"
 fi
+if [[ " $STAGES " == *" finetune "* ]]; then
+  if [[ " $STAGES " == *" campaign "* ]]; then
+    INIT=$RUNS/campaign/model
+  else
+    INIT=${INIT_GIVEN:-coordar/checkpoints/coordar_small}
+  fi
+  generate_campaign
+  virtual=$(virtual_sources)
+  more=$(MORE=1 more_sources)
+  FT=$RUNS/finetune
+  $C train estimator --data "$DATA2" "$DATAP" "$DATA3" $more $virtual --init "$INIT" --out "$FT" \
+     --minutes "${FT_MIN:-100}" --plan-minutes "${FT_PLAN_MIN:-100}" --lr 1e-4 --warmup-steps 200 \
+     --rot-max-deg 90 --full-mask-prob 1 --attention-loss 0.5 --threads "${THREADS:-1}" \
+     --checkpoint-minutes 10 --snapshot-minutes 15 $(resume_flag "$FT")
+  # once the plan is done: the mean of its tail, the snapshots from 60 % of the plan on and the
+  # last model, linked into FT/tail/snapshots for scripts/average_snapshots.py
+  from=$(.venv/bin/python -c 'import json, sys, pathlib
+run, plan_s = pathlib.Path(sys.argv[1]), 60 * float(sys.argv[2])
+if json.loads((run / "model.json").read_text())["meta"]["elapsed_s"] >= 0.99 * plan_s:
+    metas = [json.loads(p.read_text())["meta"] for p in run.glob("snapshots/step*.json")]
+    print(min([m["step"] for m in metas if m["elapsed_s"] >= 0.6 * plan_s], default=0))' \
+    "$FT" "${FT_PLAN_MIN:-100}")
+  if [ -z "$from" ]; then
+    echo "finetune: the plan is not done; run the stage again to go on" >&2
+    exit 0
+  fi
+  rm -rf "$FT/tail" && mkdir -p "$FT/tail/snapshots"
+  for f in "$FT"/snapshots/step*; do ln -s "../../snapshots/$(basename "$f")" "$FT/tail/snapshots/"; done
+  ln -s ../../model.json "$FT/tail/snapshots/step999999.json"
+  ln -s ../../model.safetensors "$FT/tail/snapshots/step999999.safetensors"
+  .venv/bin/python scripts/average_snapshots.py "$FT/tail" --from-step "$from" --out "$FT/averaged"
+  echo "trained: $FT/averaged (learning curve: python scripts/learning_curve.py $FT)"
+fi
 if [[ " $STAGES " == *" ablation "* ]]; then
   generate_campaign
   for arm in ${ABL_ARMS:-tokens parallel regression rgb-only}; do
@@ -202,4 +243,4 @@ if [[ " $STAGES " == *" ablation "* ]]; then
     echo "trained: $RUNS/ablation/$arm/model ($(steps_done "$RUNS/ablation/$arm") of $steps steps)"
   done
 fi
-echo "copy the last trained model to coordar/checkpoints/coordar_small.* once the benchmark says it is better"
+echo "copy the last trained model (RUNS/finetune/averaged) to coordar/checkpoints/coordar_small.* once the benchmark says it is better"

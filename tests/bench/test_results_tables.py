@@ -84,8 +84,14 @@ def test_results_page_has_every_row_and_the_commit_column_only_when_given(tiny):
     tiny["config"]["weights_sha256"] = "0123456789abcdef" * 4
     assert ("Weights: coordar_small (shipped), SHA-256 `0123456789ab`."
             in results_markdown([tiny]))
+    assert ("Weights: coordar_small (shipped), SHA-256 `0123456789ab`."
+            in results_markdown([tiny], shipped_sha256="0123456789abcdef" * 4))
+    assert ("Weights: coordar_small (an earlier shipped checkpoint), SHA-256 `0123456789ab`."
+            in results_markdown([tiny], shipped_sha256="f" * 64))
     tiny["config"]["checkpoint"] = "/runs/ft/model"
     assert "Weights: model, SHA-256 `0123456789ab`." in results_markdown([tiny])
+    assert ("Weights: model, SHA-256 `0123456789ab`."
+            in results_markdown([tiny], shipped_sha256="f" * 64))
 
 
 def test_a_plain_table_file():
