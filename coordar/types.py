@@ -153,7 +153,7 @@ class LookAgainPolicy:
     references). ``LookAgainPolicy()`` accepts everything; :meth:`calibrated` gives the
     measured rule for the number of references used:
 
-    - one reference (:data:`LOOK_AGAIN_ONE_REFERENCE`): ``confidence x margin >= 0.36``. With
+    - one reference (:data:`LOOK_AGAIN_ONE_REFERENCE`): ``confidence x margin >= 0.58``. With
       one view neither score alone tells right from wrong well enough, and their product does;
     - several references (:data:`LOOK_AGAIN_SEVERAL_REFERENCES`): ``confidence >= 0.49``.
 
@@ -241,6 +241,6 @@ class LookAgainPolicy:
 
 
 #: The calibrated policy for one reference view (see :class:`LookAgainPolicy`).
-LOOK_AGAIN_ONE_REFERENCE = LookAgainPolicy(min_product=0.36)
+LOOK_AGAIN_ONE_REFERENCE = LookAgainPolicy(min_product=0.58)
 #: The calibrated policy for several reference views (see :class:`LookAgainPolicy`).
 LOOK_AGAIN_SEVERAL_REFERENCES = LookAgainPolicy(min_confidence=0.49)
