@@ -205,20 +205,21 @@ if [[ " $STAGES " == *" finetune "* ]]; then
   # last model, linked into FT/tail/snapshots for scripts/average_snapshots.py
   from=$(.venv/bin/python -c 'import json, sys, pathlib
 run, plan_s = pathlib.Path(sys.argv[1]), 60 * float(sys.argv[2])
-if json.loads((run / "model.json").read_text())["meta"]["elapsed_s"] >= 0.99 * plan_s:
+last = json.loads((run / "model.json").read_text())["meta"]
+if last["elapsed_s"] >= 0.99 * plan_s:
     metas = [json.loads(p.read_text())["meta"] for p in run.glob("snapshots/step*.json")]
-    print(min([m["step"] for m in metas if m["elapsed_s"] >= 0.6 * plan_s], default=0))' \
+    print(min([m["step"] for m in metas if m["elapsed_s"] >= 0.6 * plan_s] + [last["step"]]))' \
     "$FT" "${FT_PLAN_MIN:-100}")
   if [ -z "$from" ]; then
     echo "finetune: the plan is not done; run the stage again to go on" >&2
-    exit 0
+  else
+    rm -rf "$FT/tail" && mkdir -p "$FT/tail/snapshots"
+    for f in "$FT"/snapshots/step*; do ln -s "../../snapshots/$(basename "$f")" "$FT/tail/snapshots/"; done
+    ln -s ../../model.json "$FT/tail/snapshots/step999999.json"
+    ln -s ../../model.safetensors "$FT/tail/snapshots/step999999.safetensors"
+    .venv/bin/python scripts/average_snapshots.py "$FT/tail" --from-step "$from" --out "$FT/averaged"
+    echo "trained: $FT/averaged (learning curve: python scripts/learning_curve.py $FT)"
   fi
-  rm -rf "$FT/tail" && mkdir -p "$FT/tail/snapshots"
-  for f in "$FT"/snapshots/step*; do ln -s "../../snapshots/$(basename "$f")" "$FT/tail/snapshots/"; done
-  ln -s ../../model.json "$FT/tail/snapshots/step999999.json"
-  ln -s ../../model.safetensors "$FT/tail/snapshots/step999999.safetensors"
-  .venv/bin/python scripts/average_snapshots.py "$FT/tail" --from-step "$from" --out "$FT/averaged"
-  echo "trained: $FT/averaged (learning curve: python scripts/learning_curve.py $FT)"
 fi
 if [[ " $STAGES " == *" ablation "* ]]; then
   generate_campaign
