@@ -202,7 +202,7 @@ if [[ " $STAGES " == *" finetune "* ]]; then
      --rot-max-deg 90 --full-mask-prob 1 --attention-loss 0.5 --threads "${THREADS:-1}" \
      --checkpoint-minutes 10 --snapshot-minutes 15 $(resume_flag "$FT")
   # once the plan is done: the mean of its tail, the snapshots from 60 % of the plan on and the
-  # last model, linked into FT/tail/snapshots for scripts/average_snapshots.py
+  # last model
   from=$(.venv/bin/python -c 'import json, sys, pathlib
 run, plan_s = pathlib.Path(sys.argv[1]), 60 * float(sys.argv[2])
 last = json.loads((run / "model.json").read_text())["meta"]
@@ -213,11 +213,8 @@ if last["elapsed_s"] >= 0.99 * plan_s:
   if [ -z "$from" ]; then
     echo "finetune: the plan is not done; run the stage again to go on" >&2
   else
-    rm -rf "$FT/tail" && mkdir -p "$FT/tail/snapshots"
-    for f in "$FT"/snapshots/step*; do ln -s "../../snapshots/$(basename "$f")" "$FT/tail/snapshots/"; done
-    ln -s ../../model.json "$FT/tail/snapshots/step999999.json"
-    ln -s ../../model.safetensors "$FT/tail/snapshots/step999999.safetensors"
-    .venv/bin/python scripts/average_snapshots.py "$FT/tail" --from-step "$from" --out "$FT/averaged"
+    .venv/bin/python scripts/average_snapshots.py "$FT" --from-step "$from" --with-model \
+      --out "$FT/averaged"
     echo "trained: $FT/averaged (learning curve: python scripts/learning_curve.py $FT)"
   fi
 fi

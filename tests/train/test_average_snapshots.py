@@ -32,3 +32,19 @@ def test_the_snapshots_from_a_step_on_are_averaged(tmp_path, monkeypatch, capsys
                                       "--from-step", "400", "--out", str(tmp_path / "none")])
     assert avg.main() == 2
     assert "no snapshot" in capsys.readouterr().err
+
+
+def test_with_model_the_last_model_joins_the_mean(tmp_path, monkeypatch):
+    for name, step, value in (("snapshots/step000100", 100, 1.0), ("snapshots/step000200", 200, 2.0),
+                              ("model", 250, 9.0)):
+        save_checkpoint(tmp_path / "run" / name,
+                        {"w": torch.full((2,), value, dtype=torch.float16)}, "coordar",
+                        {"model": {}}, {"step": step}, half=True)
+    monkeypatch.setattr(sys, "argv", ["average_snapshots.py", str(tmp_path / "run"),
+                                      "--from-step", "200", "--with-model",
+                                      "--out", str(tmp_path / "mean")])
+    assert avg.main() == 0
+    assert torch.equal(load_checkpoint_tensors(tmp_path / "mean")["w"],
+                       torch.full((2,), 5.5, dtype=torch.float16))
+    meta = load_checkpoint_config(tmp_path / "mean")["meta"]
+    assert meta["averaged"] == ["step000200", "model"] and meta["step"] == 250
